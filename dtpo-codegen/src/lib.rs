@@ -1,0 +1,1 @@
+//! tree.json → no_std Rust.

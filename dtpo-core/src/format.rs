@@ -1,0 +1,1 @@
+//! tree.json format 1 (placeholder while written)

@@ -1,0 +1,41 @@
+//! The `no_std` core of dtpo: one definition of the plant, the tree policy and its numbers,
+//! shared unchanged by the trainer, the code generator, the generated code's tests and the firmware.
+//!
+//! # Brief overview
+//! - [`env`]: the [`Env`](env::Env) trait, [`Pendulum`](env::Pendulum) (gymnasium's Pendulum-v1,
+//!   to the last bit where `libm` allows) and [`Discretized`](env::Discretized), the K-torque action
+//!   adapter of the paper's discretization study.
+//! - [`tree`]: [`Node`](tree::Node) and [`TreePolicy`](tree::TreePolicy), a validated decision tree whose
+//!   inference allocates nothing and cannot panic: `x[f] <= t` goes left, NaN goes right.
+//! - [`fixed`]: the quantizer to signed 32-bit fixed point and the integer tree evaluation that decides
+//!   exactly as the `f32` tree does on quantized inputs.
+//! - [`gaussian`]: the diagonal Gaussian of DTPO-c's leaves (sampling through a `rand_core` RNG,
+//!   log-probability).
+//! - [`blob`]: a compact postcard encoding of a tree for devices.
+//! - `format` (feature `alloc`): `tree.json` format 1 — reading, validating, writing.
+//!
+//! # Features
+//! - `alloc`: `tree.json` reading and writing (serde_json), owned trees and blob encoding into a `Vec`.
+//! - `std`: implies `alloc`; nothing in the inference path depends on it.
+//!
+//! With no features the crate needs neither an allocator nor `std`; the firmware example builds it that
+//! way into a freestanding binary.
+#![no_std]
+#![deny(missing_docs)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+#[cfg(any(test, feature = "std"))]
+extern crate std;
+
+pub mod blob;
+pub mod env;
+pub mod fixed;
+#[cfg(feature = "alloc")]
+pub mod format;
+pub mod gaussian;
+pub mod tree;
+
+pub use env::{Discretized, Env, Pendulum, PendulumState, Step};
+pub use fixed::FixedPoint;
+pub use tree::{ActionKind, Leaf, Node, TreeError, TreePolicy};

@@ -1,0 +1,1 @@
+//! Host-side training of decision-tree policies.

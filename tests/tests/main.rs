@@ -1,0 +1,5 @@
+//! One integration-test binary for the whole workspace (one link, shared helpers).
+
+mod util;
+
+mod pendulum_golden;
