@@ -72,10 +72,10 @@ pub fn encode_to_vec<N: AsRef<[Node]>, P: AsRef<[f32]>>(
     Ok(postcard::to_allocvec(&header(tree, encoding))?)
 }
 
-fn header<'t, N: AsRef<[Node]>, P: AsRef<[f32]>>(
-    tree: &'t TreePolicy<N, P>,
+fn header<N: AsRef<[Node]>, P: AsRef<[f32]>>(
+    tree: &TreePolicy<N, P>,
     encoding: Option<FixedPoint>,
-) -> Blob<&'t [Node], &'t [f32]> {
+) -> Blob<&[Node], &[f32]> {
     Blob {
         magic: MAGIC,
         version: VERSION,
@@ -122,7 +122,12 @@ mod tests {
     #[test]
     fn round_trips_without_an_allocator() {
         let nodes = [
-            Node::Split { feature: 1, threshold: 0.25, left: 1, right: 2 },
+            Node::Split {
+                feature: 1,
+                threshold: 0.25,
+                left: 1,
+                right: 2,
+            },
             Node::Leaf { leaf: 0 },
             Node::Leaf { leaf: 1 },
         ];

@@ -11,7 +11,7 @@
 //! `f32` tree does with NaN (the one exception is a split whose threshold is at or beyond the top
 //! of the range, which sends every integer left). ±∞ saturate.
 
-use crate::tree::{InferenceError, TreePolicy, Node};
+use crate::tree::{InferenceError, Node, TreePolicy};
 
 /// A fixed-point format with `frac_bits` fraction bits in an `i32`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -22,7 +22,9 @@ pub struct FixedPoint {
 impl Default for FixedPoint {
     /// Q15.16.
     fn default() -> Self {
-        FixedPoint { frac_bits: Self::DEFAULT_FRAC_BITS }
+        FixedPoint {
+            frac_bits: Self::DEFAULT_FRAC_BITS,
+        }
     }
 }
 
@@ -34,7 +36,11 @@ impl FixedPoint {
 
     /// A format with `frac_bits` fraction bits, `None` above [`Self::MAX_FRAC_BITS`].
     pub const fn new(frac_bits: u8) -> Option<Self> {
-        if frac_bits <= Self::MAX_FRAC_BITS { Some(FixedPoint { frac_bits }) } else { None }
+        if frac_bits <= Self::MAX_FRAC_BITS {
+            Some(FixedPoint { frac_bits })
+        } else {
+            None
+        }
     }
 
     /// Fraction bits.
@@ -99,7 +105,10 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     /// only. Equal to `leaf_id` on the dequantized observation, for every input.
     pub fn leaf_id_fixed(&self, obs: &[i32], format: FixedPoint) -> Result<usize, InferenceError> {
         if obs.len() != self.obs_dim() {
-            return Err(InferenceError::ObservationLength { expected: self.obs_dim(), found: obs.len() });
+            return Err(InferenceError::ObservationLength {
+                expected: self.obs_dim(),
+                found: obs.len(),
+            });
         }
         Ok(self.walk(|feature, threshold| match obs.get(feature) {
             Some(q) => i64::from(*q) <= format.threshold(threshold),
@@ -152,7 +161,9 @@ mod tests {
 
     #[test]
     fn thresholds_bracket_the_dequantized_value() {
-        for t in [0.0f32, -0.0, 0.1, -0.1, 1.0, 7.999, -8.0, 1e-9, 32767.9, 40000.0, -40000.0] {
+        for t in [
+            0.0f32, -0.0, 0.1, -0.1, 1.0, 7.999, -8.0, 1e-9, 32767.9, 40000.0, -40000.0,
+        ] {
             let tq = Q16.threshold(t);
             if tq >= i64::from(i32::MIN) {
                 assert!(Q16.dequantize(tq as i32) <= t);

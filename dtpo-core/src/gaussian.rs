@@ -100,7 +100,9 @@ mod tests {
     fn same_seed_same_samples() {
         let draw = |seed| {
             let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
-            (0..100).map(|_| standard_normal(&mut rng).to_bits()).collect::<std::vec::Vec<_>>()
+            (0..100)
+                .map(|_| standard_normal(&mut rng).to_bits())
+                .collect::<std::vec::Vec<_>>()
         };
         assert_eq!(draw(9), draw(9));
         assert_ne!(draw(9), draw(10));

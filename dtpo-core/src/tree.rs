@@ -231,7 +231,14 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     /// Validates and wraps a preorder tree (see the module docs for the rules).
     pub fn new(obs_dim: usize, kind: ActionKind, nodes: N, params: P) -> Result<Self, TreeError> {
         let (n_leaves, depth) = validate(obs_dim, kind, nodes.as_ref(), params.as_ref())?;
-        Ok(TreePolicy { obs_dim, kind, nodes, params, n_leaves, depth })
+        Ok(TreePolicy {
+            obs_dim,
+            kind,
+            nodes,
+            params,
+            n_leaves,
+            depth,
+        })
     }
 
     /// Observation dimensions read by the tree.
@@ -285,7 +292,10 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
         if len == self.obs_dim {
             Ok(())
         } else {
-            Err(InferenceError::ObservationLength { expected: self.obs_dim, found: len })
+            Err(InferenceError::ObservationLength {
+                expected: self.obs_dim,
+                found: len,
+            })
         }
     }
 
@@ -307,8 +317,17 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
         let mut i = 0usize;
         for _ in 0..=MAX_DEPTH {
             match nodes.get(i) {
-                Some(Node::Split { feature, threshold, left, right }) => {
-                    i = if goes_left(*feature as usize, *threshold) { *left } else { *right } as usize;
+                Some(Node::Split {
+                    feature,
+                    threshold,
+                    left,
+                    right,
+                }) => {
+                    i = if goes_left(*feature as usize, *threshold) {
+                        *left
+                    } else {
+                        *right
+                    } as usize;
                 }
                 Some(Node::Leaf { leaf }) => return *leaf as usize,
                 None => break,
@@ -320,13 +339,19 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     /// The parameters of leaf number `id`.
     pub fn leaf_by_id(&self, id: usize) -> Option<Leaf<'_>> {
         let stride = self.kind.stride();
-        let row = self.params.as_ref().get(id.checked_mul(stride)?..id.checked_add(1)?.checked_mul(stride)?)?;
+        let row = self
+            .params
+            .as_ref()
+            .get(id.checked_mul(stride)?..id.checked_add(1)?.checked_mul(stride)?)?;
         Some(match self.kind {
             ActionKind::Continuous { dim } => {
                 let (mean, std) = row.split_at(dim as usize);
                 Leaf::Continuous { mean, std }
             }
-            ActionKind::Discrete { .. } => Leaf::Discrete { action: argmax(row), probs: row },
+            ActionKind::Discrete { .. } => Leaf::Discrete {
+                action: argmax(row),
+                probs: row,
+            },
         })
     }
 
@@ -416,7 +441,12 @@ fn validate(obs_dim: usize, kind: ActionKind, nodes: &[Node], params: &[f32]) ->
         }
         max_depth = max_depth.max(depth);
         match *node {
-            Node::Split { feature, threshold, left, right } => {
+            Node::Split {
+                feature,
+                threshold,
+                left,
+                right,
+            } => {
                 if feature as usize >= obs_dim {
                     return Err(TreeError::FeatureOutOfRange { node: i, feature });
                 }
@@ -437,12 +467,17 @@ fn validate(obs_dim: usize, kind: ActionKind, nodes: &[Node], params: &[f32]) ->
             }
             Node::Leaf { leaf } => {
                 if leaf as usize != n_leaves {
-                    return Err(TreeError::LeafOutOfOrder { node: i, expected: n_leaves });
+                    return Err(TreeError::LeafOutOfOrder {
+                        node: i,
+                        expected: n_leaves,
+                    });
                 }
-                let row = params.get(n_leaves * stride..(n_leaves + 1) * stride).ok_or(TreeError::ParamsLength {
-                    expected: (n_leaves + 1) * stride,
-                    found: params.len(),
-                })?;
+                let row = params
+                    .get(n_leaves * stride..(n_leaves + 1) * stride)
+                    .ok_or(TreeError::ParamsLength {
+                        expected: (n_leaves + 1) * stride,
+                        found: params.len(),
+                    })?;
                 check_leaf(i, kind, row)?;
                 n_leaves += 1;
                 prev_was_split = false;
@@ -454,10 +489,15 @@ fn validate(obs_dim: usize, kind: ActionKind, nodes: &[Node], params: &[f32]) ->
     }
     if let Some(top) = sp.checked_sub(1) {
         let packed = stack.get(top).copied().unwrap_or(0);
-        return Err(TreeError::NotPreorder { node: (packed & ((1 << NODE_BITS) - 1)) as usize });
+        return Err(TreeError::NotPreorder {
+            node: (packed & ((1 << NODE_BITS) - 1)) as usize,
+        });
     }
     if params.len() != n_leaves * stride {
-        return Err(TreeError::ParamsLength { expected: n_leaves * stride, found: params.len() });
+        return Err(TreeError::ParamsLength {
+            expected: n_leaves * stride,
+            found: params.len(),
+        });
     }
     Ok((n_leaves, max_depth))
 }
@@ -488,7 +528,12 @@ mod tests {
     const C1: ActionKind = ActionKind::Continuous { dim: 1 };
 
     fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
-        Node::Split { feature, threshold, left, right }
+        Node::Split {
+            feature,
+            threshold,
+            left,
+            right,
+        }
     }
     fn leaf(leaf: u32) -> Node {
         Node::Leaf { leaf }
@@ -496,7 +541,10 @@ mod tests {
 
     fn small() -> ([Node; 5], [f32; 6]) {
         // root: x2 <= 0.5 ? (x0 <= -1 ? L0 : L1) : L2
-        ([split(2, 0.5, 1, 4), split(0, -1.0, 2, 3), leaf(0), leaf(1), leaf(2)], [-2.0, 0.1, 0.0, 0.2, 2.0, 0.3])
+        (
+            [split(2, 0.5, 1, 4), split(0, -1.0, 2, 3), leaf(0), leaf(1), leaf(2)],
+            [-2.0, 0.1, 0.0, 0.2, 2.0, 0.3],
+        )
     }
 
     #[test]
@@ -506,7 +554,10 @@ mod tests {
         assert_eq!(t.n_leaves(), 3);
         assert_eq!(t.depth(), 2);
         assert_eq!(t.leaf_id(&[-1.0, 0.0, 0.5]).unwrap(), 0);
-        assert_eq!(t.leaf_id(&[f32::from_bits((-1.0f32).to_bits() - 1), 0.0, 0.5]).unwrap(), 1);
+        assert_eq!(
+            t.leaf_id(&[f32::from_bits((-1.0f32).to_bits() - 1), 0.0, 0.5]).unwrap(),
+            1
+        );
         assert_eq!(t.leaf_id(&[0.0, 0.0, f32::NAN]).unwrap(), 2);
         assert_eq!(t.leaf_id(&[f32::NAN, 0.0, 0.0]).unwrap(), 1);
         assert_eq!(t.leaf_id(&[f32::NEG_INFINITY, 0.0, f32::NEG_INFINITY]).unwrap(), 0);
@@ -514,10 +565,16 @@ mod tests {
         assert_eq!(t.mean(&[0.0, 0.0, 1.0]).unwrap(), &[2.0]);
         assert_eq!(
             t.leaf(&[-5.0, 0.0, 0.0]).unwrap(),
-            Leaf::Continuous { mean: &[-2.0], std: &[0.1] }
+            Leaf::Continuous {
+                mean: &[-2.0],
+                std: &[0.1]
+            }
         );
         assert_eq!(t.action_index(&[0.0; 3]), Err(InferenceError::WrongActionKind));
-        assert_eq!(t.leaf_id(&[0.0; 2]), Err(InferenceError::ObservationLength { expected: 3, found: 2 }));
+        assert_eq!(
+            t.leaf_id(&[0.0; 2]),
+            Err(InferenceError::ObservationLength { expected: 3, found: 2 })
+        );
         assert_eq!(t.node_of_leaf(2), Some(4));
     }
 
@@ -546,7 +603,10 @@ mod tests {
         let (n, p) = small();
         let check = |nodes: &[Node], params: &[f32]| TreePolicy::new(3, C1, nodes, params).map(|_| ());
         assert_eq!(check(&[], &[]), Err(TreeError::Empty));
-        assert_eq!(TreePolicy::new(0, C1, &n[..], &p[..]).map(|_| ()), Err(TreeError::ZeroDimension));
+        assert_eq!(
+            TreePolicy::new(0, C1, &n[..], &p[..]).map(|_| ()),
+            Err(TreeError::ZeroDimension)
+        );
         let mut m = n;
         m[1] = split(3, 0.0, 2, 3);
         assert_eq!(check(&m, &p), Err(TreeError::FeatureOutOfRange { node: 1, feature: 3 }));
@@ -565,7 +625,10 @@ mod tests {
         m = n;
         m[3] = leaf(2);
         assert_eq!(check(&m, &p), Err(TreeError::LeafOutOfOrder { node: 3, expected: 1 }));
-        assert_eq!(check(&n, &p[..4]), Err(TreeError::ParamsLength { expected: 6, found: 4 }));
+        assert_eq!(
+            check(&n, &p[..4]),
+            Err(TreeError::ParamsLength { expected: 6, found: 4 })
+        );
         let mut long = [0.0f32; 8];
         long[..6].copy_from_slice(&p);
         long[7] = 1.0;
@@ -578,12 +641,24 @@ mod tests {
         assert_eq!(check(&n, &q), Err(TreeError::NonPositiveStd { node: 3 }));
         // a leaf after the tree is complete: unreachable
         let extra = [leaf(0), leaf(1)];
-        assert_eq!(check(&extra, &[0.0, 1.0, 0.0, 1.0]), Err(TreeError::NotPreorder { node: 1 }));
+        assert_eq!(
+            check(&extra, &[0.0, 1.0, 0.0, 1.0]),
+            Err(TreeError::NotPreorder { node: 1 })
+        );
         // split as last node
-        assert_eq!(check(&[split(0, 0.0, 1, 2)], &[]), Err(TreeError::BadChildren { node: 0 }));
+        assert_eq!(
+            check(&[split(0, 0.0, 1, 2)], &[]),
+            Err(TreeError::BadChildren { node: 0 })
+        );
         let dq = [split(0, 0.0, 1, 2), leaf(0), leaf(1)];
         assert_eq!(
-            TreePolicy::new(1, ActionKind::Discrete { n_actions: 2 }, &dq[..], &[0.5, 0.5, 1.5, -0.5][..]).map(|_| ()),
+            TreePolicy::new(
+                1,
+                ActionKind::Discrete { n_actions: 2 },
+                &dq[..],
+                &[0.5, 0.5, 1.5, -0.5][..]
+            )
+            .map(|_| ()),
             Err(TreeError::BadProbability { node: 2 })
         );
     }
@@ -608,6 +683,9 @@ mod tests {
         let (n, p) = chain(MAX_DEPTH);
         assert_eq!(TreePolicy::new(1, C1, &n[..], &p[..]).unwrap().depth(), MAX_DEPTH);
         let (n, p) = chain(MAX_DEPTH + 1);
-        assert!(matches!(TreePolicy::new(1, C1, &n[..], &p[..]), Err(TreeError::TooDeep { .. })));
+        assert!(matches!(
+            TreePolicy::new(1, C1, &n[..], &p[..]),
+            Err(TreeError::TooDeep { .. })
+        ));
     }
 }

@@ -25,7 +25,10 @@ fn f64s(v: &Value) -> Vec<f64> {
 
 fn state(v: &Value) -> PendulumState {
     let s = f64s(v);
-    PendulumState { theta: s[0], theta_dot: s[1] }
+    PendulumState {
+        theta: s[0],
+        theta_dot: s[1],
+    }
 }
 
 fn obs(v: &Value) -> [f32; 3] {
@@ -47,17 +50,27 @@ fn load(file: &str) -> Vec<Episode> {
             obs: e["obs"].as_array().unwrap().iter().map(obs).collect(),
             reward: f64s(&e["reward"]),
             state: e["state"].as_array().unwrap().iter().map(state).collect(),
-            truncated: e["truncated"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect(),
+            truncated: e["truncated"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|b| b.as_bool().unwrap())
+                .collect(),
             first_divergence: e["divergence_vs_other_semantics"]["first_step_state_diff_gt_1e_9"]
                 .as_u64()
                 .map_or(usize::MAX, |v| v as usize),
-            reward_divergence: e["divergence_vs_other_semantics"]["max_abs_reward_diff"].as_f64().unwrap(),
+            reward_divergence: e["divergence_vs_other_semantics"]["max_abs_reward_diff"]
+                .as_f64()
+                .unwrap(),
         })
         .collect()
 }
 
 fn pendulum(numerics: Numerics) -> Pendulum {
-    Pendulum::new(PendulumParams { numerics, ..PendulumParams::default() })
+    Pendulum::new(PendulumParams {
+        numerics,
+        ..PendulumParams::default()
+    })
 }
 
 fn state_err(a: PendulumState, b: PendulumState) -> f64 {
@@ -76,7 +89,11 @@ fn check_one_step(file: &str, numerics: Numerics) {
             let (next, reward) = env.transition(before, ep.actions[t]);
             let (ds, dr) = (state_err(next, ep.state[t]), (reward - ep.reward[t]).abs());
             assert!(ds <= 1e-14, "{file} episode {} step {t}: state off by {ds:e}", ep.index);
-            assert!(dr <= 1e-14, "{file} episode {} step {t}: reward off by {dr:e}", ep.index);
+            assert!(
+                dr <= 1e-14,
+                "{file} episode {} step {t}: reward off by {dr:e}",
+                ep.index
+            );
             let o = dtpo_core::env::pendulum_observation(next.theta, next.theta_dot);
             assert_eq!(o, ep.obs[t], "{file} episode {} step {t}: observation", ep.index);
             worst_state = worst_state.max(ds);
@@ -99,8 +116,17 @@ fn check_replay(file: &str, numerics: Numerics, tolerance: f64, cross: bool) {
             continue;
         }
         let mut env = pendulum(numerics);
-        assert_eq!(env.reset_to(ep.initial_state), ep.initial_obs, "episode {} reset obs", ep.index);
-        let reward_tolerance = if cross { tolerance.max(ep.reward_divergence * 1.01) } else { tolerance };
+        assert_eq!(
+            env.reset_to(ep.initial_state),
+            ep.initial_obs,
+            "episode {} reset obs",
+            ep.index
+        );
+        let reward_tolerance = if cross {
+            tolerance.max(ep.reward_divergence * 1.01)
+        } else {
+            tolerance
+        };
         for t in 0..ep.actions.len() {
             if balancing && t >= ep.first_divergence {
                 break;
@@ -108,7 +134,11 @@ fn check_replay(file: &str, numerics: Numerics, tolerance: f64, cross: bool) {
             let step = env.step(&[ep.actions[t]]);
             let ds = state_err(env.state(), ep.state[t]);
             let dr = (step.reward - ep.reward[t]).abs();
-            assert!(ds <= tolerance && dr <= reward_tolerance, "{file} ep {} step {t}: state {ds:e} reward {dr:e}", ep.index);
+            assert!(
+                ds <= tolerance && dr <= reward_tolerance,
+                "{file} ep {} step {t}: state {ds:e} reward {dr:e}",
+                ep.index
+            );
             assert_eq!(step.truncated, ep.truncated[t]);
             assert!(!step.terminated);
             worst = worst.max(ds).max(dr);

@@ -62,7 +62,11 @@ impl DiscreteActions<1> {
         let step = (hi - lo) / (k - 1) as f64;
         let mut commands = Vec::new();
         for i in 0..k {
-            let v = if i == k - 1 { high } else { (lo + i as f64 * step) as f32 };
+            let v = if i == k - 1 {
+                high
+            } else {
+                (lo + i as f64 * step) as f32
+            };
             if add_zero && v > 0.0 && !commands.iter().any(|c: &[f32; 1]| c[0] == 0.0) {
                 commands.push([0.0]).map_err(|_| InvalidAction::BadCount(k + 1))?;
             }
@@ -105,10 +109,10 @@ impl<const ACT: usize> DiscreteActions<ACT> {
 
     /// The command of action `index`.
     pub fn command(&self, index: usize) -> Result<[f32; ACT], InvalidAction> {
-        self.commands
-            .get(index)
-            .copied()
-            .ok_or(InvalidAction::OutOfRange { index, n_actions: self.commands.len() })
+        self.commands.get(index).copied().ok_or(InvalidAction::OutOfRange {
+            index,
+            n_actions: self.commands.len(),
+        })
     }
 
     /// All commands in index order.
@@ -161,7 +165,12 @@ mod tests {
     use crate::env::{Pendulum, PendulumState};
 
     fn torques(k: usize, zero: bool) -> std::vec::Vec<f32> {
-        DiscreteActions::pendulum_torques(k, zero).unwrap().commands().iter().map(|c| c[0]).collect()
+        DiscreteActions::pendulum_torques(k, zero)
+            .unwrap()
+            .commands()
+            .iter()
+            .map(|c| c[0])
+            .collect()
     }
 
     #[test]
@@ -170,7 +179,10 @@ mod tests {
         assert_eq!(torques(3, false), [-2.0, 0.0, 2.0]);
         assert_eq!(torques(5, false), [-2.0, -1.0, 0.0, 1.0, 2.0]);
         let t4 = torques(4, false);
-        assert_eq!(t4, [-2.0, (-2.0f64 + 4.0 / 3.0) as f32, (-2.0f64 + 8.0 / 3.0) as f32, 2.0]);
+        assert_eq!(
+            t4,
+            [-2.0, (-2.0f64 + 4.0 / 3.0) as f32, (-2.0f64 + 8.0 / 3.0) as f32, 2.0]
+        );
         for k in [2, 7, 16, 32, 64] {
             let t = torques(k, false);
             assert_eq!(t.len(), k);
@@ -192,14 +204,29 @@ mod tests {
 
     #[test]
     fn bad_counts_and_indices_are_errors() {
-        assert_eq!(DiscreteActions::pendulum_torques(1, false), Err(InvalidAction::BadCount(1)));
+        assert_eq!(
+            DiscreteActions::pendulum_torques(1, false),
+            Err(InvalidAction::BadCount(1))
+        );
         assert!(DiscreteActions::pendulum_torques(MAX_DISCRETE_ACTIONS, false).is_err());
-        let mut d = Discretized::new(Pendulum::default(), DiscreteActions::pendulum_torques(3, false).unwrap());
-        d.env.reset_to(PendulumState { theta: 0.0, theta_dot: 0.0 });
-        assert_eq!(d.step::<3>(3), Err(InvalidAction::OutOfRange { index: 3, n_actions: 3 }));
+        let mut d = Discretized::new(
+            Pendulum::default(),
+            DiscreteActions::pendulum_torques(3, false).unwrap(),
+        );
+        d.env.reset_to(PendulumState {
+            theta: 0.0,
+            theta_dot: 0.0,
+        });
+        assert_eq!(
+            d.step::<3>(3),
+            Err(InvalidAction::OutOfRange { index: 3, n_actions: 3 })
+        );
         let s = d.step::<3>(2).unwrap();
         let mut p = Pendulum::default();
-        p.reset_to(PendulumState { theta: 0.0, theta_dot: 0.0 });
+        p.reset_to(PendulumState {
+            theta: 0.0,
+            theta_dot: 0.0,
+        });
         assert_eq!(s, p.step(&[2.0]));
     }
 }

@@ -116,7 +116,11 @@ pub fn pendulum_observation(theta: f64, theta_dot: f64) -> [f32; 3] {
 impl Pendulum {
     /// A pendulum at rest (θ = 0, upright) with the given constants; call `reset` before use.
     pub fn new(params: PendulumParams) -> Self {
-        Pendulum { params, state: PendulumState::default(), elapsed: 0 }
+        Pendulum {
+            params,
+            state: PendulumState::default(),
+            elapsed: 0,
+        }
     }
 
     /// The constants.
@@ -146,9 +150,7 @@ impl Pendulum {
         let gravity = 3.0 * p.g / (2.0 * p.l);
         let inertia = 3.0 / (p.m * p.l * p.l);
         let (torque_cost, torque_accel) = match p.numerics {
-            Numerics::NumPy2 => {
-                (f64::from(0.001_f32 * (u * u)), f64::from(inertia as f32 * u))
-            }
+            Numerics::NumPy2 => (f64::from(0.001_f32 * (u * u)), f64::from(inertia as f32 * u)),
             Numerics::Float64 => {
                 let u = f64::from(u);
                 (0.001 * (u * u), inertia * u)
@@ -164,7 +166,13 @@ impl Pendulum {
             new_thdot = p.max_speed;
         }
         let new_th = th + new_thdot * p.dt;
-        (PendulumState { theta: new_th, theta_dot: new_thdot }, -cost)
+        (
+            PendulumState {
+                theta: new_th,
+                theta_dot: new_thdot,
+            },
+            -cost,
+        )
     }
 }
 
@@ -237,7 +245,10 @@ mod tests {
     #[test]
     fn reward_uses_the_state_before_the_step_and_clipped_torque() {
         let mut env = Pendulum::default();
-        env.reset_to(PendulumState { theta: 0.5, theta_dot: -1.0 });
+        env.reset_to(PendulumState {
+            theta: 0.5,
+            theta_dot: -1.0,
+        });
         let s = env.step(&[5.0]);
         let expected = -(0.25 + 0.1 + f64::from(0.001_f32 * 4.0));
         assert_eq!(s.reward, expected);
@@ -251,7 +262,10 @@ mod tests {
     #[test]
     fn velocity_is_clipped_and_episode_truncates_at_200() {
         let mut env = Pendulum::default();
-        env.reset_to(PendulumState { theta: 1.5, theta_dot: 7.99 });
+        env.reset_to(PendulumState {
+            theta: 1.5,
+            theta_dot: 7.99,
+        });
         let s = env.step(&[2.0]);
         assert_eq!(env.state().theta_dot, 8.0);
         assert!(!s.truncated);
@@ -265,7 +279,10 @@ mod tests {
     #[test]
     fn nan_torque_propagates_like_numpy() {
         let mut env = Pendulum::default();
-        env.reset_to(PendulumState { theta: 0.1, theta_dot: 0.0 });
+        env.reset_to(PendulumState {
+            theta: 0.1,
+            theta_dot: 0.0,
+        });
         let s = env.step(&[f32::NAN]);
         assert!(s.reward.is_nan());
     }
