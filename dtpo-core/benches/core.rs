@@ -27,7 +27,10 @@ fn main() {
         let mut env = Pendulum::default();
         let mut n = 0u64;
         for ep in 0..1000 {
-            env.reset_to(PendulumState { theta: (ep as f64) * 0.00628 - 3.14, theta_dot: 0.0 });
+            env.reset_to(PendulumState {
+                theta: (ep as f64) * 0.00628 - 3.14,
+                theta_dot: 0.0,
+            });
             for t in 0..200 {
                 let s = env.step(&[black_box(((t % 9) as f32) * 0.5 - 2.0)]);
                 black_box(s.reward);
@@ -36,9 +39,14 @@ fn main() {
         }
         n
     });
-    println!("pendulum_step: {:.1} M steps/s ({:.1} ns/step)", steps as f64 / secs / 1e6, secs / steps as f64 * 1e9);
+    println!(
+        "pendulum_step: {:.1} M steps/s ({:.1} ns/step)",
+        steps as f64 / secs / 1e6,
+        secs / steps as f64 * 1e9
+    );
 
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/reference-dtpoc-seed1.tree.json");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/reference-dtpoc-seed1.tree.json");
     let Ok(bytes) = std::fs::read(&path) else {
         println!("tree_inference: skipped ({} not found)", path.display());
         return;
@@ -47,7 +55,9 @@ fn main() {
     let tree = doc.tree;
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
     let mut uniform = |lo: f32, hi: f32| lo + (hi - lo) * ((rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32);
-    let inputs: Vec<[f32; 3]> = (0..4096).map(|_| [uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-8.0, 8.0)]).collect();
+    let inputs: Vec<[f32; 3]> = (0..4096)
+        .map(|_| [uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-8.0, 8.0)])
+        .collect();
     let calls = 1_000_000u64;
     let (secs, _) = best_of(7, || {
         let mut acc = 0.0f32;

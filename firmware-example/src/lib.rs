@@ -7,9 +7,19 @@ use dtpo_core::tree::{ActionKind, Node, TreeRef};
 /// A hand-written energy-shaping tree (the seed policy until a trained one is generated):
 /// push with the swing when hanging, brake near the top.
 pub const SEED_NODES: [Node; 5] = [
-    Node::Split { feature: 0, threshold: 0.0, left: 1, right: 2 },
+    Node::Split {
+        feature: 0,
+        threshold: 0.0,
+        left: 1,
+        right: 2,
+    },
     Node::Leaf { leaf: 0 },
-    Node::Split { feature: 2, threshold: 0.0, left: 3, right: 4 },
+    Node::Split {
+        feature: 2,
+        threshold: 0.0,
+        left: 3,
+        right: 4,
+    },
     Node::Leaf { leaf: 1 },
     Node::Leaf { leaf: 2 },
 ];

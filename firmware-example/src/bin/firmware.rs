@@ -125,9 +125,14 @@ fn decimal(mut v: u64, buf: &mut [u8; 20]) -> &[u8] {
 }
 
 extern "C" fn entry() -> ! {
-    let Some(policy) = firmware_example::seed_policy() else { sys::exit(2) };
+    let Some(policy) = firmware_example::seed_policy() else {
+        sys::exit(2)
+    };
     let mut env = Pendulum::default();
-    let mut obs = env.reset_to(PendulumState { theta: core::f64::consts::PI, theta_dot: 0.0 });
+    let mut obs = env.reset_to(PendulumState {
+        theta: core::f64::consts::PI,
+        theta_dot: 0.0,
+    });
     let mut ret = 0.0f64;
     loop {
         let torque = match policy.mean(&obs) {
