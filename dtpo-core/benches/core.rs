@@ -28,7 +28,7 @@ fn main() {
         let mut n = 0u64;
         for ep in 0..1000 {
             env.reset_to(PendulumState {
-                theta: (ep as f64) * 0.00628 - 3.14,
+                theta: (ep as f64) * 0.00628 - core::f64::consts::PI,
                 theta_dot: 0.0,
             });
             for t in 0..200 {
