@@ -35,6 +35,7 @@ pub mod fixed;
 pub mod format;
 pub mod gaussian;
 pub mod tree;
+pub mod wire;
 
 pub use env::{Discretized, Env, Pendulum, PendulumState, Step};
 pub use fixed::FixedPoint;

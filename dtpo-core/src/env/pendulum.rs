@@ -133,6 +133,13 @@ impl Pendulum {
         self.elapsed
     }
 
+    /// Puts the pendulum back mid-episode (`state` after `elapsed_steps` steps), as a checkpoint
+    /// saved it.
+    pub fn restore(&mut self, state: PendulumState, elapsed_steps: u32) {
+        self.state = state;
+        self.elapsed = elapsed_steps;
+    }
+
     /// The reward and next state for `state` under raw action `action`, without touching `self`.
     pub fn transition(&self, state: PendulumState, action: f32) -> (PendulumState, f64) {
         let p = &self.params;

@@ -1,0 +1,85 @@
+//! Turning a policy into a `tree.json` document, and writing files atomically.
+
+use crate::policy::Policy;
+use dtpo_core::fixed::FixedPoint;
+use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
+use dtpo_core::tree::OwnedTree;
+use serde_json::{Map, Value};
+use std::io::Write;
+use std::path::Path;
+
+/// Pendulum's feature names, as tree.json `features`.
+pub const FEATURES: [&str; 3] = ["cos_theta", "sin_theta", "theta_dot"];
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so that a
+/// reader (or a crash) never sees a half-written file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// A tree.json document for `policy`.
+pub fn document(
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    samples: &[u64],
+    training: Map<String, Value>,
+) -> TreeDocument {
+    let action = match policy {
+        Policy::Continuous { low, high, .. } => ActionSpace::Continuous {
+            low: vec![*low],
+            high: vec![*high],
+        },
+        Policy::Discrete { torques, .. } => ActionSpace::Discrete {
+            values: torques.iter().map(|t| vec![*t]).collect(),
+        },
+    };
+    let mut doc = TreeDocument::new("Pendulum-v1", &FEATURES, action, policy.tree().clone());
+    doc.obs_encoding = encoding.map_or(ObsEncoding::F32, ObsEncoding::Fixed);
+    if samples.len() == policy.tree().nodes().len() {
+        doc.samples = Some(samples.to_vec());
+    }
+    doc.training = training;
+    doc
+}
+
+/// Reads a tree.json into a policy, with an error naming the file and the node or field.
+pub fn read_policy(path: &Path) -> anyhow::Result<(Policy, Option<FixedPoint>, TreeDocument)> {
+    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let doc = read_tree_json(&bytes, ReadOptions::default()).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if doc.features.len() != 3 {
+        anyhow::bail!(
+            "{}: field \"features\": a Pendulum tree reads 3 observations, this one {}",
+            path.display(),
+            doc.features.len()
+        );
+    }
+    let tree: OwnedTree = doc.tree.clone();
+    let policy = match &doc.action {
+        ActionSpace::Continuous { low, high } if low.len() == 1 => Policy::Continuous {
+            tree,
+            low: low[0],
+            high: high[0],
+        },
+        ActionSpace::Discrete { values } if values.iter().all(|v| v.len() == 1) => Policy::Discrete {
+            tree,
+            torques: values.iter().map(|v| v[0]).collect(),
+        },
+        _ => anyhow::bail!(
+            "{}: field \"action\": a Pendulum tree has one torque dimension",
+            path.display()
+        ),
+    };
+    let encoding = match doc.obs_encoding {
+        ObsEncoding::F32 => None,
+        ObsEncoding::Fixed(fp) => Some(fp),
+    };
+    Ok((policy, encoding, doc))
+}

@@ -1,0 +1,263 @@
+//! The `eval`, `show` and `check` commands, and the training progress bar.
+
+use crate::artifacts::{FEATURES, read_policy};
+use crate::dtpo::{IterationMetrics, Trainer, final_start_states};
+use crate::policy::{Policy, tree_input};
+use crate::rollout::{self, Evaluation};
+use crate::run::Progress;
+use anyhow::{Context, Result, bail};
+use dtpo_core::env::{Env, Pendulum, PendulumState};
+use dtpo_core::fixed::FixedPoint;
+use dtpo_core::format::TreeDocument;
+use dtpo_core::tree::{Leaf, Node};
+use serde_json::json;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Reads a JSON list of `[θ, θ̇]` pairs.
+pub fn read_initial_states(path: &Path) -> Result<Vec<PendulumState>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let pairs: Vec<[f64; 2]> = serde_json::from_str(&text)
+        .with_context(|| format!("{}: expected a JSON list of [theta, theta_dot] pairs", path.display()))?;
+    if let Some(i) = pairs.iter().position(|p| !p[0].is_finite() || !p[1].is_finite()) {
+        bail!("{}: state {i} is not finite", path.display());
+    }
+    Ok(pairs
+        .into_iter()
+        .map(|[theta, theta_dot]| PendulumState { theta, theta_dot })
+        .collect())
+}
+
+/// The JSON object `dtpo-train eval` prints.
+pub fn eval_json(eval: &Evaluation, per_episode: bool) -> serde_json::Value {
+    let min = eval.returns.iter().copied().fold(f64::INFINITY, f64::min);
+    let max = eval.returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut v = json!({
+        "episodes": eval.returns.len(),
+        "mean_return": eval.mean_return(),
+        "sem_return": eval.sem_return(),
+        "min_return": min,
+        "max_return": max,
+    });
+    if per_episode {
+        v["returns"] = json!(eval.returns);
+    }
+    v
+}
+
+/// `dtpo-train eval`.
+pub fn eval(tree: &Path, episodes: usize, seed: u64, initial: Option<&Path>, per_episode: bool) -> Result<()> {
+    let (policy, encoding, _) = read_policy(tree)?;
+    let starts = match initial {
+        Some(file) => read_initial_states(file)?,
+        None => final_start_states(seed, episodes),
+    };
+    if starts.is_empty() {
+        bail!("no episodes to run");
+    }
+    let result = rollout::evaluate(&policy, encoding, &starts, 0.99);
+    println!("{}", eval_json(&result, per_episode));
+    Ok(())
+}
+
+fn feature(doc: &TreeDocument, f: u32) -> &str {
+    doc.features.get(f as usize).map_or("?", String::as_str)
+}
+
+fn share(doc: &TreeDocument, node: usize) -> String {
+    match &doc.samples {
+        Some(s) if s.first().copied().unwrap_or(0) > 0 => {
+            format!(", {:.1}% of samples", 100.0 * s[node] as f64 / s[0] as f64)
+        }
+        _ => String::new(),
+    }
+}
+
+fn leaf_text(doc: &TreeDocument, policy: &Policy, node: usize, leaf: u32) -> String {
+    match (doc.tree.leaf_by_id(leaf as usize), policy) {
+        (Some(Leaf::Continuous { mean, std }), _) => {
+            format!("torque = {:.3}  (σ {:.3}{})", mean[0], std[0], share(doc, node))
+        }
+        (Some(Leaf::Discrete { action, probs }), Policy::Discrete { torques, .. }) => format!(
+            "torque = {:.3}  (action {action}, p = {:.2}{})",
+            torques.get(action).copied().unwrap_or(0.0),
+            probs.get(action).copied().unwrap_or(0.0),
+            share(doc, node)
+        ),
+        _ => "?".into(),
+    }
+}
+
+/// The tree as indented if/else rules.
+pub fn rules(doc: &TreeDocument, policy: &Policy) -> String {
+    let mut out = String::new();
+    fn walk(doc: &TreeDocument, policy: &Policy, i: usize, depth: usize, out: &mut String) {
+        let pad = "    ".repeat(depth);
+        match doc.tree.nodes()[i] {
+            Node::Split {
+                feature: f,
+                threshold,
+                left,
+                right,
+            } => {
+                let _ = writeln!(out, "{pad}if {} <= {threshold:?}:", feature(doc, f));
+                walk(doc, policy, left as usize, depth + 1, out);
+                let _ = writeln!(out, "{pad}else:  # {} > {threshold:?} or NaN", feature(doc, f));
+                walk(doc, policy, right as usize, depth + 1, out);
+            }
+            Node::Leaf { leaf } => {
+                let _ = writeln!(out, "{pad}{}", leaf_text(doc, policy, i, leaf));
+            }
+        }
+    }
+    walk(doc, policy, 0, 0, &mut out);
+    out
+}
+
+/// The tree as Graphviz DOT.
+pub fn dot(doc: &TreeDocument, policy: &Policy) -> String {
+    let mut out = String::from("digraph tree {\n  node [shape=box, fontname=\"Helvetica\"];\n");
+    for (i, node) in doc.tree.nodes().iter().enumerate() {
+        match *node {
+            Node::Split {
+                feature: f,
+                threshold,
+                left,
+                right,
+            } => {
+                let _ = writeln!(out, "  n{i} [label=\"{} <= {threshold:?}\"];", feature(doc, f));
+                let _ = writeln!(
+                    out,
+                    "  n{i} -> n{left} [label=\"yes\"];\n  n{i} -> n{right} [label=\"no\"];"
+                );
+            }
+            Node::Leaf { leaf } => {
+                let label = leaf_text(doc, policy, i, leaf).replace('"', "'");
+                let _ = writeln!(
+                    out,
+                    "  n{i} [label=\"{label}\", style=filled, fillcolor=\"#0173b2\", fontcolor=white];"
+                );
+            }
+        }
+    }
+    out.push_str("}\n");
+    out
+}
+
+/// `dtpo-train show`.
+pub fn show(tree: &Path, as_dot: bool) -> Result<()> {
+    let (policy, _, doc) = read_policy(tree)?;
+    print!(
+        "{}",
+        if as_dot {
+            dot(&doc, &policy)
+        } else {
+            rules(&doc, &policy)
+        }
+    );
+    Ok(())
+}
+
+/// `dtpo-train check`: would this tree decide the same with fixed-point observations?
+pub fn check(tree: &Path, frac_bits: u8, episodes: usize, seed: u64) -> Result<()> {
+    let (policy, encoding, doc) = read_policy(tree)?;
+    let fp = FixedPoint::new(frac_bits).with_context(|| format!("--frac-bits {frac_bits}: must be 0..=31"))?;
+    let starts = final_start_states(seed, episodes);
+    // States the f32 closed loop visits.
+    let (mut visited, mut changed) = (0u64, 0u64);
+    let mut margin = f64::INFINITY;
+    let mut env = Pendulum::default();
+    for s in &starts {
+        let mut obs = env.reset_to(*s);
+        loop {
+            let x = tree_input(obs, encoding);
+            let q = tree_input(x, Some(fp));
+            visited += 1;
+            if doc.tree.leaf_id(&x).ok() != doc.tree.leaf_id(&q).ok() {
+                changed += 1;
+            }
+            margin = margin.min(path_margin(&doc, &x));
+            let step = env.step(&[policy.deterministic_torque(&x)]);
+            obs = step.obs;
+            if step.done() {
+                break;
+            }
+        }
+    }
+    let float = rollout::evaluate(&policy, encoding, &starts, 0.99);
+    let fixed = rollout::evaluate(&policy, Some(fp), &starts, 0.99);
+    println!(
+        "{}",
+        json!({
+            "frac_bits": frac_bits,
+            "visited_states": visited,
+            "decision_changes": changed,
+            "decision_change_share": changed as f64 / visited.max(1) as f64,
+            "smallest_threshold_margin": margin,
+            "quantization_step": 1.0 / f64::from(1u32 << frac_bits.min(31)),
+            "f32_mean_return": float.mean_return(),
+            "fixed_mean_return": fixed.mean_return(),
+            "episodes": episodes,
+            "features": FEATURES,
+        })
+    );
+    Ok(())
+}
+
+/// Smallest |x[f] − t| over the splits on `x`'s decision path.
+fn path_margin(doc: &TreeDocument, x: &[f32; 3]) -> f64 {
+    let mut i = 0;
+    let mut m = f64::INFINITY;
+    while let Some(Node::Split {
+        feature,
+        threshold,
+        left,
+        right,
+    }) = doc.tree.nodes().get(i)
+    {
+        let v = x[*feature as usize];
+        m = m.min((f64::from(v) - f64::from(*threshold)).abs());
+        i = if v <= *threshold { *left } else { *right } as usize;
+    }
+    m
+}
+
+/// The training progress bar (hidden when stderr is not a terminal, or with --quiet).
+#[derive(Debug)]
+pub struct ProgressBar {
+    bar: indicatif::ProgressBar,
+}
+
+impl ProgressBar {
+    /// A bar for the iterations still to run.
+    pub fn new(trainer: &Trainer, quiet: bool) -> Self {
+        let total = trainer.config().max_iterations as u64;
+        let bar = if quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::new(total)
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} it  {msg}  [{elapsed} elapsed, ETA {eta}]")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_position(trainer.iteration() as u64);
+        ProgressBar { bar }
+    }
+
+    /// Clears the bar.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Progress for ProgressBar {
+    fn iteration(&mut self, trainer: &Trainer, m: &IterationMetrics) {
+        self.bar.set_position(trainer.iteration() as u64);
+        if let Some(b) = trainer.best() {
+            self.bar
+                .set_message(format!("best return {:.1} (it {})", b.eval_return, b.iteration));
+        }
+        let _ = m;
+    }
+}

@@ -1,0 +1,210 @@
+//! Training configuration: every hyperparameter of the paper's Tables 3–4, the presets, and the
+//! switches between the reference's behaviour and its fixes.
+
+use serde::{Deserialize, Serialize};
+
+/// Which algorithm trains the tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// DTPO-c: Gaussian leaves on the continuous torque.
+    #[value(name = "dtpo-c")]
+    DtpoC,
+    /// Discrete DTPO on K evenly spaced torques.
+    #[value(name = "dtpo")]
+    Dtpo,
+}
+
+/// What the tree sees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObsEncodingConfig {
+    /// Raw `f32` observations.
+    F32,
+    /// Quantized to signed 32-bit fixed point with this many fraction bits.
+    Fixed(u8),
+}
+
+impl std::str::FromStr for ObsEncodingConfig {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "f32" => Ok(ObsEncodingConfig::F32),
+            "fixed" => Ok(ObsEncodingConfig::Fixed(dtpo_core::FixedPoint::DEFAULT_FRAC_BITS)),
+            _ => match s.strip_prefix("fixed:").map(str::parse::<u8>) {
+                Some(Ok(n)) if dtpo_core::FixedPoint::new(n).is_some() => Ok(ObsEncodingConfig::Fixed(n)),
+                _ => Err(format!("expected f32, fixed or fixed:N with N in 0..=31, got {s:?}")),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for ObsEncodingConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ObsEncodingConfig::F32 => f.write_str("f32"),
+            ObsEncodingConfig::Fixed(n) => write!(f, "fixed:{n}"),
+        }
+    }
+}
+
+/// How candidate trees are scored every `eval_interval` iterations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Selection {
+    /// The reference: fresh random start states each time (so the best tree is partly the luckiest draw).
+    Fresh,
+    /// The same start states every time (common random numbers), disjoint from the final evaluation's.
+    Fixed,
+}
+
+/// Every knob of a training run. Names follow the paper's tables.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Environment id (only `Pendulum-v1`).
+    pub env_name: String,
+    /// Algorithm.
+    pub algo: Algo,
+    /// Discrete actions K (DTPO only).
+    pub num_discrete_actions: usize,
+    /// Add a zero torque when the K-grid lacks one (DTPO only).
+    pub add_zero_action: bool,
+    /// Tree depth limit.
+    pub max_depth: Option<usize>,
+    /// Leaf budget.
+    pub max_leaf_nodes: usize,
+    /// Environment steps per iteration (the batch), across all environments.
+    pub simulation_steps: usize,
+    /// Parallel environments in the rollout.
+    pub num_envs: usize,
+    /// Iterations.
+    pub max_iterations: usize,
+    /// Tree candidates per iteration.
+    pub max_policy_updates: usize,
+    /// PPO clip ε (policy and value).
+    pub ppo_epsilon: f64,
+    /// Tree target step η.
+    pub learning_rate: f64,
+    /// Discount.
+    pub gamma: f64,
+    /// GAE λ (hard-coded 0.95 in the reference).
+    pub gae_lambda: f64,
+    /// Normalize advantages over the batch.
+    pub normalize_advantage: bool,
+    /// Entropy threshold for the early stop.
+    pub early_stop_entropy: f64,
+    /// Episodes of the final evaluation.
+    pub evaluation_rollouts: usize,
+    /// Iterations before the first tree update.
+    pub warmup_iterations: usize,
+    /// Anneal η linearly to 0.
+    pub anneal_lr: bool,
+    /// Linear value function instead of the 3-64-64-1 MLP.
+    pub use_linear_value_function: bool,
+    /// Global L2 clip of the per-sample gradient matrix (DTPO-c).
+    pub grad_clip_norm: Option<f64>,
+    /// Seed.
+    pub seed: u64,
+    /// What the tree sees.
+    pub obs_encoding: ObsEncodingConfig,
+    /// Evaluate every this many iterations.
+    pub eval_interval: usize,
+    /// Episodes per in-training evaluation (the reference: simulation_steps / 200).
+    pub eval_episodes: usize,
+    /// How candidates are scored.
+    pub selection: Selection,
+    /// Honour `early_stop_entropy` (the reference hard-codes 0.01).
+    pub honour_early_stop_flag: bool,
+    /// Value-function Adam learning rate.
+    pub value_learning_rate: f64,
+    /// Value-function epochs per iteration.
+    pub value_epochs: usize,
+    /// Value-function minibatch size.
+    pub value_minibatch: usize,
+}
+
+/// Named starting points for a configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The paper's settings with the reference's behaviour, defects included where they shape results.
+    Paper,
+    /// The paper's settings with the reference's defects fixed (see the README's deviations).
+    Default,
+}
+
+impl TrainConfig {
+    /// Table 4 (DTPO-c) or Table 3 (DTPO, discretization study) under a preset.
+    pub fn preset(preset: Preset, algo: Algo) -> Self {
+        let discrete = algo == Algo::Dtpo;
+        let faithful = preset == Preset::Paper;
+        TrainConfig {
+            env_name: "Pendulum-v1".into(),
+            algo,
+            num_discrete_actions: 2,
+            add_zero_action: false,
+            max_depth: None,
+            max_leaf_nodes: if discrete { 16 } else { 32 },
+            simulation_steps: 10_000,
+            num_envs: 1,
+            max_iterations: if discrete { 1500 } else { 2000 },
+            max_policy_updates: 1,
+            ppo_epsilon: 0.2,
+            learning_rate: 1.0,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            normalize_advantage: true,
+            early_stop_entropy: 0.01,
+            evaluation_rollouts: 1000,
+            warmup_iterations: 0,
+            anneal_lr: false,
+            use_linear_value_function: false,
+            grad_clip_norm: if discrete { None } else { Some(100.0) },
+            seed: 1,
+            obs_encoding: ObsEncodingConfig::F32,
+            eval_interval: 10,
+            eval_episodes: 50,
+            selection: if faithful { Selection::Fresh } else { Selection::Fixed },
+            honour_early_stop_flag: !faithful,
+            value_learning_rate: 2.5e-4,
+            value_epochs: 4,
+            value_minibatch: 64,
+        }
+    }
+
+    /// Checks the combination is usable, naming the offending flag.
+    pub fn validate(&self) -> Result<(), String> {
+        let fail = |m: &str| Err(m.to_owned());
+        if self.env_name != "Pendulum-v1" {
+            return Err(format!("--env-name {}: only Pendulum-v1 is supported", self.env_name));
+        }
+        if self.max_leaf_nodes < 2 {
+            return fail("--max-leaf-nodes must be at least 2");
+        }
+        if self.num_envs == 0 || self.simulation_steps < self.num_envs {
+            return fail("--simulation-steps must be at least --num-envs, and --num-envs at least 1");
+        }
+        if !self.simulation_steps.is_multiple_of(self.num_envs) {
+            return fail("--simulation-steps must be a multiple of --num-envs");
+        }
+        if self.max_iterations == 0 {
+            return fail("--max-iterations must be at least 1");
+        }
+        if self.max_policy_updates == 0 {
+            return fail("--max-policy-updates must be at least 1");
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0 && (0.0..=1.0).contains(&self.gae_lambda)) {
+            return fail("--gamma must be in (0, 1] and --gae-lambda in [0, 1]");
+        }
+        if self.algo == Algo::Dtpo && !(2..=255).contains(&self.num_discrete_actions) {
+            return fail("--actions must be between 2 and 255");
+        }
+        if self.eval_interval == 0 || self.eval_episodes == 0 || self.evaluation_rollouts == 0 {
+            return fail("--eval-interval, --eval-episodes and --evaluation-rollouts must be at least 1");
+        }
+        if self.value_minibatch == 0 {
+            return fail("--value-minibatch must be at least 1");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,770 @@
+//! The DTPO / DTPO-c training loop (reference spec §2–§7), one iteration at a time.
+//!
+//! Order of operations per iteration `t` (spec pitfall 11): rollout with the current tree →
+//! `V_old` → GAE → value targets `R = A + V_old` → advantage normalization → early-stop check →
+//! value update → old outputs and log-probabilities from the current tree → tree update
+//! (gradient, clip, targets, refit from scratch, acceptance) → every `eval_interval` iterations,
+//! deterministic evaluation of the post-update tree and best-tree selection.
+
+use crate::cart::{CartParams, CartWorkspace};
+use crate::config::{Algo, ObsEncodingConfig, Selection, TrainConfig};
+use crate::convert::to_tree;
+use crate::gae;
+use crate::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
+use crate::policy::Policy;
+use crate::rng::{Stream, stream};
+use crate::rollout::{self, EnvSlot, Evaluation, OBS};
+use crate::surrogate::{self, sigma_schedule};
+use dtpo_core::env::{DiscreteActions, PendulumState};
+use dtpo_core::fixed::FixedPoint;
+use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
+use rand_core::Rng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Torque bounds of Pendulum-v1.
+const TORQUE: f32 = 2.0;
+
+/// A tree as stored in a checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredTree {
+    /// Preorder nodes.
+    pub nodes: Vec<Node>,
+    /// Leaf table.
+    pub params: Vec<f32>,
+    /// Training samples per node from the fit that made it (empty for the initial tree).
+    pub samples: Vec<u64>,
+}
+
+impl StoredTree {
+    fn from_tree(tree: &OwnedTree, samples: &[u64]) -> Self {
+        StoredTree {
+            nodes: tree.nodes().to_vec(),
+            params: tree.params().to_vec(),
+            samples: samples.to_vec(),
+        }
+    }
+
+    fn to_tree(&self, kind: ActionKind) -> Result<OwnedTree, String> {
+        OwnedTree::new(OBS, kind, self.nodes.clone(), self.params.clone()).map_err(|e| e.to_string())
+    }
+}
+
+/// The best tree found so far and how it scored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestTree {
+    /// The tree.
+    pub tree: StoredTree,
+    /// Selection score (higher is better).
+    pub score: f64,
+    /// Mean undiscounted return of that evaluation.
+    pub eval_return: f64,
+    /// Iteration that produced it.
+    pub iteration: usize,
+    /// Environment steps taken when it was found.
+    pub timesteps: u64,
+}
+
+/// Everything needed to continue a run exactly.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The run's configuration.
+    pub config: TrainConfig,
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Environment steps taken in training rollouts.
+    pub timesteps: u64,
+    /// Training wall time so far.
+    pub wall_seconds: f64,
+    /// The current tree.
+    pub tree: StoredTree,
+    /// The best tree.
+    pub best: Option<BestTree>,
+    /// Rollout environments.
+    pub slots: Vec<EnvSlot>,
+    /// Value network layer sizes.
+    pub value_sizes: Vec<usize>,
+    /// Value network parameters.
+    pub value_params: Vec<f32>,
+    /// Value optimizer.
+    pub value_adam: Adam,
+    /// Running mean of the early-stop entropy.
+    pub averaged_entropy: f64,
+    /// The entropy early stop fired.
+    pub stopped_early: bool,
+    /// First evaluation with mean return ≥ −200: (timesteps, wall seconds).
+    pub first_reach_200: Option<(u64, f64)>,
+}
+
+/// One row of `metrics.csv`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct IterationMetrics {
+    /// Iteration index.
+    pub iteration: usize,
+    /// Environment steps so far.
+    pub timesteps: u64,
+    /// Wall seconds so far.
+    pub wall_seconds: f64,
+    /// Surrogate of the kept tree.
+    pub surrogate: f64,
+    /// Surrogate of the tree before the update.
+    pub surrogate_before: f64,
+    /// The candidate was accepted.
+    pub accepted: bool,
+    /// σ of the kept tree's leaves (DTPO-c).
+    pub sigma: Option<f64>,
+    /// Mean undiscounted return of the evaluation, when evaluated.
+    pub eval_return: Option<f64>,
+    /// Mean discounted return of the evaluation, when evaluated.
+    pub eval_discounted: Option<f64>,
+    /// Best selection score so far.
+    pub best_score: Option<f64>,
+    /// Mean value loss of the update.
+    pub value_loss: f64,
+    /// Explained variance of `V_old` for the returns.
+    pub explained_variance: f64,
+    /// Mean return of the stochastic training episodes that ended in this batch.
+    pub train_return: Option<f64>,
+    /// Norm of the gradient matrix before clipping.
+    pub grad_norm: f64,
+    /// Leaves of the kept tree.
+    pub leaves: usize,
+}
+
+/// Seconds spent in each phase (for the speed benchmark).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Rollouts.
+    pub rollout: f64,
+    /// Value function (prediction and update).
+    pub value: f64,
+    /// Gradient, targets and tree fitting.
+    pub tree: f64,
+    /// Deterministic evaluation.
+    pub eval: f64,
+}
+
+/// A training run in progress.
+#[derive(Debug)]
+pub struct Trainer {
+    config: TrainConfig,
+    policy: Policy,
+    encoding: Option<FixedPoint>,
+    value: ValueFunction,
+    slots: Vec<EnvSlot>,
+    iteration: usize,
+    timesteps: u64,
+    wall_offset: f64,
+    started: Instant,
+    samples: Vec<u64>,
+    best: Option<BestTree>,
+    averaged_entropy: f64,
+    stopped_early: bool,
+    first_reach_200: Option<(u64, f64)>,
+    selection_starts: Vec<PendulumState>,
+    cart: CartWorkspace,
+    /// Time per phase, summed over the iterations run by this process.
+    pub times: PhaseTimes,
+}
+
+/// `n` start states drawn like `Pendulum::reset` from `stream` of `seed`.
+pub fn start_states(seed: u64, which: Stream, n: usize) -> Vec<PendulumState> {
+    let mut rng = stream(seed, which, 0);
+    (0..n).map(|_| rollout::draw_start_state(&mut rng)).collect()
+}
+
+/// The start states of the final evaluation, and of `dtpo-train eval --seed`.
+pub fn final_start_states(seed: u64, n: usize) -> Vec<PendulumState> {
+    start_states(seed, Stream::FinalEval, n)
+}
+
+fn kind_of(config: &TrainConfig) -> ActionKind {
+    match config.algo {
+        Algo::DtpoC => ActionKind::Continuous { dim: 1 },
+        Algo::Dtpo => ActionKind::Discrete {
+            n_actions: torques(config).len() as u32,
+        },
+    }
+}
+
+/// The torque table of a discrete run.
+pub fn torques(config: &TrainConfig) -> Vec<f32> {
+    DiscreteActions::pendulum_torques(config.num_discrete_actions, config.add_zero_action)
+        .map(|t| t.commands().iter().map(|c| c[0]).collect())
+        .unwrap_or_else(|_| vec![-TORQUE, TORQUE])
+}
+
+/// The observation encoding as dtpo-core's fixed-point format.
+pub fn encoding_of(config: &TrainConfig) -> Option<FixedPoint> {
+    match config.obs_encoding {
+        ObsEncodingConfig::F32 => None,
+        ObsEncodingConfig::Fixed(bits) => FixedPoint::new(bits),
+    }
+}
+
+impl Trainer {
+    /// A new run.
+    pub fn new(config: TrainConfig) -> Result<Self, String> {
+        config.validate()?;
+        let policy = match config.algo {
+            Algo::DtpoC => Policy::initial_continuous(-TORQUE, TORQUE),
+            Algo::Dtpo => Policy::initial_discrete(torques(&config)),
+        };
+        let arch = if config.use_linear_value_function {
+            ValueArch::Linear
+        } else {
+            ValueArch::dtpo()
+        };
+        let mut value = ValueFunction::new(OBS, &arch, &mut stream(config.seed, Stream::Init, 0));
+        value.adam_mut().set_lr(config.value_learning_rate);
+        let slots = rollout::new_slots(config.num_envs, &mut stream(config.seed, Stream::Rollout, u64::MAX));
+        Ok(Self::assemble(config, policy, value, slots))
+    }
+
+    fn assemble(config: TrainConfig, policy: Policy, value: ValueFunction, slots: Vec<EnvSlot>) -> Self {
+        let selection_starts = start_states(config.seed, Stream::Selection, config.eval_episodes);
+        Trainer {
+            encoding: encoding_of(&config),
+            policy,
+            value,
+            slots,
+            iteration: 0,
+            timesteps: 0,
+            wall_offset: 0.0,
+            started: Instant::now(),
+            samples: Vec::new(),
+            best: None,
+            averaged_entropy: 0.0,
+            stopped_early: false,
+            first_reach_200: None,
+            selection_starts,
+            cart: CartWorkspace::new(),
+            times: PhaseTimes::default(),
+            config,
+        }
+    }
+
+    /// Continues a run from a checkpoint.
+    pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, String> {
+        cp.config.validate()?;
+        let kind = kind_of(&cp.config);
+        let tree = cp.tree.to_tree(kind).map_err(|e| format!("checkpoint tree: {e}"))?;
+        let policy = match cp.config.algo {
+            Algo::DtpoC => Policy::Continuous {
+                tree,
+                low: -TORQUE,
+                high: TORQUE,
+            },
+            Algo::Dtpo => Policy::Discrete {
+                tree,
+                torques: torques(&cp.config),
+            },
+        };
+        let net = Mlp::from_params(&cp.value_sizes, &cp.value_params);
+        let value = ValueFunction::from_parts(net, cp.value_adam);
+        let mut t = Self::assemble(cp.config, policy, value, cp.slots);
+        t.iteration = cp.iteration;
+        t.timesteps = cp.timesteps;
+        t.wall_offset = cp.wall_seconds;
+        t.samples = cp.tree.samples;
+        t.best = cp.best;
+        t.averaged_entropy = cp.averaged_entropy;
+        t.stopped_early = cp.stopped_early;
+        t.first_reach_200 = cp.first_reach_200;
+        Ok(t)
+    }
+
+    /// The state after the iterations run so far.
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint {
+            config: self.config.clone(),
+            iteration: self.iteration,
+            timesteps: self.timesteps,
+            wall_seconds: self.wall_seconds(),
+            tree: StoredTree::from_tree(self.policy.tree(), &self.samples),
+            best: self.best.clone(),
+            slots: self.slots.clone(),
+            value_sizes: self.value.net().sizes().to_vec(),
+            value_params: self.value.net().params().to_vec(),
+            value_adam: self.value.adam().clone(),
+            averaged_entropy: self.averaged_entropy,
+            stopped_early: self.stopped_early,
+            first_reach_200: self.first_reach_200,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Iterations completed.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    /// Environment steps so far.
+    pub fn timesteps(&self) -> u64 {
+        self.timesteps
+    }
+
+    /// Wall seconds, including those before a resume.
+    pub fn wall_seconds(&self) -> f64 {
+        self.wall_offset + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The best tree so far.
+    pub fn best(&self) -> Option<&BestTree> {
+        self.best.as_ref()
+    }
+
+    /// When the evaluation first reached −200.
+    pub fn first_reach_200(&self) -> Option<(u64, f64)> {
+        self.first_reach_200
+    }
+
+    /// True when all iterations ran or the early stop fired.
+    pub fn finished(&self) -> bool {
+        self.stopped_early || self.iteration >= self.config.max_iterations
+    }
+
+    /// The early stop fired.
+    pub fn stopped_early(&self) -> bool {
+        self.stopped_early
+    }
+
+    /// The current policy.
+    pub fn policy(&self) -> &Policy {
+        &self.policy
+    }
+
+    /// The observation encoding.
+    pub fn encoding(&self) -> Option<FixedPoint> {
+        self.encoding
+    }
+
+    /// The policy to deploy: the best tree found by evaluation (or the current one if none was
+    /// evaluated yet) and its per-node sample counts.
+    pub fn best_policy(&self) -> (Policy, Vec<u64>) {
+        match &self.best {
+            Some(b) => match b.tree.to_tree(kind_of(&self.config)) {
+                Ok(tree) => (self.policy.with_tree(tree), b.tree.samples.clone()),
+                Err(_) => (self.policy.clone(), self.samples.clone()),
+            },
+            None => (self.policy.clone(), self.samples.clone()),
+        }
+    }
+
+    /// Runs one iteration. Returns `None` when the run is finished (nothing was done).
+    pub fn step(&mut self) -> Option<IterationMetrics> {
+        if self.finished() {
+            return None;
+        }
+        let cfg = self.config.clone();
+        let t = self.iteration;
+        let n_steps = cfg.simulation_steps / cfg.num_envs;
+
+        // 1. Rollout.
+        let clock = Instant::now();
+        let mut rng = stream(cfg.seed, Stream::Rollout, t as u64);
+        let batch = rollout::collect(&mut self.slots, &self.policy, self.encoding, n_steps, &mut rng);
+        self.timesteps += batch.len() as u64;
+        self.times.rollout += clock.elapsed().as_secs_f64();
+
+        // 2–6. Values, GAE, returns, normalized advantages.
+        let clock = Instant::now();
+        let n = batch.len();
+        let mut v_old = vec![0.0f32; n];
+        self.value.predict(&batch.obs, &mut v_old);
+        let v_old64: Vec<f64> = v_old.iter().map(|v| f64::from(*v)).collect();
+        let bootstrap = vec![0.0; cfg.num_envs];
+        let raw_adv = gae::advantages(
+            &batch.rewards,
+            &v_old64,
+            &batch.dones,
+            &bootstrap,
+            cfg.num_envs,
+            cfg.gamma,
+            cfg.gae_lambda,
+        );
+        let returns: Vec<f32> = raw_adv.iter().zip(&v_old64).map(|(a, v)| (a + v) as f32).collect();
+        let mut adv = raw_adv;
+        if cfg.normalize_advantage {
+            gae::normalize(&mut adv);
+        }
+
+        // Old outputs of the current tree (needed for the entropy statistic before the value update).
+        let k = kind_of(&cfg).stride();
+        let leaf_ids: Vec<usize> = (0..n)
+            .map(|i| self.policy.tree().leaf_id(batch.obs_row(i)).unwrap_or(0))
+            .collect();
+        let z_old = outputs(self.policy.tree(), &leaf_ids);
+        let mean_entropy = surrogate::mean_softmax_entropy(&z_old, k);
+
+        // 7. Early stop (every 100 iterations, on the mean entropy of the last 100).
+        let check_entropy = cfg.algo == Algo::Dtpo || !cfg.honour_early_stop_flag;
+        let threshold = if cfg.honour_early_stop_flag {
+            cfg.early_stop_entropy
+        } else {
+            0.01
+        };
+        if check_entropy && t.is_multiple_of(100) && t != 0 && self.averaged_entropy < threshold {
+            self.stopped_early = true;
+            return None;
+        }
+
+        // 8. Value update.
+        let clip = Some(cfg.ppo_epsilon as f32);
+        let value_loss = self.value.update_clipped(
+            &batch.obs,
+            &returns,
+            &v_old,
+            clip,
+            cfg.value_epochs,
+            cfg.value_minibatch,
+            &mut stream(cfg.seed, Stream::Value, t as u64),
+        );
+        let ev = explained_variance(&v_old, &returns);
+        self.times.value += clock.elapsed().as_secs_f64();
+
+        // 9. Old log-probabilities / probabilities and the entropy average.
+        if t.is_multiple_of(100) {
+            self.averaged_entropy = 0.0;
+        }
+        self.averaged_entropy += 0.01 * mean_entropy;
+
+        let mut metrics = IterationMetrics {
+            iteration: t,
+            value_loss: f64::from(value_loss),
+            explained_variance: ev,
+            train_return: (!batch.episode_returns.is_empty()).then(|| rollout::mean(&batch.episode_returns)),
+            ..IterationMetrics::default()
+        };
+
+        // 10–12. Tree update.
+        if t >= cfg.warmup_iterations {
+            let clock = Instant::now();
+            self.update_tree(&batch, &adv, &z_old, t, &mut metrics);
+            self.times.tree += clock.elapsed().as_secs_f64();
+        }
+        metrics.sigma = leaf_sigma(self.policy.tree());
+        metrics.leaves = self.policy.tree().n_leaves();
+
+        // 13. Evaluation and best-tree selection.
+        if t >= cfg.warmup_iterations && t.is_multiple_of(cfg.eval_interval) {
+            let clock = Instant::now();
+            let (eval, score) = self.evaluate_for_selection(t);
+            let ret = eval.mean_return();
+            metrics.eval_return = Some(ret);
+            metrics.eval_discounted = Some(eval.mean_discounted());
+            if self.best.as_ref().is_none_or(|b| score > b.score) {
+                self.best = Some(BestTree {
+                    tree: StoredTree::from_tree(self.policy.tree(), &self.samples),
+                    score,
+                    eval_return: ret,
+                    iteration: t,
+                    timesteps: self.timesteps,
+                });
+            }
+            if ret >= -200.0 && self.first_reach_200.is_none() {
+                self.first_reach_200 = Some((self.timesteps, self.wall_seconds()));
+            }
+            self.times.eval += clock.elapsed().as_secs_f64();
+        }
+        metrics.best_score = self.best.as_ref().map(|b| b.score);
+        self.iteration += 1;
+        metrics.timesteps = self.timesteps;
+        metrics.wall_seconds = self.wall_seconds();
+        Some(metrics)
+    }
+
+    fn evaluate_for_selection(&self, t: usize) -> (Evaluation, f64) {
+        let cfg = &self.config;
+        match cfg.selection {
+            Selection::Fresh => {
+                let mut rng = stream(cfg.seed, Stream::Eval, t as u64);
+                let starts: Vec<PendulumState> = (0..cfg.eval_episodes)
+                    .map(|_| rollout::draw_start_state(&mut rng))
+                    .collect();
+                let e = rollout::evaluate(&self.policy, self.encoding, &starts, cfg.gamma);
+                let s = e.mean_discounted();
+                (e, s)
+            }
+            Selection::Fixed => {
+                let e = rollout::evaluate(&self.policy, self.encoding, &self.selection_starts, cfg.gamma);
+                let s = e.mean_return();
+                (e, s)
+            }
+        }
+    }
+
+    fn update_tree(&mut self, batch: &rollout::Batch, adv: &[f64], z_old: &[f64], t: usize, m: &mut IterationMetrics) {
+        let cfg = self.config.clone();
+        let kind = kind_of(&cfg);
+        let k = kind.stride();
+        let n = batch.len();
+        let discrete = cfg.algo == Algo::Dtpo;
+        // Old-policy quantities, fixed for all candidates of this iteration.
+        let prev_logp: Vec<f64> = if discrete {
+            Vec::new()
+        } else {
+            (0..n)
+                .map(|i| surrogate::gaussian_logp(f64::from(batch.actions[i]), z_old[2 * i], z_old[2 * i + 1]))
+                .collect()
+        };
+        let prev_proba: Vec<f64> = if discrete {
+            let mut p = vec![0.0; z_old.len()];
+            for (o, z) in p.chunks_exact_mut(k).zip(z_old.chunks_exact(k)) {
+                surrogate::softmax(z, o);
+            }
+            p
+        } else {
+            Vec::new()
+        };
+        let loss = |z: &[f64], grad: Option<&mut [f64]>| {
+            if discrete {
+                surrogate::discrete_surrogate(z, k, &batch.actions, &prev_proba, adv, cfg.ppo_epsilon, grad)
+            } else {
+                surrogate::continuous_surrogate(z, &batch.actions, &prev_logp, adv, cfg.ppo_epsilon, grad)
+            }
+        };
+        let loss_before = loss(z_old, None);
+        let random_state = (stream(cfg.seed, Stream::Cart, t as u64).next_u64() % 100_000) as u32;
+        let eta = if cfg.anneal_lr {
+            cfg.learning_rate * (1.0 - t as f64 / cfg.max_iterations as f64)
+        } else {
+            cfg.learning_rate
+        };
+        let sigma = sigma_schedule(t, cfg.max_iterations) as f32;
+        let params = CartParams {
+            max_leaf_nodes: Some(cfg.max_leaf_nodes),
+            max_depth: cfg.max_depth,
+            min_samples_split: 2,
+            min_samples_leaf: 1,
+            random_state,
+        };
+
+        let mut z = z_old.to_vec();
+        let mut grad = vec![0.0; z.len()];
+        let mut best: Option<(f64, OwnedTree, Vec<u64>)> = None;
+        for _ in 0..cfg.max_policy_updates {
+            loss(&z, Some(&mut grad));
+            m.grad_norm = match cfg.grad_clip_norm {
+                Some(c) if !discrete => surrogate::clip_global_norm(&mut grad, c),
+                _ => grad.iter().map(|g| g * g).sum::<f64>().sqrt(),
+            };
+            let targets = if discrete {
+                surrogate::discrete_targets(&z, &grad, eta, k)
+            } else {
+                surrogate::continuous_targets(&z, &grad, eta, -f64::from(TORQUE), f64::from(TORQUE))
+            };
+            let Ok(reg) = self.cart.fit(&batch.obs, OBS, &targets, k, &params) else {
+                break;
+            };
+            let encoding = self.encoding;
+            let leaf = |v: &[f64]| -> Vec<f32> {
+                if discrete {
+                    discrete_leaf(v)
+                } else {
+                    let mut mean = (v[0] as f32).clamp(-TORQUE, TORQUE);
+                    if let Some(fp) = encoding {
+                        mean = fp.dequantize(fp.quantize(mean)).clamp(-TORQUE, TORQUE);
+                    }
+                    vec![mean, sigma]
+                }
+            };
+            let Ok((candidate, samples)) = to_tree(&reg, OBS, kind, leaf) else {
+                break;
+            };
+            let ids: Vec<usize> = (0..n)
+                .map(|i| candidate.leaf_id(batch.obs_row(i)).unwrap_or(0))
+                .collect();
+            z = outputs(&candidate, &ids);
+            let after = loss(&z, None);
+            if best.as_ref().is_none_or(|(l, _, _)| after > *l) {
+                best = Some((after, candidate, samples));
+            }
+        }
+        m.surrogate_before = loss_before;
+        match best {
+            Some((after, tree, samples)) if after >= loss_before => {
+                self.policy = self.policy.with_tree(tree);
+                self.samples = samples;
+                m.accepted = true;
+                m.surrogate = after;
+            }
+            _ => m.surrogate = loss_before,
+        }
+    }
+
+    /// The final evaluation of the best tree on `episodes` start states of the final stream.
+    pub fn final_evaluation(&self, episodes: usize) -> Evaluation {
+        let (policy, _) = self.best_policy();
+        rollout::evaluate(
+            &policy,
+            self.encoding,
+            &final_start_states(self.config.seed, episodes),
+            self.config.gamma,
+        )
+    }
+}
+
+/// A discrete leaf from the mean target probabilities: the reference's logits `ln(p + 1e-6)`,
+/// stored as the policy they define, `softmax(ln(p + 1e-6))`.
+fn discrete_leaf(p: &[f64]) -> Vec<f32> {
+    let shifted: Vec<f64> = p.iter().map(|v| v.max(0.0) + 1e-6).collect();
+    let total: f64 = shifted.iter().sum();
+    shifted.iter().map(|v| (v / total) as f32).collect()
+}
+
+/// Per-sample outputs `Z` of a tree: DTPO-c `[μ, ln σ]`, DTPO logits `ln p`.
+fn outputs(tree: &OwnedTree, leaf_ids: &[usize]) -> Vec<f64> {
+    let stride = tree.kind().stride();
+    let mut rows: Vec<Vec<f64>> = Vec::with_capacity(tree.n_leaves());
+    for id in 0..tree.n_leaves() {
+        rows.push(match tree.leaf_by_id(id) {
+            Some(Leaf::Continuous { mean, std }) => vec![f64::from(mean[0]), f64::from(std[0]).ln()],
+            Some(Leaf::Discrete { probs, .. }) => probs.iter().map(|p| f64::from(*p).ln()).collect(),
+            None => vec![0.0; stride],
+        });
+    }
+    let mut z = Vec::with_capacity(leaf_ids.len() * stride);
+    for id in leaf_ids {
+        z.extend_from_slice(&rows[*id]);
+    }
+    z
+}
+
+fn leaf_sigma(tree: &OwnedTree) -> Option<f64> {
+    match tree.leaf_by_id(0) {
+        Some(Leaf::Continuous { std, .. }) => Some(f64::from(std[0])),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Preset;
+
+    /// A budget small enough for the default test run.
+    pub(crate) fn tiny(algo: Algo) -> TrainConfig {
+        let mut c = TrainConfig::preset(Preset::Default, algo);
+        c.simulation_steps = 1000;
+        c.max_iterations = 12;
+        c.max_leaf_nodes = 8;
+        c.eval_interval = 3;
+        c.eval_episodes = 3;
+        c.evaluation_rollouts = 5;
+        c.num_discrete_actions = 3;
+        c
+    }
+
+    fn run_all(mut t: Trainer) -> (Trainer, Vec<IterationMetrics>) {
+        let mut rows = Vec::new();
+        while let Some(m) = t.step() {
+            rows.push(m);
+        }
+        (t, rows)
+    }
+
+    fn without_wall(mut rows: Vec<IterationMetrics>) -> Vec<IterationMetrics> {
+        for r in &mut rows {
+            r.wall_seconds = 0.0;
+        }
+        rows
+    }
+
+    #[test]
+    fn same_seed_same_tree_bit_for_bit() {
+        for algo in [Algo::DtpoC, Algo::Dtpo] {
+            let (a, ra) = run_all(Trainer::new(tiny(algo)).unwrap());
+            let (b, rb) = run_all(Trainer::new(tiny(algo)).unwrap());
+            let bits = |t: &Trainer| {
+                postcard::to_stdvec(&{
+                    let mut cp = t.checkpoint();
+                    cp.wall_seconds = 0.0;
+                    cp.first_reach_200 = None;
+                    cp
+                })
+                .unwrap()
+            };
+            assert_eq!(bits(&a), bits(&b), "{algo:?}");
+            assert_eq!(without_wall(ra), without_wall(rb));
+            let mut other = tiny(algo);
+            other.seed = 2;
+            let (c, _) = run_all(Trainer::new(other).unwrap());
+            assert_ne!(c.checkpoint().tree, a.checkpoint().tree);
+        }
+    }
+
+    #[test]
+    fn resumed_run_ends_with_the_same_tree() {
+        let (whole, rows_whole) = run_all(Trainer::new(tiny(Algo::DtpoC)).unwrap());
+        let mut first = Trainer::new(tiny(Algo::DtpoC)).unwrap();
+        let mut rows = Vec::new();
+        for _ in 0..5 {
+            rows.push(first.step().unwrap());
+        }
+        let bytes = postcard::to_stdvec(&first.checkpoint()).unwrap();
+        drop(first);
+        let cp: Checkpoint = postcard::from_bytes(&bytes).unwrap();
+        let (resumed, rest) = run_all(Trainer::from_checkpoint(cp).unwrap());
+        rows.extend(rest);
+        assert_eq!(resumed.checkpoint().tree, whole.checkpoint().tree);
+        assert_eq!(resumed.best(), whole.best());
+        assert_eq!(resumed.value.net().params(), whole.value.net().params());
+        assert_eq!(without_wall(rows), without_wall(rows_whole));
+    }
+
+    #[test]
+    fn rejected_candidates_leave_the_tree_and_its_sigma_alone() {
+        let mut cfg = tiny(Algo::DtpoC);
+        cfg.max_iterations = 20; // σ decays over the last 5 iterations, where rejections show up
+        let mut t = Trainer::new(cfg).unwrap();
+        let mut saw_accept = false;
+        while !t.finished() {
+            let before = t.checkpoint().tree;
+            let m = t.step().unwrap();
+            assert_eq!(m.accepted, m.surrogate >= m.surrogate_before && m.accepted);
+            let after = t.checkpoint().tree;
+            if m.accepted {
+                saw_accept = true;
+                assert!(m.surrogate >= m.surrogate_before);
+                let sigma = sigma_schedule(m.iteration, 20) as f32;
+                assert!(after.params.chunks(2).all(|p| p[1] == sigma));
+            } else {
+                assert_eq!(
+                    before, after,
+                    "a rejected update changed the tree at iteration {}",
+                    m.iteration
+                );
+            }
+        }
+        assert!(saw_accept);
+    }
+
+    #[test]
+    fn fixed_point_runs_keep_leaf_means_on_the_grid() {
+        let mut cfg = tiny(Algo::DtpoC);
+        cfg.obs_encoding = ObsEncodingConfig::Fixed(8);
+        let (t, _) = run_all(Trainer::new(cfg).unwrap());
+        let fp = FixedPoint::new(8).unwrap();
+        let (policy, _) = t.best_policy();
+        for (i, v) in policy.tree().params().iter().enumerate() {
+            if i % 2 == 0 {
+                assert!(fp.is_on_grid(*v), "mean {v} off the grid");
+            }
+        }
+    }
+
+    #[test]
+    fn discrete_leaves_are_distributions() {
+        let (t, _) = run_all(Trainer::new(tiny(Algo::Dtpo)).unwrap());
+        let tree = t.policy().tree();
+        for row in tree.params().chunks(3) {
+            let s: f32 = row.iter().sum();
+            assert!((s - 1.0).abs() < 1e-4, "{row:?}");
+        }
+    }
+}

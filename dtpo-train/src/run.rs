@@ -1,0 +1,298 @@
+//! A training run on disk: `tree.json` (the best tree so far, replaced atomically), `metrics.csv`
+//! (one row per iteration), `config.json`, and `checkpoint.bin` (written after every iteration,
+//! so a killed run loses at most the iteration in flight and `--resume` continues it exactly).
+
+use crate::artifacts::{document, write_atomic};
+use crate::config::TrainConfig;
+use crate::dtpo::{Checkpoint, IterationMetrics, Trainer};
+use anyhow::{Context, Result, bail};
+use serde_json::{Map, Value, json};
+use std::fs::OpenOptions;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// File names inside a run directory.
+pub const TREE: &str = "tree.json";
+/// Per-iteration metrics.
+pub const METRICS: &str = "metrics.csv";
+/// The configuration.
+pub const CONFIG: &str = "config.json";
+/// The resumable state.
+pub const CHECKPOINT: &str = "checkpoint.bin";
+
+const HEADER: &str = "iteration,timesteps,wall_seconds,surrogate,surrogate_before,accepted,sigma,eval_return,eval_discounted,best_score,value_loss,explained_variance,train_return,grad_norm,leaves";
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or(String::new(), |v| format!("{v}"))
+}
+
+fn csv_row(m: &IterationMetrics) -> String {
+    format!(
+        "{},{},{:.3},{},{},{},{},{},{},{},{},{},{},{},{}",
+        m.iteration,
+        m.timesteps,
+        m.wall_seconds,
+        m.surrogate,
+        m.surrogate_before,
+        u8::from(m.accepted),
+        opt(m.sigma),
+        opt(m.eval_return),
+        opt(m.eval_discounted),
+        opt(m.best_score),
+        m.value_loss,
+        m.explained_variance,
+        opt(m.train_return),
+        m.grad_norm,
+        m.leaves
+    )
+}
+
+/// How the loop reports progress.
+pub trait Progress {
+    /// Called after every iteration.
+    fn iteration(&mut self, trainer: &Trainer, metrics: &IterationMetrics);
+}
+
+/// No progress output.
+#[derive(Debug)]
+pub struct Silent;
+
+impl Progress for Silent {
+    fn iteration(&mut self, _: &Trainer, _: &IterationMetrics) {}
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Final mean return of the best tree.
+    pub mean_return: f64,
+    /// Its standard error.
+    pub sem_return: f64,
+    /// Episodes of the final evaluation.
+    pub episodes: usize,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Environment steps.
+    pub timesteps: u64,
+    /// Wall seconds.
+    pub wall_seconds: f64,
+    /// First reach of −200 (timesteps, seconds).
+    pub first_reach_200: Option<(u64, f64)>,
+}
+
+fn training_metadata(trainer: &Trainer, final_eval: Option<(usize, f64, f64)>) -> Map<String, Value> {
+    let cfg = trainer.config();
+    let mut m = Map::new();
+    m.insert(
+        "algorithm".into(),
+        serde_json::to_value(cfg.algo).unwrap_or(Value::Null),
+    );
+    m.insert("seed".into(), json!(cfg.seed));
+    m.insert(
+        "hyperparameters".into(),
+        serde_json::to_value(cfg).unwrap_or(Value::Null),
+    );
+    m.insert("iterations".into(), json!(trainer.iteration()));
+    m.insert("timesteps".into(), json!(trainer.timesteps()));
+    m.insert(
+        "wall_seconds".into(),
+        json!((trainer.wall_seconds() * 1000.0).round() / 1000.0),
+    );
+    if let Some(b) = trainer.best() {
+        m.insert("best_iteration".into(), json!(b.iteration));
+        m.insert("best_selection_score".into(), json!(b.score));
+        m.insert("best_selection_return".into(), json!(b.eval_return));
+    }
+    if let Some((ts, secs)) = trainer.first_reach_200() {
+        m.insert(
+            "first_reach_minus_200".into(),
+            json!({"timesteps": ts, "wall_seconds": secs}),
+        );
+    }
+    match final_eval {
+        Some((episodes, mean, sem)) => {
+            m.insert(
+                "final_evaluation".into(),
+                json!({
+                    "episodes": episodes,
+                    "mean_return": mean,
+                    "sem_return": sem,
+                    "initial_states": format!("dtpo-train eval --seed {} --episodes {episodes}", cfg.seed),
+                    "seed": cfg.seed,
+                }),
+            );
+        }
+        None => {
+            m.insert("in_progress".into(), json!(true));
+        }
+    }
+    m
+}
+
+fn save_tree(dir: &Path, trainer: &Trainer, final_eval: Option<(usize, f64, f64)>) -> Result<()> {
+    let (policy, samples) = trainer.best_policy();
+    let doc = document(
+        &policy,
+        trainer.encoding(),
+        &samples,
+        training_metadata(trainer, final_eval),
+    );
+    write_atomic(&dir.join(TREE), doc.to_json().as_bytes()).with_context(|| format!("{}", dir.join(TREE).display()))
+}
+
+fn save_checkpoint(dir: &Path, trainer: &Trainer) -> Result<()> {
+    let bytes = postcard::to_stdvec(&trainer.checkpoint()).context("encoding the checkpoint")?;
+    write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
+}
+
+/// Reads a run's checkpoint.
+pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint> {
+    let path = dir.join(CHECKPOINT);
+    let bytes =
+        std::fs::read(&path).with_context(|| format!("{}: cannot read (is this a run directory?)", path.display()))?;
+    postcard::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: corrupt checkpoint: {e}", path.display()))
+}
+
+/// Keeps the header and the first `rows` data rows of metrics.csv (rows of an iteration that
+/// the checkpoint does not cover are dropped on resume).
+fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let mut kept: Vec<&str> = text.lines().take(rows + 1).collect();
+    if kept.first() != Some(&HEADER) {
+        kept = vec![HEADER];
+    }
+    let mut out = kept.join("\n");
+    out.push('\n');
+    write_atomic(path, out.as_bytes()).with_context(|| format!("{}", path.display()))
+}
+
+/// Starts a run in `dir` (which must not hold one already).
+pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
+    if dir.join(CHECKPOINT).exists() {
+        bail!(
+            "{}: already holds a run; continue it with --resume {0}, or choose another --out",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let trainer = Trainer::new(config).map_err(anyhow::Error::msg)?;
+    let cfg = serde_json::to_string_pretty(trainer.config())? + "\n";
+    write_atomic(&dir.join(CONFIG), cfg.as_bytes())?;
+    write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes())?;
+    save_checkpoint(dir, &trainer)?;
+    Ok(trainer)
+}
+
+/// Reopens a run in `dir` from its checkpoint.
+pub fn resume(dir: &Path) -> Result<Trainer> {
+    let cp = load_checkpoint(dir)?;
+    let rows = cp.iteration;
+    let trainer = Trainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    truncate_metrics(&dir.join(METRICS), rows)?;
+    Ok(trainer)
+}
+
+/// Runs `trainer` to the end in `dir`, then evaluates the best tree and writes the final tree.json.
+pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress) -> Result<RunSummary> {
+    let metrics_path = dir.join(METRICS);
+    let mut metrics = OpenOptions::new()
+        .append(true)
+        .open(&metrics_path)
+        .with_context(|| format!("{}", metrics_path.display()))?;
+    while let Some(m) = trainer.step() {
+        writeln!(metrics, "{}", csv_row(&m)).with_context(|| format!("{}", metrics_path.display()))?;
+        if m.eval_return.is_some() {
+            metrics.flush()?;
+            save_tree(dir, &trainer, None)?;
+        }
+        save_checkpoint(dir, &trainer)?;
+        progress.iteration(&trainer, &m);
+    }
+    metrics.flush()?;
+    save_checkpoint(dir, &trainer)?;
+    let episodes = trainer.config().evaluation_rollouts;
+    let eval = trainer.final_evaluation(episodes);
+    let (mean, sem) = (eval.mean_return(), eval.sem_return());
+    save_tree(dir, &trainer, Some((episodes, mean, sem)))?;
+    Ok(RunSummary {
+        dir: dir.to_path_buf(),
+        mean_return: mean,
+        sem_return: sem,
+        episodes,
+        iterations: trainer.iteration(),
+        timesteps: trainer.timesteps(),
+        wall_seconds: trainer.wall_seconds(),
+        first_reach_200: trainer.first_reach_200(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Algo, Preset};
+    use dtpo_core::format::{ReadOptions, read_tree_json};
+
+    fn tiny() -> TrainConfig {
+        let mut c = TrainConfig::preset(Preset::Default, Algo::DtpoC);
+        c.simulation_steps = 1000;
+        c.max_iterations = 8;
+        c.max_leaf_nodes = 8;
+        c.eval_interval = 2;
+        c.eval_episodes = 3;
+        c.evaluation_rollouts = 5;
+        c
+    }
+
+    #[test]
+    fn killed_and_resumed_run_writes_the_same_tree_json() {
+        let whole = tempfile::tempdir().unwrap();
+        let s1 = run_to_end(start(tiny(), whole.path()).unwrap(), whole.path(), &mut Silent).unwrap();
+
+        // "Kill" after 3 iterations: the checkpoint on disk is all that survives.
+        let part = tempfile::tempdir().unwrap();
+        let mut t = start(tiny(), part.path()).unwrap();
+        for _ in 0..3 {
+            let m = t.step().unwrap();
+            let mut f = OpenOptions::new().append(true).open(part.path().join(METRICS)).unwrap();
+            writeln!(f, "{}", csv_row(&m)).unwrap();
+            save_checkpoint(part.path(), &t).unwrap();
+        }
+        // a row of the iteration in flight, which the resume must drop
+        let mut f = OpenOptions::new().append(true).open(part.path().join(METRICS)).unwrap();
+        writeln!(f, "garbage").unwrap();
+        drop(t);
+        let s2 = run_to_end(resume(part.path()).unwrap(), part.path(), &mut Silent).unwrap();
+        assert_eq!(s1.mean_return, s2.mean_return);
+        let read =
+            |d: &Path| read_tree_json(&std::fs::read(d.join(TREE)).unwrap(), ReadOptions { strict: true }).unwrap();
+        let (a, b) = (read(whole.path()), read(part.path()));
+        assert_eq!(a.tree, b.tree);
+        assert_eq!(a.training["final_evaluation"], b.training["final_evaluation"]);
+        let rows = |d: &Path| {
+            std::fs::read_to_string(d.join(METRICS))
+                .unwrap()
+                .lines()
+                .map(|l| {
+                    l.split(',')
+                        .enumerate()
+                        .filter(|(i, _)| *i != 2)
+                        .map(|(_, v)| v.to_owned())
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(rows(whole.path()), rows(part.path()));
+        assert_eq!(rows(whole.path()).len(), 9);
+    }
+
+    #[test]
+    fn a_directory_with_a_run_is_not_overwritten() {
+        let dir = tempfile::tempdir().unwrap();
+        start(tiny(), dir.path()).unwrap();
+        let err = start(tiny(), dir.path()).unwrap_err().to_string();
+        assert!(err.contains("--resume"), "{err}");
+        assert!(resume(tempfile::tempdir().unwrap().path()).is_err());
+    }
+}
