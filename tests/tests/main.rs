@@ -2,4 +2,5 @@
 
 mod util;
 
+mod codegen;
 mod pendulum_golden;

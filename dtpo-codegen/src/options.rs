@@ -1,0 +1,157 @@
+//! What to generate.
+
+use sha2::{Digest, Sha256};
+
+/// Which functions to emit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    /// `act` (and `act_index`) on `f32` observations.
+    F32,
+    /// `act_fixed` (and `act_index_fixed`) on quantized `i32` observations, integer-only.
+    Fixed,
+    /// Both.
+    Both,
+}
+
+impl Precision {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Fixed => "fixed",
+            Precision::Both => "both",
+        }
+    }
+
+    pub(crate) fn has_f32(self) -> bool {
+        matches!(self, Precision::F32 | Precision::Both)
+    }
+
+    pub(crate) fn has_fixed(self) -> bool {
+        matches!(self, Precision::Fixed | Precision::Both)
+    }
+}
+
+/// The output language.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Emit {
+    /// Items of a `no_std` Rust module, for `include!` or `mod`.
+    #[default]
+    Rust,
+    /// A C99 header of `static inline` functions.
+    C,
+}
+
+impl Emit {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Emit::Rust => "rust",
+            Emit::C => "c",
+        }
+    }
+}
+
+/// The file a tree came from, for the generated header.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Source {
+    /// The path as the user gave it (it is printed, and goes into the regenerate command).
+    pub path: String,
+    /// SHA-256 of the file's bytes, lower-case hex.
+    pub sha256: String,
+}
+
+impl Source {
+    /// Describes the file `path` with contents `bytes`.
+    pub fn new(path: &str, bytes: &[u8]) -> Self {
+        let digest = Sha256::digest(bytes);
+        let sha256 = digest.iter().map(|b| format!("{b:02x}")).collect();
+        Source {
+            path: path.to_owned(),
+            sha256,
+        }
+    }
+}
+
+/// Code generation options; the command-line flags of the same names.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Options {
+    /// Name of the main function (`act`); the others are derived from it (`act_index`,
+    /// `act_fixed`, `act_index_fixed`). A lower-case identifier.
+    pub fn_name: String,
+    /// `None`: `f32` for an `f32` tree, `both` for a fixed-point tree.
+    pub precision: Option<Precision>,
+    /// Fraction bits of the fixed-point functions of an `f32` tree (default 16). For a
+    /// fixed-point tree it must be absent or equal to the tree's.
+    pub frac_bits: Option<u8>,
+    /// Saturate every continuous output to the action bounds at run time.
+    pub clamp: bool,
+    /// Output language.
+    pub emit: Emit,
+    /// The source file, named in the header; `None` for a tree built in memory.
+    pub source: Option<Source>,
+    /// Recorded in the regenerate command: the tree was read with `--strict`.
+    pub strict: bool,
+    /// Recorded in the regenerate command: the output file (`-o`), if not stdout.
+    pub output: Option<String>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            fn_name: "act".to_owned(),
+            precision: None,
+            frac_bits: None,
+            clamp: false,
+            emit: Emit::Rust,
+            source: None,
+            strict: false,
+            output: None,
+        }
+    }
+}
+
+/// Rust and C keywords and names a generated function must not take.
+const RESERVED: &[&str] = &[
+    "as", "async", "await", "break", "const", "continue", "crate", "dyn", "else", "enum", "extern", "false", "fn",
+    "for", "gen", "if", "impl", "in", "let", "loop", "match", "mod", "move", "mut", "pub", "ref", "return", "self",
+    "static", "struct", "super", "trait", "true", "type", "unsafe", "use", "where", "while", "abstract", "become",
+    "box", "do", "final", "macro", "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "union", "auto",
+    "case", "char", "default", "double", "float", "goto", "inline", "int", "long", "register", "restrict", "short",
+    "signed", "sizeof", "switch", "typedef", "unsigned", "void", "volatile", "main",
+];
+
+/// Whether `name` is usable as a function name in both languages: `[a-z_][a-z0-9_]*`, not `_`, not
+/// a keyword, at most 64 characters.
+pub(crate) fn valid_fn_name(name: &str) -> bool {
+    let mut chars = name.chars();
+    let first_ok = chars.next().is_some_and(|c| c.is_ascii_lowercase() || c == '_');
+    first_ok
+        && chars.all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+        && name != "_"
+        && name.len() <= 64
+        && !RESERVED.contains(&name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sha256_of_known_input() {
+        assert_eq!(
+            Source::new("x", b"abc").sha256,
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+
+    #[test]
+    fn function_names() {
+        for ok in ["act", "pendulum_policy", "_p2"] {
+            assert!(valid_fn_name(ok), "{ok}");
+        }
+        for bad in ["", "_", "Act", "2x", "a-b", "fn", "int", "é"] {
+            assert!(!valid_fn_name(bad), "{bad}");
+        }
+    }
+}
