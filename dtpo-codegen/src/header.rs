@@ -60,12 +60,14 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
     out.push("A split sends obs[f] <= t left and anything else (NaN included) right, in f32, exactly as".to_owned());
     out.push("dtpo-core's interpreter (TreePolicy::leaf_id) does.".to_owned());
     if let Some((fp, own)) = plan.fixed {
+        let decider = if index { &names.index_fixed } else { &names.fixed };
         out.push(format!(
-            "Fixed point: i32 with {} fraction bits (dtpo_core::fixed::FixedPoint::quantize); `{}` compares",
-            fp.frac_bits(),
-            names.fixed
+            "Fixed point: i32 with {} fraction bits, as dtpo_core::fixed::FixedPoint::quantize makes them;",
+            fp.frac_bits()
         ));
-        out.push("q <= FixedPoint::threshold(t), so it decides exactly as the f32 tree on dequantize(q).".to_owned());
+        out.push(format!(
+            "`{decider}` compares q <= FixedPoint::threshold(t): it decides as the f32 tree on dequantize(q)."
+        ));
         if !own && matches!(doc.action, ActionSpace::Continuous { .. }) {
             out.push("This tree is f32-encoded: its leaf means are rounded to the grid here.".to_owned());
         }
@@ -84,22 +86,26 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
     out
 }
 
+/// `1 split`, `2 splits`.
+fn count(n: usize, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
+}
+
 fn stats_text(s: Stats) -> String {
-    let mut text = format!("{} comparisons, {} outputs", s.comparisons, s.leaves);
-    if s.merged_splits > 0 {
-        text.push_str(&format!("; {} splits with equal sides merged", s.merged_splits));
-    }
-    if s.redundant_splits > 0 {
-        text.push_str(&format!(
-            "; {} splits already decided by an earlier one on the path dropped",
-            s.redundant_splits
-        ));
-    }
-    if s.constant_splits > 0 {
-        text.push_str(&format!(
-            "; {} splits decided without a comparison (threshold outside the i32 range)",
-            s.constant_splits
-        ));
+    let mut text = format!("{}, {}", count(s.comparisons, "comparison"), count(s.leaves, "output"));
+    let dropped = [
+        (s.merged_splits, "with equal sides merged"),
+        (s.redundant_splits, "decided by an earlier split on the path dropped"),
+        (s.constant_splits, "with a threshold outside the i32 range dropped"),
+    ];
+    for (n, why) in dropped {
+        if n > 0 {
+            text.push_str(&format!("; {} {why}", count(n, "split")));
+        }
     }
     text
 }

@@ -256,15 +256,15 @@ fn continuous_fn<L>(
             "/// The policy: the mean of the leaf that `obs` falls into (`obs[f] <= t` goes left, NaN right).\n",
         ),
         Number::I32 => {
-            let exact = if plan.fixed.is_some_and(|(_, own)| own) {
-                "exactly"
+            let mean = if plan.fixed.is_some_and(|(_, own)| own) {
+                "the leaf mean quantized (exactly: it lies on the grid)"
             } else {
-                "rounded to the nearest step"
+                "the leaf mean rounded to the nearest step"
             };
             let _ = writeln!(
                 out,
                 "/// The policy in integers only: `obs` quantized with `FRAC_BITS` fraction bits\n\
-                 /// (`dtpo_core::fixed::FixedPoint::quantize`), the leaf mean quantized {exact}."
+                 /// (`dtpo_core::fixed::FixedPoint::quantize`); returns {mean}."
             );
         }
     }

@@ -103,7 +103,11 @@ fn threshold(rng: &mut SplitMix64, spec: &RandomTree, pool: &[f32], lo: f32, hi:
         6 => return rng.uniform(-4.0 * r, 4.0 * r),
         _ => f32::NAN,
     };
-    if inside(candidate) { candidate } else { rng.uniform(lo.max(-r), hi.min(r)) }
+    if inside(candidate) {
+        candidate
+    } else {
+        rng.uniform(lo.max(-r), hi.min(r))
+    }
 }
 
 /// Makes the tree `spec` describes.
