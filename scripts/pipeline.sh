@@ -1,7 +1,41 @@
 #!/usr/bin/env bash
-# The main job, end to end, on the embedded default.
-# Today: evaluates the hand-written seed tree on the host and flies it in the freestanding firmware.
+# The main job, end to end, on the embedded default:
+#   train a 32-leaf DTPO-c tree on fixed-point (Q15.16) observations  →  tree.json
+#   compile it to no_std Rust (f32 and integer-only)                    →  policy.rs
+#   build the freestanding firmware with that policy, twice (f32, fixed point)
+#   fly it in the simulated hardware-in-the-loop rig and check every episode's return against
+#   `dtpo-train eval` bit for bit.
+# Usage: scripts/pipeline.sh [OUT_DIR]   (default runs/pipeline; SEED=3 by default)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build -p firmware-example --profile firmware --features freestanding
-./target/firmware/firmware
+out=${1:-runs/pipeline}
+seed=${SEED:-3}
+episodes=${EPISODES:-100}
+
+echo "==> building dtpo-train and dtpo-codegen"
+cargo build -q --release -p dtpo-train -p dtpo-codegen
+
+if [ -f "$out/checkpoint.bin" ]; then
+  echo "==> continuing the run in $out"
+  target/release/dtpo-train train --resume "$out"
+else
+  echo "==> training (DTPO-c, default preset, 32 leaves, fixed:16 observations, seed $seed) into $out"
+  target/release/dtpo-train train --obs-encoding fixed:16 --seed "$seed" --out "$out"
+fi
+
+echo "==> generating $out/policy.rs"
+target/release/dtpo-codegen "$out/tree.json" -o "$out/policy.rs"
+grep -c "if obs" "$out/policy.rs" | sed 's/^/    comparisons in act and act_fixed: /'
+
+for variant in f32 fixed; do
+  features=freestanding
+  [ "$variant" = fixed ] && features=freestanding,fixed-policy
+  echo "==> building the freestanding firmware ($variant policy)"
+  DTPO_POLICY="$PWD/$out/policy.rs" cargo build -q -p firmware-example --profile firmware \
+    --features "$features" --target-dir "target/pipeline-$variant"
+  bin="target/pipeline-$variant/firmware/firmware"
+  size -A "$bin" | awk '$1 == ".text" {print "    .text bytes: " $2}'
+  echo "==> flying $episodes episodes through the firmware's byte stream ($variant)"
+  target/release/dtpo-train fly --firmware "$bin" --tree "$out/tree.json" --episodes "$episodes"
+done
+echo "==> done: $out/tree.json, $out/policy.rs"

@@ -6,6 +6,9 @@
 //! that does not decode (corrupted, truncated, empty, longer than [`MAX_FRAME`], or with a
 //! non-finite measurement) gets the documented safe action: zero torque, a [`Status`] saying why,
 //! and an incremented error counter. The next good frame is answered normally.
+//!
+//! Every frame carries a CRC-16/CCITT-FALSE of its postcard-encoded fields, so that a corrupted
+//! float that still decodes is caught instead of being acted on.
 
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +33,8 @@ pub enum Status {
     Ok,
     /// The chunk did not decode as a sensor frame.
     BadFrame,
+    /// The chunk decoded but failed its CRC.
+    BadCrc,
     /// The chunk was longer than [`MAX_FRAME`].
     Oversized,
     /// An empty chunk (two delimiters in a row).
@@ -63,14 +68,55 @@ impl ActuatorFrame {
     }
 }
 
-/// Encodes `frame` with COBS and its delimiter into `buf`.
-pub fn encode<'b, T: Serialize>(frame: &T, buf: &'b mut [u8]) -> Result<&'b mut [u8], postcard::Error> {
-    postcard::to_slice_cobs(frame, buf)
+/// CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF).
+pub fn crc16(bytes: &[u8]) -> u16 {
+    let mut crc = 0xFFFFu16;
+    for b in bytes {
+        crc ^= u16::from(*b) << 8;
+        for _ in 0..8 {
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
 }
 
-/// Decodes one COBS chunk (delimiter optional) in place.
-pub fn decode<'a, T: Deserialize<'a>>(chunk: &'a mut [u8]) -> Result<T, postcard::Error> {
-    postcard::from_bytes_cobs(chunk)
+#[derive(Serialize, Deserialize)]
+struct Checked<T> {
+    frame: T,
+    crc: u16,
+}
+
+/// Why a chunk could not be decoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DecodeError {
+    /// Not a postcard/COBS frame of the expected type.
+    Malformed,
+    /// It decoded, but the CRC does not match: corrupted in transit.
+    Crc,
+}
+
+fn checksum<T: Serialize>(frame: &T) -> Result<u16, postcard::Error> {
+    let mut scratch = [0u8; MAX_FRAME];
+    Ok(crc16(postcard::to_slice(frame, &mut scratch)?))
+}
+
+/// Encodes `frame` with its CRC, COBS and the delimiter into `buf`.
+pub fn encode<'b, T: Serialize + Copy>(frame: &T, buf: &'b mut [u8]) -> Result<&'b mut [u8], postcard::Error> {
+    let crc = checksum(frame)?;
+    postcard::to_slice_cobs(&Checked { frame: *frame, crc }, buf)
+}
+
+/// Decodes one COBS chunk (delimiter optional) in place and checks its CRC.
+pub fn decode<T: Serialize + for<'de> Deserialize<'de>>(chunk: &mut [u8]) -> Result<T, DecodeError> {
+    let checked: Checked<T> = postcard::from_bytes_cobs(chunk).map_err(|_| DecodeError::Malformed)?;
+    match checksum(&checked.frame) {
+        Ok(crc) if crc == checked.crc => Ok(checked.frame),
+        _ => Err(DecodeError::Crc),
+    }
 }
 
 /// A complete chunk out of the byte stream.
@@ -161,5 +207,23 @@ mod tests {
             Some(Chunk::Frame(c)) => assert!(decode::<SensorFrame>(c).is_err()),
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn a_flipped_bit_that_still_decodes_fails_the_crc() {
+        assert_eq!(crc16(b"123456789"), 0x29B1);
+        let f = SensorFrame {
+            seq: 1,
+            theta: 1.1,
+            theta_dot: 2.3,
+        };
+        let mut buf = [0u8; MAX_FRAME];
+        let mut bytes = encode(&f, &mut buf).unwrap().to_vec();
+        // flip a bit inside theta's mantissa (well inside the COBS body, not a code byte)
+        bytes[5] ^= 0x01;
+        if bytes[5] == 0 {
+            bytes[5] = 0x80;
+        }
+        assert_eq!(decode::<SensorFrame>(&mut bytes), Err(DecodeError::Crc));
     }
 }

@@ -222,6 +222,74 @@ fn path_margin(doc: &TreeDocument, x: &[f32; 3]) -> f64 {
     m
 }
 
+/// What `dtpo-train fly` was asked.
+#[derive(Debug)]
+pub struct FlyRequest<'a> {
+    /// Firmware binary.
+    pub firmware: &'a Path,
+    /// Tree to compare with.
+    pub tree: Option<&'a Path>,
+    /// Episodes.
+    pub episodes: usize,
+    /// Start-state seed.
+    pub seed: u64,
+    /// Explicit start states.
+    pub initial_states: Option<&'a Path>,
+    /// Corruption rate.
+    pub noise: Option<f64>,
+    /// Corruption seed.
+    pub noise_seed: u64,
+    /// Print every return.
+    pub per_episode: bool,
+    /// Where to save the bytes sent.
+    pub record: Option<&'a Path>,
+}
+
+/// `dtpo-train fly`: the firmware in the loop; with a tree, the returns must equal `eval`'s bit for bit.
+pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
+    let starts = match req.initial_states {
+        Some(file) => read_initial_states(file)?,
+        None => final_start_states(req.seed, req.episodes),
+    };
+    let noise = req.noise.map(|rate| crate::hil::Noise {
+        rate,
+        seed: req.noise_seed,
+    });
+    let report = crate::hil::fly(req.firmware, &starts, noise)?;
+    if let Some(path) = req.record {
+        crate::artifacts::write_atomic(path, &report.sent).with_context(|| format!("{}", path.display()))?;
+    }
+    let flight = Evaluation {
+        returns: report.returns.clone(),
+        discounted: Vec::new(),
+    };
+    let mut out = eval_json(&flight, req.per_episode);
+    out["steps"] = json!(report.steps);
+    out["steps_per_second"] = json!(report.steps as f64 / report.seconds.max(1e-9));
+    out["corrupted_frames"] = json!(report.corrupted);
+    out["safe_answers"] = json!(report.safe_answers);
+    out["firmware_errors"] = json!(report.firmware_errors);
+    out["missed_good_frames"] = json!(report.missed_good_frames);
+    if let Some(tree) = req.tree {
+        let (policy, encoding, _) = read_policy(tree)?;
+        let eval = rollout::evaluate(&policy, encoding, &starts, 0.99);
+        let same = eval
+            .returns
+            .iter()
+            .zip(&report.returns)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        out["eval_mean_return"] = json!(eval.mean_return());
+        out["matches_eval_bit_for_bit"] = json!(same && eval.returns.len() == report.returns.len());
+        println!("{out}");
+        if req.noise.is_none() && !same {
+            bail!("the firmware's returns differ from dtpo-train eval's");
+        }
+        return Ok(());
+    }
+    println!("{out}");
+    Ok(())
+}
+
 /// The training progress bar (hidden when stderr is not a terminal, or with --quiet).
 #[derive(Debug)]
 pub struct ProgressBar {

@@ -18,6 +18,7 @@ pub mod config;
 pub mod convert;
 pub mod dtpo;
 pub mod gae;
+pub mod hil;
 pub mod mlp;
 pub mod policy;
 pub mod rng;

@@ -25,6 +25,39 @@ enum Command {
     Show(ShowArgs),
     /// Tell whether an f32 tree survives fixed-point observations on a device.
     Check(CheckArgs),
+    /// Fly a firmware binary in the simulated hardware-in-the-loop rig (frames over its stdin/stdout).
+    Fly(FlyArgs),
+}
+
+#[derive(Debug, Args)]
+struct FlyArgs {
+    /// The freestanding firmware binary.
+    #[arg(long)]
+    firmware: PathBuf,
+    /// A tree.json to compare with: every episode's return must equal `dtpo-train eval`'s.
+    #[arg(long)]
+    tree: Option<PathBuf>,
+    /// Episodes (start states drawn from --seed like `eval`).
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
+    /// Seed of the start states.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// A JSON list of [θ, θ̇] start states instead.
+    #[arg(long, conflicts_with_all = ["episodes", "seed"])]
+    initial_states: Option<PathBuf>,
+    /// Corrupt this share of the sensor frames.
+    #[arg(long)]
+    noise: Option<f64>,
+    /// Seed of the corruption.
+    #[arg(long, default_value_t = 7)]
+    noise_seed: u64,
+    /// Also print every episode's return.
+    #[arg(long)]
+    per_episode: bool,
+    /// Save the bytes sent to the firmware here (to replay them under callgrind).
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -218,6 +251,17 @@ fn main() -> ExitCode {
         Command::Eval(a) => commands::eval(&a.tree, a.episodes, a.seed, a.initial_states.as_deref(), a.per_episode),
         Command::Show(a) => commands::show(&a.tree, a.dot),
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
+        Command::Fly(a) => commands::fly(&commands::FlyRequest {
+            firmware: &a.firmware,
+            tree: a.tree.as_deref(),
+            episodes: a.episodes,
+            seed: a.seed,
+            initial_states: a.initial_states.as_deref(),
+            noise: a.noise,
+            noise_seed: a.noise_seed,
+            per_episode: a.per_episode,
+            record: a.record.as_deref(),
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -24,8 +24,12 @@ pub enum Stream {
     Selection = 5,
     /// Start states of the final evaluation (and of `dtpo-train eval --seed`).
     FinalEval = 6,
-    /// Initial parameters (value network).
+    /// Initial parameters (value network; RPO/PPO: critic, then actor).
     Init = 7,
+    /// RPO/PPO: the minibatch shuffles of the policy update.
+    PolicyShuffle = 8,
+    /// RPO: the uniform noise added to the action mean in the update.
+    RpoNoise = 9,
 }
 
 fn splitmix64(mut x: u64) -> u64 {

@@ -1,0 +1,225 @@
+//! The hardware-in-the-loop rig, simulated: dtpo-core's Pendulum on this side, the firmware on the
+//! other end of a byte stream (its stdin and stdout), talking in `dtpo_core::wire` frames.
+//!
+//! Each control step sends one [`SensorFrame`] with the plant's exact state and waits for the
+//! answer to every chunk it sent; the torque of an `Ok` answer for the frame's sequence number is
+//! applied, anything else means the safe action (zero torque). With [`Noise`], frames are corrupted
+//! on the way, the way a bad cable would, to check that the firmware recovers.
+
+use crate::rng::TrainRng;
+use anyhow::{Context, Result, bail};
+use dtpo_core::env::{Env, Pendulum, PendulumState};
+use dtpo_core::wire::{self, ActuatorFrame, MAX_FRAME, SensorFrame, Status};
+use rand_core::{Rng, SeedableRng};
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::{Duration, Instant};
+
+/// How long the rig waits for an answer before declaring the firmware hung.
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Corruption injected into the sensor stream.
+#[derive(Clone, Copy, Debug)]
+pub struct Noise {
+    /// Probability that a control step's frame is corrupted.
+    pub rate: f64,
+    /// Seed of the corruption.
+    pub seed: u64,
+}
+
+/// What one flight reported.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FlightReport {
+    /// Undiscounted return per episode.
+    pub returns: Vec<f64>,
+    /// Control steps flown.
+    pub steps: u64,
+    /// Chunks sent that were corrupted on purpose.
+    pub corrupted: u64,
+    /// Answers with a non-`Ok` status.
+    pub safe_answers: u64,
+    /// The firmware's error counter at the end.
+    pub firmware_errors: u32,
+    /// Good frames whose answer was not `Ok` or not for that frame (must stay 0).
+    pub missed_good_frames: u64,
+    /// Wall seconds of the control loop.
+    pub seconds: f64,
+    /// Every byte sent to the firmware, in order (to replay it under a profiler).
+    pub sent: Vec<u8>,
+}
+
+struct Link {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    answers: Receiver<Vec<u8>>,
+}
+
+impl Link {
+    fn spawn(firmware: &Path) -> Result<Self> {
+        let mut child = Command::new(firmware)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("{}: cannot start the firmware", firmware.display()))?;
+        let stdout = child.stdout.take().context("firmware stdout")?;
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            let mut reader = BufReader::new(stdout);
+            loop {
+                let mut chunk = Vec::new();
+                match reader.read_until(0, &mut chunk) {
+                    Ok(0) | Err(_) => break,
+                    Ok(_) => {
+                        if tx.send(chunk).is_err() {
+                            break;
+                        }
+                    }
+                }
+            }
+        });
+        let stdin = child.stdin.take();
+        Ok(Link {
+            child,
+            stdin,
+            answers: rx,
+        })
+    }
+
+    fn send(&mut self, bytes: &[u8]) -> Result<()> {
+        let stdin = self.stdin.as_mut().context("firmware stdin closed")?;
+        stdin.write_all(bytes).context("writing to the firmware")?;
+        stdin.flush().context("writing to the firmware")
+    }
+
+    fn answer(&mut self) -> Result<ActuatorFrame> {
+        let mut chunk = match self.answers.recv_timeout(ANSWER_TIMEOUT) {
+            Ok(c) => c,
+            Err(RecvTimeoutError::Timeout) => bail!("the firmware did not answer within {ANSWER_TIMEOUT:?}"),
+            Err(RecvTimeoutError::Disconnected) => bail!("the firmware closed its output (crashed?)"),
+        };
+        wire::decode(&mut chunk).map_err(|e| anyhow::anyhow!("undecodable answer from the firmware: {e:?}"))
+    }
+
+    fn finish(mut self) -> Result<()> {
+        drop(self.stdin.take());
+        let status = self.child.wait().context("waiting for the firmware")?;
+        if !status.success() {
+            bail!("the firmware exited with {status}");
+        }
+        Ok(())
+    }
+}
+
+/// Corrupts one encoded frame in one of four ways; returns the bytes to send.
+fn corrupt(frame: &[u8], rng: &mut TrainRng) -> Vec<u8> {
+    let body = &frame[..frame.len() - 1];
+    let nonzero = |rng: &mut TrainRng| (rng.next_u32() % 255 + 1) as u8;
+    match rng.next_u32() % 4 {
+        // flip bits inside the frame (keeping the delimiter where it is)
+        0 => {
+            let mut b = body.to_vec();
+            let i = (rng.next_u32() as usize) % b.len();
+            b[i] ^= nonzero(rng);
+            if b[i] == 0 {
+                b[i] = 1;
+            }
+            b.push(0);
+            b
+        }
+        // truncated: the tail of the frame lost
+        1 => {
+            let keep = (rng.next_u32() as usize) % body.len();
+            let mut b = body[..keep].to_vec();
+            b.push(0);
+            b
+        }
+        // garbage chunk in front of the real frame
+        2 => {
+            let n = 1 + (rng.next_u32() as usize) % 40;
+            let mut b: Vec<u8> = (0..n).map(|_| nonzero(rng)).collect();
+            b.push(0);
+            b.extend_from_slice(frame);
+            b
+        }
+        // an oversized chunk in front of the real frame
+        _ => {
+            let mut b: Vec<u8> = (0..MAX_FRAME * 3).map(|_| nonzero(rng)).collect();
+            b.push(0);
+            b.extend_from_slice(frame);
+            b
+        }
+    }
+}
+
+/// Flies one episode per start state through the firmware at `firmware`.
+pub fn fly(firmware: &Path, starts: &[PendulumState], noise: Option<Noise>) -> Result<FlightReport> {
+    let mut link = Link::spawn(firmware)?;
+    let mut report = FlightReport::default();
+    let mut noise_rng = TrainRng::seed_from_u64(noise.map_or(0, |n| n.seed));
+    let clock = Instant::now();
+    let mut env = Pendulum::default();
+    let mut seq = 0u32;
+    for start in starts {
+        env.reset_to(*start);
+        let mut ret = 0.0;
+        loop {
+            seq = seq.wrapping_add(1);
+            let state = env.state();
+            let frame = SensorFrame {
+                seq,
+                theta: state.theta,
+                theta_dot: state.theta_dot,
+            };
+            let mut buf = [0u8; MAX_FRAME];
+            let encoded = wire::encode(&frame, &mut buf)
+                .context("encoding a sensor frame")?
+                .to_vec();
+            let corrupted = noise.is_some_and(|n| ((noise_rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64) < n.rate);
+            let bytes = if corrupted {
+                corrupt(&encoded, &mut noise_rng)
+            } else {
+                encoded.clone()
+            };
+            report.corrupted += u64::from(corrupted);
+            link.send(&bytes)?;
+            report.sent.extend_from_slice(&bytes);
+            // One answer per delimiter sent.
+            let mut torque = 0.0f32;
+            let mut good_answer = false;
+            for _ in 0..bytes.iter().filter(|b| **b == 0).count() {
+                let answer = link.answer()?;
+                if answer.status == Status::Ok && answer.seq == seq {
+                    torque = answer.torque;
+                    good_answer = true;
+                } else {
+                    report.safe_answers += 1;
+                    if answer.torque != 0.0 {
+                        bail!(
+                            "a {:?} answer carried torque {}, not the safe action",
+                            answer.status,
+                            answer.torque
+                        );
+                    }
+                }
+                report.firmware_errors = answer.errors;
+            }
+            // An intact frame (possibly behind injected garbage) must be answered normally.
+            let frame_intact = bytes.ends_with(&encoded);
+            if frame_intact && !good_answer {
+                report.missed_good_frames += 1;
+            }
+            let step = env.step(&[torque]);
+            ret += step.reward;
+            report.steps += 1;
+            if step.done() {
+                break;
+            }
+        }
+        report.returns.push(ret);
+    }
+    report.seconds = clock.elapsed().as_secs_f64();
+    link.finish()?;
+    Ok(report)
+}

@@ -1,0 +1,185 @@
+//! The hyperparameters of CleanRL's `rpo_continuous_action.py` / `ppo_continuous_action.py`
+//! (the paper's Table 5) and their checks.
+
+use serde::{Deserialize, Serialize};
+
+/// Which CleanRL script is reproduced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// Robust Policy Optimization: PPO plus `U(−rpo_alpha, rpo_alpha)` noise on the action mean
+    /// in every update forward pass.
+    Rpo,
+    /// Plain PPO (no noise; `rpo_alpha` must be 0).
+    Ppo,
+}
+
+/// Every hyperparameter of Table 5 that changes the computation. Names are CleanRL's `Args`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RpoConfig {
+    /// RPO or PPO.
+    pub variant: Variant,
+    /// Environment id (only `Pendulum-v1`).
+    pub env_id: String,
+    /// Environment steps of the whole run; also the horizon of the learning-rate annealing.
+    pub total_timesteps: u64,
+    /// Adam learning rate at the first iteration.
+    pub learning_rate: f64,
+    /// Parallel environments (only 1, as in Table 5).
+    pub num_envs: usize,
+    /// Steps per environment per iteration (the batch).
+    pub num_steps: usize,
+    /// Anneal the learning rate linearly towards 0 over `num_iterations`.
+    pub anneal_lr: bool,
+    /// Discount (also the discount of the reward normalizer's return accumulator).
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// Minibatches per epoch.
+    pub num_minibatches: usize,
+    /// Epochs over the batch per iteration.
+    pub update_epochs: usize,
+    /// Normalize advantages per minibatch.
+    pub norm_adv: bool,
+    /// PPO ratio clip, and the value clip when `clip_vloss`.
+    pub clip_coef: f64,
+    /// Clip the value loss around the rollout values.
+    pub clip_vloss: bool,
+    /// Entropy bonus coefficient.
+    pub ent_coef: f64,
+    /// Value loss coefficient.
+    pub vf_coef: f64,
+    /// Global gradient-norm clip over all parameters.
+    pub max_grad_norm: f64,
+    /// Stop an iteration's epochs once the last minibatch's approx-KL exceeds this.
+    pub target_kl: Option<f64>,
+    /// Half-width of RPO's uniform mean perturbation.
+    pub rpo_alpha: f64,
+    /// Seed of every random stream of the run.
+    pub seed: u64,
+}
+
+impl RpoConfig {
+    /// Table 5, RPO: CleanRL's `rpo_continuous_action.py` defaults on Pendulum-v1
+    /// (8 M steps, `rpo_alpha` 0.5).
+    pub fn rpo() -> Self {
+        RpoConfig {
+            variant: Variant::Rpo,
+            env_id: "Pendulum-v1".into(),
+            total_timesteps: 8_000_000,
+            learning_rate: 3e-4,
+            num_envs: 1,
+            num_steps: 2048,
+            anneal_lr: true,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            num_minibatches: 32,
+            update_epochs: 10,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            rpo_alpha: 0.5,
+            seed: 1,
+        }
+    }
+
+    /// Table 5, PPO: CleanRL's `ppo_continuous_action.py` defaults on Pendulum-v1 (1 M steps,
+    /// no noise).
+    pub fn ppo() -> Self {
+        RpoConfig {
+            variant: Variant::Ppo,
+            total_timesteps: 1_000_000,
+            rpo_alpha: 0.0,
+            ..Self::rpo()
+        }
+    }
+
+    /// `num_envs · num_steps`.
+    pub fn batch_size(&self) -> usize {
+        self.num_envs * self.num_steps
+    }
+
+    /// `batch_size / num_minibatches` (0 when `num_minibatches` is 0; `validate` rejects that).
+    pub fn minibatch_size(&self) -> usize {
+        self.batch_size().checked_div(self.num_minibatches).unwrap_or(0)
+    }
+
+    /// `total_timesteps // batch_size`, as CleanRL computes it (0 for an empty batch).
+    pub fn num_iterations(&self) -> usize {
+        let batch = self.batch_size() as u64;
+        self.total_timesteps.checked_div(batch).unwrap_or(0) as usize
+    }
+
+    /// The learning rate of 1-based `iteration`: `(1 − (iteration − 1)/num_iterations)·lr` when
+    /// annealing, else `lr`.
+    pub fn learning_rate_at(&self, iteration: usize) -> f64 {
+        let n = self.num_iterations();
+        if !self.anneal_lr || n == 0 {
+            return self.learning_rate;
+        }
+        let frac = 1.0 - (iteration as f64 - 1.0) / n as f64;
+        frac * self.learning_rate
+    }
+
+    /// RPO's noise half-width, `None` for PPO (no noise is drawn at all).
+    pub fn noise_alpha(&self) -> Option<f32> {
+        match self.variant {
+            Variant::Rpo => Some(self.rpo_alpha as f32),
+            Variant::Ppo => None,
+        }
+    }
+
+    /// Checks the combination is usable, naming the offending field.
+    pub fn validate(&self) -> Result<(), String> {
+        let fail = |m: &str| Err(m.to_owned());
+        let finite_non_negative = |x: f64| x.is_finite() && x >= 0.0;
+        if self.env_id != "Pendulum-v1" {
+            return Err(format!("env_id {:?}: only Pendulum-v1 is supported", self.env_id));
+        }
+        if self.num_envs != 1 {
+            return fail("num_envs must be 1 (the only setting of Table 5)");
+        }
+        if self.num_steps == 0 || self.num_minibatches == 0 {
+            return fail("num_steps and num_minibatches must be at least 1");
+        }
+        // CleanRL would run a short last minibatch; refusing it keeps every minibatch the same
+        // size and avoids a one-sample minibatch, whose unbiased std is NaN.
+        if !self.batch_size().is_multiple_of(self.num_minibatches) {
+            return fail("num_steps · num_envs must be a multiple of num_minibatches");
+        }
+        if self.norm_adv && self.minibatch_size() < 2 {
+            return fail("minibatches need at least 2 samples to normalize advantages");
+        }
+        if self.num_iterations() == 0 {
+            return fail("total_timesteps must be at least num_steps · num_envs");
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return fail("learning_rate must be positive");
+        }
+        if !((0.0..=1.0).contains(&self.gamma) && (0.0..=1.0).contains(&self.gae_lambda)) {
+            return fail("gamma and gae_lambda must be in [0, 1]");
+        }
+        if !(finite_non_negative(self.clip_coef) && finite_non_negative(self.ent_coef) && finite_non_negative(self.vf_coef)) {
+            return fail("clip_coef, ent_coef and vf_coef must be finite and non-negative");
+        }
+        if !(self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0) {
+            return fail("max_grad_norm must be positive");
+        }
+        if let Some(kl) = self.target_kl
+            && !(kl.is_finite() && kl > 0.0)
+        {
+            return fail("target_kl must be positive when set");
+        }
+        if !finite_non_negative(self.rpo_alpha) {
+            return fail("rpo_alpha must be finite and non-negative");
+        }
+        if self.variant == Variant::Ppo && self.rpo_alpha != 0.0 {
+            return fail("rpo_alpha must be 0 for PPO (PPO has no mean noise)");
+        }
+        Ok(())
+    }
+}
