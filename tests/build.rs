@@ -159,13 +159,11 @@ fn cases() -> Vec<Case> {
             options: options(Precision::Both),
             random_inputs: MILLION,
         },
-        // The large one: every threshold neighbour, but fewer random inputs than the others, to
-        // keep the dev-profile test time down.
         Case {
             name: "random_4096",
             doc: random(3, 4096, 4, 2, None, None, 6),
             options: options(Precision::Both),
-            random_inputs: 200_000,
+            random_inputs: MILLION,
         },
         // 28 fraction bits: range ±8, so thresholds beyond it become constant splits.
         Case {
@@ -201,6 +199,8 @@ fn cases() -> Vec<Case> {
             options: Options::default(),
             random_inputs: 1000,
         },
+        // At the depth limit the interpreter walks up to 512 nodes per input: every threshold
+        // neighbour, but 10^5 random inputs, to keep the dev-profile test time down.
         Case {
             name: "deep_comb",
             doc: deep_comb(),

@@ -125,3 +125,37 @@ proptest! {
         check(&bytes[..cut.min(bytes.len())], &options);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Every valid tree generates, in every precision and language, deterministically.
+    #[test]
+    fn random_valid_trees_always_generate(
+        seed in any::<u64>(),
+        leaves in 1usize..300,
+        obs_dim in 1usize..5,
+        act_dim in 1usize..3,
+        discrete in prop::option::of(1usize..5),
+        frac_bits in prop::option::of(0u8..=31),
+        distinct in 1usize..6,
+        options in any_options(),
+    ) {
+        let spec = dtpo_codegen::synth::RandomTree {
+            seed,
+            leaves,
+            obs_dim,
+            act_dim,
+            discrete,
+            fixed: frac_bits.and_then(dtpo_core::fixed::FixedPoint::new),
+            range: 8.0,
+            distinct_outputs: distinct,
+            samples: seed % 2 == 0,
+        };
+        let json = dtpo_codegen::synth::random_tree(&spec).to_json();
+        let options = Options { fn_name: "act".to_owned(), frac_bits: None, ..options };
+        let code = generate_file("t.json", json.as_bytes(), &options);
+        prop_assert!(code.is_ok(), "{:?}", code.err());
+        prop_assert_eq!(code.ok(), generate_file("t.json", json.as_bytes(), &options).ok());
+    }
+}
