@@ -19,6 +19,8 @@ pub const METRICS: &str = "metrics.csv";
 pub const CONFIG: &str = "config.json";
 /// The resumable state.
 pub const CHECKPOINT: &str = "checkpoint.bin";
+/// Written when a run is complete: what reports and sweeps read.
+pub const SUMMARY: &str = "summary.json";
 
 const HEADER: &str = "iteration,timesteps,wall_seconds,surrogate,surrogate_before,accepted,sigma,eval_return,eval_discounted,best_score,value_loss,explained_variance,train_return,grad_norm,leaves";
 
@@ -216,6 +218,25 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
     let eval = trainer.final_evaluation(episodes);
     let (mean, sem) = (eval.mean_return(), eval.sem_return());
     save_tree(dir, &trainer, Some((episodes, mean, sem)))?;
+    let cfg = trainer.config();
+    let summary = json!({
+        "algo": cfg.algo,
+        "seed": cfg.seed,
+        "episodes": episodes,
+        "mean_return": mean,
+        "sem_return": sem,
+        "returns": eval.returns,
+        "iterations": trainer.iteration(),
+        "timesteps": trainer.timesteps(),
+        "wall_seconds": trainer.wall_seconds(),
+        "first_reach_minus_200": trainer.first_reach_200().map(|(t, s)| json!({"timesteps": t, "wall_seconds": s})),
+        "leaves": trainer.best_policy().0.tree().n_leaves(),
+        "num_discrete_actions": (cfg.algo == crate::config::Algo::Dtpo).then(|| crate::dtpo::torques(cfg).len()),
+    });
+    write_atomic(
+        &dir.join(SUMMARY),
+        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
+    )?;
     Ok(RunSummary {
         dir: dir.to_path_buf(),
         mean_return: mean,

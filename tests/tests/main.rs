@@ -3,4 +3,5 @@
 mod util;
 
 mod codegen;
+mod firmware_loop;
 mod pendulum_golden;

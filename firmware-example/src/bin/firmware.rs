@@ -1,14 +1,28 @@
 //! Freestanding x86-64 Linux binary: no std, no libc, own `_start`, raw syscalls.
 //!
-//! It flies the seed policy on dtpo-core's Pendulum from a fixed start state and prints the return,
-//! proving that dtpo-core links into a binary with neither `std` nor an allocator.
+//! The controller loop: sensor frames in on stdin, actuator frames out on stdout, the way the
+//! device would talk over a UART to a hardware-in-the-loop rig. It exits 0 at end of input.
+//! The syscalls below are the only platform code; on a microcontroller they become the UART
+//! driver and the rest is unchanged.
 #![no_std]
 #![no_main]
 #![allow(unsafe_code)] // only the start-up and syscall shim below
 
-use dtpo_core::env::{Env, Pendulum, PendulumState};
+use firmware_example::Controller;
 
 mod sys {
+    /// Reads up to `buf.len()` bytes from `fd`; returns the kernel's result.
+    pub fn read(fd: i32, buf: &mut [u8]) -> isize {
+        let ret: isize;
+        // SAFETY: read(2) writes at most `buf.len()` bytes into a valid, exclusively borrowed slice.
+        unsafe {
+            core::arch::asm!("syscall", inlateout("rax") 0isize => ret, in("rdi") fd as isize,
+                in("rsi") buf.as_mut_ptr(), in("rdx") buf.len(), lateout("rcx") _, lateout("r11") _,
+                options(nostack));
+        }
+        ret
+    }
+
     /// Writes `buf` to file descriptor `fd`; returns the kernel's result.
     pub fn write(fd: i32, buf: &[u8]) -> isize {
         let ret: isize;
@@ -110,45 +124,27 @@ pub extern "C" fn _start() -> ! {
     core::arch::naked_asm!("xor ebp, ebp", "and rsp, -16", "call {entry}", "ud2", entry = sym entry)
 }
 
-/// Formats a non-negative integer into `buf`, returning the used tail.
-fn decimal(mut v: u64, buf: &mut [u8; 20]) -> &[u8] {
-    let mut i = buf.len();
-    loop {
-        i -= 1;
-        buf[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 || i == 0 {
-            break;
+/// Writes all of `bytes` to stdout, retrying short writes; gives up on an error.
+fn write_all(mut bytes: &[u8]) {
+    while !bytes.is_empty() {
+        let n = sys::write(1, bytes);
+        if n <= 0 {
+            return;
         }
+        bytes = bytes.get(n as usize..).unwrap_or(&[]);
     }
-    &buf[i..]
 }
 
 extern "C" fn entry() -> ! {
-    let Some(policy) = firmware_example::seed_policy() else {
-        sys::exit(2)
-    };
-    let mut env = Pendulum::default();
-    let mut obs = env.reset_to(PendulumState {
-        theta: core::f64::consts::PI,
-        theta_dot: 0.0,
-    });
-    let mut ret = 0.0f64;
+    let mut controller = Controller::new();
+    let mut buf = [0u8; 256];
     loop {
-        let torque = match policy.mean(&obs) {
-            Ok([t]) => *t,
-            _ => 0.0,
-        };
-        let step = env.step(&[torque]);
-        ret += step.reward;
-        obs = step.obs;
-        if step.done() {
-            break;
+        let n = sys::read(0, &mut buf);
+        if n <= 0 {
+            // End of input (0) or an error (< 0): stop cleanly.
+            sys::exit(if n == 0 { 0 } else { 3 });
         }
+        let received = buf.get(..n as usize).unwrap_or(&[]);
+        controller.feed(received, &mut |frame| write_all(frame));
     }
-    let mut buf = [0u8; 20];
-    sys::write(1, b"seed policy return: -");
-    sys::write(1, decimal((-ret * 1000.0) as u64, &mut buf));
-    sys::write(1, b" (x1e-3)\n");
-    sys::exit(0)
 }
