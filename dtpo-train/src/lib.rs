@@ -23,5 +23,6 @@ pub mod mlp;
 pub mod policy;
 pub mod rng;
 pub mod rollout;
+pub mod rpo;
 pub mod run;
 pub mod surrogate;

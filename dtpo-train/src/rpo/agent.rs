@@ -186,7 +186,8 @@ impl AgentOptimizer {
         let sized = self.critic.num_params() == agent.critic.num_params()
             && self.actor.num_params() == agent.actor.num_params()
             && self.logstd.num_params() == ACT_DIM;
-        let in_step = self.critic.step_count() == self.actor.step_count() && self.actor.step_count() == self.logstd.step_count();
+        let in_step =
+            self.critic.step_count() == self.actor.step_count() && self.actor.step_count() == self.logstd.step_count();
         if sized && in_step {
             Ok(())
         } else {

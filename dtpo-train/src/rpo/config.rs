@@ -163,7 +163,10 @@ impl RpoConfig {
         if !((0.0..=1.0).contains(&self.gamma) && (0.0..=1.0).contains(&self.gae_lambda)) {
             return fail("gamma and gae_lambda must be in [0, 1]");
         }
-        if !(finite_non_negative(self.clip_coef) && finite_non_negative(self.ent_coef) && finite_non_negative(self.vf_coef)) {
+        if !(finite_non_negative(self.clip_coef)
+            && finite_non_negative(self.ent_coef)
+            && finite_non_negative(self.vf_coef))
+        {
             return fail("clip_coef, ent_coef and vf_coef must be finite and non-negative");
         }
         if !(self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0) {

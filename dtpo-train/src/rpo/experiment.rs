@@ -135,7 +135,10 @@ mod acceptance {
                 seed,
                 ..RpoConfig::rpo()
             });
-            assert!(report.first_reach_200.is_some_and(|s| s <= 500_000), "seed {seed}: {report:?}");
+            assert!(
+                report.first_reach_200.is_some_and(|s| s <= 500_000),
+                "seed {seed}: {report:?}"
+            );
         }
     }
 

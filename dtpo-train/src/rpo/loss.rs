@@ -157,7 +157,8 @@ pub fn loss_and_grad(agent: &mut Agent, mb: &Minibatch, coefs: &LossCoefs, s: &m
     s.d_value.resize(b, 0.0);
     agent.zero_grad();
     agent.forward_train(&mb.obs, &mut s.mean, &mut s.value);
-    let logstd = agent.logstd().to_vec();
+    let mut logstd = [0.0f32; ACT_DIM];
+    logstd.copy_from_slice(agent.logstd());
     let inv_b = 1.0 / b as f64;
 
     normalized_advantages(&mb.advantages, coefs.norm_adv, &mut s.adv);

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::agent::{ACT_DIM, Agent, AgentOptimizer};
 use super::config::RpoConfig;
 use super::loss::{LossCoefs, LossScratch, Minibatch, MinibatchStats, draw_noise, log_prob, loss_and_grad};
-use super::wrappers::{EnvSnapshot, NormalizedPendulum, OBS_DIM, ObsNormalizer, TrainingEpisode};
+use super::wrappers::{EnvSnapshot, NormalizedPendulum, OBS_DIM, ObsNormalizer, TrainingEpisode, clip_action};
 
 /// Everything needed to continue a run bit-identically.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -243,8 +243,7 @@ impl RpoTrainer {
     /// ClipAction would.
     pub fn deterministic_torque(&self, raw_obs: [f32; OBS_DIM], scratch: &mut MlpScratch) -> f32 {
         let obs = self.env.obs_normalizer().apply(raw_obs);
-        let a = self.agent.mean_action(&obs, scratch)[0];
-        a.clamp(-2.0, 2.0)
+        clip_action(self.agent.mean_action(&obs, scratch)[0])
     }
 
     /// Flies the deterministic policy for one full episode from each start state with
@@ -311,8 +310,9 @@ impl RpoTrainer {
     /// The rollout of iteration `k`; returns the training episodes that ended in it.
     fn collect(&mut self, k: usize) -> Vec<TrainingEpisode> {
         let mut rng = stream(self.config.seed, Stream::Rollout, k as u64);
-        let logstd = self.agent.logstd().to_vec();
-        let std: Vec<f64> = logstd.iter().map(|s| f64::from(*s).exp()).collect();
+        let mut logstd = [0.0f32; ACT_DIM];
+        logstd.copy_from_slice(self.agent.logstd());
+        let std = logstd.map(|s| f64::from(s).exp());
         let mut episodes = Vec::new();
         let r = &mut self.rollout;
         r.clear();
@@ -382,7 +382,8 @@ impl RpoTrainer {
         // np.arange once per iteration, shuffled in place every epoch.
         self.perm.clear();
         self.perm.extend(0..r.logp.len());
-        let (mut last, mut clipfrac_sum, mut minibatches, mut epochs) = (MinibatchStats::default(), 0.0, 0usize, 0usize);
+        let (mut last, mut clipfrac_sum, mut minibatches, mut epochs) =
+            (MinibatchStats::default(), 0.0, 0usize, 0usize);
         for _ in 0..cfg.update_epochs {
             epochs += 1;
             shuffle(&mut self.perm, &mut shuffle_rng);
@@ -409,7 +410,11 @@ impl RpoTrainer {
                 break;
             }
         }
-        let clipfrac = if minibatches == 0 { 0.0 } else { clipfrac_sum / minibatches as f64 };
+        let clipfrac = if minibatches == 0 {
+            0.0
+        } else {
+            clipfrac_sum / minibatches as f64
+        };
         (last, clipfrac, epochs)
     }
 }

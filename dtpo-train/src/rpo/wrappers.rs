@@ -23,6 +23,14 @@ pub const NORM_EPS: f64 = 1e-8;
 pub const OBS_CLIP: f64 = 10.0;
 /// CleanRL's `TransformReward` clip.
 pub const REWARD_CLIP: f64 = 10.0;
+/// Pendulum-v1's action box is `[−MAX_TORQUE, MAX_TORQUE]`.
+pub const MAX_TORQUE: f32 = 2.0;
+
+/// ClipAction: `np.clip(a, −2, 2)` (NaN stays NaN, as in NumPy; the simulator clips again
+/// anyway, so this only matters for what a caller sees).
+pub fn clip_action(action: f32) -> f32 {
+    action.clamp(-MAX_TORQUE, MAX_TORQUE)
+}
 
 /// gymnasium's `RunningMeanStd`: per-dimension mean and population variance merged with Chan
 /// et al.'s parallel formula, in f64, starting from mean 0, variance 1 and count 1e-4.
@@ -63,7 +71,13 @@ impl RunningMeanStd {
         let mut var = vec![0.0; dim];
         for d in 0..dim {
             mean[d] = rows.iter().skip(d).step_by(dim).sum::<f64>() / n as f64;
-            var[d] = rows.iter().skip(d).step_by(dim).map(|x| (x - mean[d]) * (x - mean[d])).sum::<f64>() / n as f64;
+            var[d] = rows
+                .iter()
+                .skip(d)
+                .step_by(dim)
+                .map(|x| (x - mean[d]) * (x - mean[d]))
+                .sum::<f64>()
+                / n as f64;
         }
         self.update_from_moments(&mean, &var, n as f64);
     }
@@ -86,7 +100,12 @@ impl RunningMeanStd {
     /// `update_mean_var_count_from_moments`, in NumPy's operation order.
     pub fn update_from_moments(&mut self, batch_mean: &[f64], batch_var: &[f64], batch_count: f64) {
         let tot = self.count + batch_count;
-        for ((mean, var), (&bm, &bv)) in self.mean.iter_mut().zip(self.var.iter_mut()).zip(batch_mean.iter().zip(batch_var)) {
+        for ((mean, var), (&bm, &bv)) in self
+            .mean
+            .iter_mut()
+            .zip(self.var.iter_mut())
+            .zip(batch_mean.iter().zip(batch_var))
+        {
             let delta = bm - *mean;
             let new_mean = *mean + delta * batch_count / tot;
             let m_a = *var * self.count;
@@ -287,16 +306,7 @@ impl NormalizedPendulum {
 
     /// One step with the raw (unclipped) policy action; a finished episode is reset from `rng`.
     pub fn step<R: Rng + ?Sized>(&mut self, action: f32, rng: &mut R) -> WrappedStep {
-        let (lo, hi) = self.env.action_bounds();
-        // ClipAction (np.clip: NaN stays NaN; the simulator would clip again anyway).
-        let clipped = if action < lo[0] {
-            lo[0]
-        } else if action > hi[0] {
-            hi[0]
-        } else {
-            action
-        };
-        let s = self.env.step(&[clipped]);
+        let s = self.env.step(&[clip_action(action)]);
         self.episode_return += s.reward;
         self.episode_length += 1;
         let obs = self.obs.observe(s.obs);
