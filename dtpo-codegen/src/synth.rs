@@ -149,8 +149,16 @@ pub fn random_tree(spec: &RandomTree) -> TreeDocument {
     let (low, high) = (vec![-2.0f32; act_dim], vec![2.0f32; act_dim]);
     let (kind, action, params) = match spec.discrete {
         None => {
+            // Snap to the fixed-point grid; the top of a format's range (e.g. 2.0 in Q1.30)
+            // saturates and is not on the grid, so step down to the nearest value that is.
             let grid = |x: f32| match spec.fixed {
-                Some(fp) => fp.dequantize(fp.quantize(x)),
+                Some(fp) => {
+                    let mut v = fp.dequantize(fp.quantize(x));
+                    while !fp.is_on_grid(v) && v > -2.0 {
+                        v = v.next_down();
+                    }
+                    v
+                }
                 None => x,
             };
             let outputs: Vec<Vec<f32>> = (0..spec.distinct_outputs.max(1))
@@ -159,7 +167,7 @@ pub fn random_tree(spec: &RandomTree) -> TreeDocument {
                         .map(|_| match k {
                             0 => -0.0,
                             1 => 0.0,
-                            2 => 2.0,
+                            2 => grid(2.0),
                             _ => grid(rng.uniform(-2.0, 2.0)),
                         })
                         .collect()
