@@ -77,7 +77,16 @@ impl FixedPoint {
     /// `dequantize(q) <= t`, so that `q <= T ⟺ dequantize(q) <= t` for every `i32` `q`.
     /// `i32::MIN − 1` when no `q` qualifies (every input goes right); `i32::MAX` when all do.
     pub fn threshold(self, t: f32) -> i64 {
-        // dequantize is monotone, so binary search on the predicate.
+        // Fast path: while |q| < 2^24, dequantize(q) = q·2^-k exactly, so the answer is
+        // floor(t·2^k) (exact in f64) as long as it and its successor are in that range.
+        if t.is_finite() {
+            let c = libm::floor(f64::from(t) * self.scale());
+            const EXACT: f64 = (1u64 << 24) as f64;
+            if c > -EXACT && c + 1.0 < EXACT {
+                return c as i64;
+            }
+        }
+        // In general: dequantize is monotone, so binary search on the predicate.
         let (mut lo, mut hi) = (i64::from(i32::MIN) - 1, i64::from(i32::MAX) + 1);
         while hi - lo > 1 {
             let mid = lo + (hi - lo) / 2;
@@ -178,7 +187,29 @@ mod tests {
         assert_eq!(Q16.threshold(next_down(0.0)), -1);
     }
 
+    /// The fast path agrees with the binary search everywhere it applies.
+    fn threshold_by_search(fp: FixedPoint, t: f32) -> i64 {
+        let (mut lo, mut hi) = (i64::from(i32::MIN) - 1, i64::from(i32::MAX) + 1);
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if fp.dequantize(mid as i32) <= t {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        lo
+    }
+
     proptest! {
+        #[test]
+        fn threshold_fast_path_matches_the_search(bits in any::<u32>(), frac in 0u8..=31) {
+            let t = f32::from_bits(bits);
+            prop_assume!(t.is_finite());
+            let fp = FixedPoint::new(frac).unwrap();
+            prop_assert_eq!(fp.threshold(t), threshold_by_search(fp, t));
+        }
+
         #[test]
         fn fixed_and_f32_trees_agree_on_quantized_inputs(
             bits in any::<u32>(), frac in 0u8..=31, dq in -3i64..=3
