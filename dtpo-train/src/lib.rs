@@ -21,6 +21,7 @@ pub mod gae;
 pub mod hil;
 pub mod mlp;
 pub mod policy;
+pub mod report;
 pub mod rng;
 pub mod rollout;
 pub mod rpo;
