@@ -222,6 +222,39 @@ fn path_margin(doc: &TreeDocument, x: &[f32; 3]) -> f64 {
     m
 }
 
+/// `dtpo-train polish`: coordinate search on the leaf means; writes the tree with the final
+/// evaluation on held-out start states recorded beside the search's figures.
+pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize) -> Result<()> {
+    let (policy, encoding, doc) = read_policy(tree)?;
+    let (polished, report) = crate::polish::polish(&policy, encoding, seed, episodes, rounds, 1000)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
+    let mut training = doc.training.clone();
+    training.insert(
+        "polish".into(),
+        json!({
+            "source": tree.display().to_string(),
+            "search_episodes": episodes, "search_seed": seed, "rounds": rounds,
+            "search_return_before": report.search_before, "search_return_after": report.search_after,
+            "moves": report.moves, "evaluations": report.evaluations,
+        }),
+    );
+    training.insert(
+        "final_evaluation".into(),
+        json!({"episodes": 1000, "mean_return": report.final_after, "sem_return": report.final_sem_after, "seed": seed,
+               "initial_states": format!("dtpo-train eval --seed {seed} --episodes 1000")}),
+    );
+    let samples = doc.samples.clone().unwrap_or_default();
+    let new_doc = crate::artifacts::document(&polished, encoding, &samples, training);
+    crate::artifacts::write_atomic(out, new_doc.to_json().as_bytes()).with_context(|| format!("{}", out.display()))?;
+    println!(
+        "{}",
+        json!({"out": out.display().to_string(), "final_return_before": report.final_before, "final_return_after": report.final_after,
+               "final_sem_after": report.final_sem_after, "search_return_before": report.search_before,
+               "search_return_after": report.search_after, "moves": report.moves})
+    );
+    Ok(())
+}
+
 /// What `dtpo-train fly` was asked.
 #[derive(Debug)]
 pub struct FlyRequest<'a> {

@@ -58,6 +58,19 @@ pub enum Selection {
     Fixed,
 }
 
+/// Where the leaves' σ comes from (DTPO-c).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SigmaMode {
+    /// The reference: σ = 1 until 75 % of the run, then linear to 0.1; the fitted log σ is discarded.
+    Schedule,
+    /// Keep each leaf's fitted log σ (the paper's future work), clipped to `[ln min_std, 2]`.
+    Learned {
+        /// The floor that keeps exploration alive.
+        min_std: f64,
+    },
+}
+
 /// Every knob of a training run. Names follow the paper's tables.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -121,6 +134,18 @@ pub struct TrainConfig {
     pub value_epochs: usize,
     /// Value-function minibatch size.
     pub value_minibatch: usize,
+    /// Clip of the value update around `V_old` (the reference: ε = 0.2, in reward units); `None` = off.
+    pub value_clip: Option<f64>,
+    /// Rewards are multiplied by this for GAE and the critic (advantages are normalized anyway).
+    pub reward_scale: f64,
+    /// Where σ comes from.
+    pub sigma: SigmaMode,
+    /// Also try the current tree's structure with re-estimated leaves as a candidate.
+    pub refine: bool,
+    /// After training, polish the leaf means on this many search start states (0 = off).
+    pub polish_episodes: usize,
+    /// Passes of the polish over the leaves.
+    pub polish_rounds: usize,
 }
 
 /// Named starting points for a configuration.
@@ -131,6 +156,10 @@ pub enum Preset {
     Paper,
     /// The paper's settings with the reference's defects fixed (see the README's deviations).
     Default,
+    /// `default` plus the measured improvements (README, "Beyond the paper"): a critic that learns
+    /// (no value clip, rewards × 0.1), three tree candidates per iteration, 600 iterations, and
+    /// the leaf means polished on 200 search start states at the end.
+    Best,
 }
 
 impl TrainConfig {
@@ -138,6 +167,7 @@ impl TrainConfig {
     pub fn preset(preset: Preset, algo: Algo) -> Self {
         let discrete = algo == Algo::Dtpo;
         let faithful = preset == Preset::Paper;
+        let best = preset == Preset::Best;
         TrainConfig {
             env_name: "Pendulum-v1".into(),
             algo,
@@ -147,8 +177,12 @@ impl TrainConfig {
             max_leaf_nodes: if discrete { 16 } else { 32 },
             simulation_steps: 10_000,
             num_envs: 1,
-            max_iterations: if discrete { 1500 } else { 2000 },
-            max_policy_updates: 1,
+            max_iterations: match (discrete, best) {
+                (_, true) => 600,
+                (true, false) => 1500,
+                (false, false) => 2000,
+            },
+            max_policy_updates: if best { 3 } else { 1 },
             ppo_epsilon: 0.2,
             learning_rate: 1.0,
             gamma: 0.99,
@@ -169,6 +203,12 @@ impl TrainConfig {
             value_learning_rate: 2.5e-4,
             value_epochs: 4,
             value_minibatch: 64,
+            value_clip: if best { None } else { Some(0.2) },
+            reward_scale: if best { 0.1 } else { 1.0 },
+            sigma: SigmaMode::Schedule,
+            refine: false,
+            polish_episodes: if best && !discrete { 200 } else { 0 },
+            polish_rounds: 4,
         }
     }
 
@@ -201,6 +241,14 @@ impl TrainConfig {
         }
         if self.eval_interval == 0 || self.eval_episodes == 0 || self.evaluation_rollouts == 0 {
             return fail("--eval-interval, --eval-episodes and --evaluation-rollouts must be at least 1");
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return fail("--reward-scale must be a positive number");
+        }
+        if let SigmaMode::Learned { min_std } = self.sigma
+            && !(min_std > 0.0 && min_std <= 7.0)
+        {
+            return fail("--min-std must be in (0, 7]");
         }
         if self.value_minibatch == 0 {
             return fail("--value-minibatch must be at least 1");

@@ -10,7 +10,7 @@ pub fn to_tree(
     reg: &RegressionTree,
     obs_dim: usize,
     kind: ActionKind,
-    mut leaf_params: impl FnMut(&[f64]) -> Vec<f32>,
+    leaf_params: impl Fn(&[f64]) -> Vec<f32>,
 ) -> Result<(OwnedTree, Vec<u64>), TreeError> {
     let n = reg.nodes.len();
     let mut order = Vec::with_capacity(n);

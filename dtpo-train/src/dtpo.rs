@@ -7,7 +7,7 @@
 //! deterministic evaluation of the post-update tree and best-tree selection.
 
 use crate::cart::{CartParams, CartWorkspace};
-use crate::config::{Algo, ObsEncodingConfig, Selection, TrainConfig};
+use crate::config::{Algo, ObsEncodingConfig, Selection, SigmaMode, TrainConfig};
 use crate::convert::to_tree;
 use crate::gae;
 use crate::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
@@ -378,8 +378,15 @@ impl Trainer {
         self.value.predict(&batch.obs, &mut v_old);
         let v_old64: Vec<f64> = v_old.iter().map(|v| f64::from(*v)).collect();
         let bootstrap = vec![0.0; cfg.num_envs];
+        let scaled: Vec<f64>;
+        let rewards = if cfg.reward_scale == 1.0 {
+            &batch.rewards
+        } else {
+            scaled = batch.rewards.iter().map(|r| r * cfg.reward_scale).collect();
+            &scaled
+        };
         let raw_adv = gae::advantages(
-            &batch.rewards,
+            rewards,
             &v_old64,
             &batch.dones,
             &bootstrap,
@@ -414,7 +421,7 @@ impl Trainer {
         }
 
         // 8. Value update.
-        let clip = Some(cfg.ppo_epsilon as f32);
+        let clip = cfg.value_clip.map(|c| c as f32);
         let value_loss = self.value.update_clipped(
             &batch.obs,
             &returns,
@@ -544,10 +551,29 @@ impl Trainer {
             random_state,
         };
 
+        let encoding = self.encoding;
+        let sigma_mode = cfg.sigma;
+        let leaf = |v: &[f64]| -> Vec<f32> {
+            if discrete {
+                return discrete_leaf(v);
+            }
+            let mut mean = (v[0] as f32).clamp(-TORQUE, TORQUE);
+            if let Some(fp) = encoding {
+                mean = fp.dequantize(fp.quantize(mean)).clamp(-TORQUE, TORQUE);
+            }
+            let std = match sigma_mode {
+                SigmaMode::Schedule => sigma,
+                SigmaMode::Learned { min_std } => {
+                    let ls = v[1].clamp(min_std.ln(), 2.0);
+                    (ls.exp() as f32).max(f32::MIN_POSITIVE)
+                }
+            };
+            vec![mean, std]
+        };
         let mut z = z_old.to_vec();
         let mut grad = vec![0.0; z.len()];
         let mut best: Option<(f64, OwnedTree, Vec<u64>)> = None;
-        for _ in 0..cfg.max_policy_updates {
+        for pass in 0..cfg.max_policy_updates {
             loss(&z, Some(&mut grad));
             m.grad_norm = match cfg.grad_clip_norm {
                 Some(c) if !discrete => surrogate::clip_global_norm(&mut grad, c),
@@ -558,20 +584,19 @@ impl Trainer {
             } else {
                 surrogate::continuous_targets(&z, &grad, eta, -f64::from(TORQUE), f64::from(TORQUE))
             };
+            if pass == 0 && cfg.refine {
+                // Keep the structure, move the leaves: each leaf's value is the mean target of
+                // the samples it holds (a leaf with none keeps its old value).
+                if let Some(refined) = refit_leaves(self.policy.tree(), batch, &targets, k, &leaf) {
+                    let ids: Vec<usize> = (0..n).map(|i| refined.leaf_id(batch.obs_row(i)).unwrap_or(0)).collect();
+                    let after = loss(&outputs(&refined, &ids), None);
+                    if best.as_ref().is_none_or(|(l, _, _)| after > *l) {
+                        best = Some((after, refined, self.samples.clone()));
+                    }
+                }
+            }
             let Ok(reg) = self.cart.fit(&batch.obs, OBS, &targets, k, &params) else {
                 break;
-            };
-            let encoding = self.encoding;
-            let leaf = |v: &[f64]| -> Vec<f32> {
-                if discrete {
-                    discrete_leaf(v)
-                } else {
-                    let mut mean = (v[0] as f32).clamp(-TORQUE, TORQUE);
-                    if let Some(fp) = encoding {
-                        mean = fp.dequantize(fp.quantize(mean)).clamp(-TORQUE, TORQUE);
-                    }
-                    vec![mean, sigma]
-                }
             };
             let Ok((candidate, samples)) = to_tree(&reg, OBS, kind, leaf) else {
                 break;
@@ -607,6 +632,40 @@ impl Trainer {
             self.config.gamma,
         )
     }
+}
+
+/// The current structure with every leaf re-estimated as the mean target of its samples.
+fn refit_leaves(
+    tree: &OwnedTree,
+    batch: &rollout::Batch,
+    targets: &[f64],
+    k: usize,
+    leaf: &dyn Fn(&[f64]) -> Vec<f32>,
+) -> Option<OwnedTree> {
+    let n_leaves = tree.n_leaves();
+    let mut sums = vec![0.0f64; n_leaves * k];
+    let mut counts = vec![0usize; n_leaves];
+    for i in 0..batch.len() {
+        let id = tree.leaf_id(batch.obs_row(i)).ok()?;
+        counts[id] += 1;
+        for j in 0..k {
+            sums[id * k + j] += targets[i * k + j];
+        }
+    }
+    let stride = tree.kind().stride();
+    let mut params = Vec::with_capacity(n_leaves * stride);
+    for id in 0..n_leaves {
+        if counts[id] == 0 {
+            params.extend_from_slice(&tree.params()[id * stride..(id + 1) * stride]);
+        } else {
+            let mean: Vec<f64> = sums[id * k..(id + 1) * k]
+                .iter()
+                .map(|s| s / counts[id] as f64)
+                .collect();
+            params.extend(leaf(&mean));
+        }
+    }
+    OwnedTree::new(tree.obs_dim(), tree.kind(), tree.nodes().to_vec(), params).ok()
 }
 
 /// A discrete leaf from the mean target probabilities: the reference's logits `ln(p + 1e-6)`,

@@ -3,7 +3,8 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, TrainConfig};
-use dtpo_train::{commands, run};
+use dtpo_train::rpo::RpoConfig;
+use dtpo_train::{commands, rpo_run, run, sweep};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -27,6 +28,84 @@ enum Command {
     Check(CheckArgs),
     /// Fly a firmware binary in the simulated hardware-in-the-loop rig (frames over its stdin/stdout).
     Fly(FlyArgs),
+    /// Tune a DTPO-c tree's leaf means on fixed start states, keeping its structure.
+    Polish(PolishArgs),
+    /// Run one of the paper's experiment grids (restartable; one run per core).
+    Sweep(SweepArgs),
+    /// Write DIR/report.md with the paper's tables and plots for a sweep directory.
+    Report(ReportArgs),
+}
+
+/// Every algorithm `train` knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum AlgoArg {
+    /// DTPO-c: Gaussian leaves on the continuous torque.
+    #[value(name = "dtpo-c")]
+    DtpoC,
+    /// Discrete DTPO on K evenly spaced torques.
+    Dtpo,
+    /// CleanRL's RPO (neural baseline, Table 5).
+    Rpo,
+    /// CleanRL's PPO (neural baseline).
+    Ppo,
+}
+
+#[derive(Debug, Args)]
+struct SweepArgs {
+    /// Which grid.
+    #[arg(long, value_enum)]
+    study: sweep::Study,
+    /// Seeds, e.g. 1-6 or 1,2,3.
+    #[arg(long, default_value = "1-6")]
+    seeds: String,
+    /// The sweep directory (DIR/<setting>/seed<N>).
+    #[arg(long)]
+    out: PathBuf,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Print one command per line instead of running (for GNU parallel or a Slurm array).
+    #[arg(long)]
+    print_commands: bool,
+    /// Reduced budget: iterations of tree runs.
+    #[arg(long)]
+    max_iterations: Option<usize>,
+    /// Reduced budget: steps per iteration of tree runs.
+    #[arg(long)]
+    simulation_steps: Option<usize>,
+    /// Reduced budget: total steps of RPO/PPO runs.
+    #[arg(long)]
+    total_timesteps: Option<u64>,
+    /// Episodes of every final evaluation.
+    #[arg(long)]
+    evaluation_rollouts: Option<usize>,
+    /// Write the report when the sweep ends.
+    #[arg(long)]
+    report: bool,
+}
+
+#[derive(Debug, Args)]
+struct PolishArgs {
+    /// The tree.json to polish.
+    tree: PathBuf,
+    /// Where to write the polished tree.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Search start states (the training selection set of --seed).
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// Seed of the search and final start states.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Passes over the leaves.
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+}
+
+#[derive(Debug, Args)]
+struct ReportArgs {
+    /// The sweep directory.
+    dir: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -73,7 +152,7 @@ struct TrainArgs {
     preset: Preset,
     /// Algorithm.
     #[arg(long, value_enum, default_value = "dtpo-c")]
-    algo: Algo,
+    algo: AlgoArg,
     /// Environment.
     #[arg(long = "env", alias = "env-name", default_value = "Pendulum-v1")]
     env_name: String,
@@ -149,14 +228,118 @@ struct TrainArgs {
     /// Candidate scoring: fresh start states each time (reference) or a fixed set.
     #[arg(long, value_enum)]
     selection: Option<Selection>,
+    /// Clip of the value update around V_old, in reward units (reference 0.2); `none` = off.
+    #[arg(long)]
+    value_clip: Option<String>,
+    /// Multiply rewards by this for GAE and the critic.
+    #[arg(long)]
+    reward_scale: Option<f64>,
+    /// DTPO-c leaf σ: the reference's schedule, or learned per leaf.
+    #[arg(long, value_parser = ["schedule", "learned"])]
+    sigma: Option<String>,
+    /// Floor of a learned σ.
+    #[arg(long, default_value_t = 0.1)]
+    min_std: f64,
+    /// Also try the current structure with re-estimated leaves each iteration.
+    #[arg(long)]
+    refine: bool,
+    /// Value-function epochs per iteration.
+    #[arg(long)]
+    value_epochs: Option<usize>,
+    /// After training, polish the leaf means on this many search start states (0 = off).
+    #[arg(long)]
+    polish_episodes: Option<usize>,
+    /// Value-function Adam learning rate.
+    #[arg(long)]
+    value_learning_rate: Option<f64>,
+    /// RPO/PPO: total environment steps.
+    #[arg(long)]
+    total_timesteps: Option<u64>,
+    /// RPO/PPO: steps per iteration.
+    #[arg(long)]
+    num_steps: Option<usize>,
+    /// RPO/PPO: minibatches per epoch.
+    #[arg(long)]
+    num_minibatches: Option<usize>,
+    /// RPO/PPO: epochs per iteration.
+    #[arg(long)]
+    update_epochs: Option<usize>,
+    /// RPO/PPO: per-minibatch advantage normalization (true/false).
+    #[arg(long)]
+    norm_adv: Option<bool>,
+    /// RPO/PPO: policy clip.
+    #[arg(long)]
+    clip_coef: Option<f64>,
+    /// RPO/PPO: clipped value loss (true/false).
+    #[arg(long)]
+    clip_vloss: Option<bool>,
+    /// RPO/PPO: entropy coefficient.
+    #[arg(long)]
+    ent_coef: Option<f64>,
+    /// RPO/PPO: value-loss coefficient.
+    #[arg(long)]
+    vf_coef: Option<f64>,
+    /// RPO/PPO: global gradient-norm clip.
+    #[arg(long)]
+    max_grad_norm: Option<f64>,
+    /// RPO/PPO: early stop of the epochs above this approximate KL.
+    #[arg(long)]
+    target_kl: Option<f64>,
+    /// RPO: uniform noise ±alpha on the mean during the update.
+    #[arg(long)]
+    rpo_alpha: Option<f64>,
+    /// RPO/PPO: anneal the learning rate (true/false; default true).
+    #[arg(long = "anneal")]
+    rpo_anneal_lr: Option<bool>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
 }
 
 impl TrainArgs {
+    fn rpo_config(&self) -> Result<RpoConfig> {
+        let mut c = if self.algo == AlgoArg::Ppo {
+            RpoConfig::ppo()
+        } else {
+            RpoConfig::rpo()
+        };
+        macro_rules! set {
+            ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
+        }
+        set!(
+            total_timesteps,
+            num_steps,
+            num_minibatches,
+            update_epochs,
+            norm_adv,
+            clip_coef,
+            clip_vloss,
+            ent_coef,
+            vf_coef,
+            max_grad_norm,
+            learning_rate,
+            gamma,
+            gae_lambda,
+            seed
+        );
+        if self.rpo_alpha.is_some() {
+            c.rpo_alpha = self.rpo_alpha.unwrap_or(c.rpo_alpha);
+        }
+        if let Some(v) = self.rpo_anneal_lr {
+            c.anneal_lr = v;
+        }
+        c.target_kl = self.target_kl.or(c.target_kl);
+        c.validate().map_err(anyhow::Error::msg)?;
+        Ok(c)
+    }
+
     fn config(&self) -> Result<TrainConfig> {
-        let mut c = TrainConfig::preset(self.preset, self.algo);
+        let algo = if self.algo == AlgoArg::Dtpo {
+            Algo::Dtpo
+        } else {
+            Algo::DtpoC
+        };
+        let mut c = TrainConfig::preset(self.preset, algo);
         c.env_name = self.env_name.clone();
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
@@ -180,8 +363,27 @@ impl TrainArgs {
             obs_encoding,
             eval_interval,
             eval_episodes,
-            selection
+            selection,
+            reward_scale,
+            value_epochs,
+            value_learning_rate,
+            polish_episodes
         );
+        if let Some(v) = &self.value_clip {
+            c.value_clip = match v.as_str() {
+                "none" => None,
+                x => Some(
+                    x.parse()
+                        .with_context(|| format!("--value-clip {x}: expected a number or none"))?,
+                ),
+            };
+        }
+        match self.sigma.as_deref() {
+            Some("learned") => c.sigma = dtpo_train::config::SigmaMode::Learned { min_std: self.min_std },
+            Some(_) => c.sigma = dtpo_train::config::SigmaMode::Schedule,
+            None => {}
+        }
+        c.refine |= self.refine;
         if self.max_depth.is_some() {
             c.max_depth = self.max_depth;
         }
@@ -251,6 +453,9 @@ fn main() -> ExitCode {
         Command::Eval(a) => commands::eval(&a.tree, a.episodes, a.seed, a.initial_states.as_deref(), a.per_episode),
         Command::Show(a) => commands::show(&a.tree, a.dot),
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
+        Command::Sweep(a) => run_sweep(&a),
+        Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
+        Command::Report(a) => dtpo_train::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
         Command::Fly(a) => commands::fly(&commands::FlyRequest {
             firmware: &a.firmware,
             tree: a.tree.as_deref(),
@@ -272,7 +477,68 @@ fn main() -> ExitCode {
     }
 }
 
+fn run_sweep(a: &SweepArgs) -> Result<()> {
+    let seeds = sweep::parse_seeds(&a.seeds).map_err(anyhow::Error::msg)?;
+    let budget = sweep::Budget {
+        max_iterations: a.max_iterations,
+        simulation_steps: a.simulation_steps,
+        evaluation_rollouts: a.evaluation_rollouts,
+        total_timesteps: a.total_timesteps,
+    };
+    let jobs = sweep::jobs(a.study, &seeds, &budget);
+    if a.print_commands {
+        let exe = std::env::current_exe()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|_| "dtpo-train".into());
+        for job in &jobs {
+            println!("{}", sweep::command_line(&exe, &a.out, job));
+        }
+        return Ok(());
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let (ran, skipped) = sweep::run(&a.out, &jobs, a.jobs.unwrap_or(cores))?;
+    eprintln!("sweep: {ran} runs done, {skipped} were already complete");
+    if a.report {
+        println!("{}", dtpo_train::report::write_report(&a.out)?.display());
+    }
+    Ok(())
+}
+
+fn train_rpo(args: &TrainArgs) -> Result<()> {
+    let (trainer, dir) = match &args.resume {
+        Some(dir) => (rpo_run::resume(dir)?, dir.clone()),
+        None => {
+            let dir = args.out.clone().context("--out DIR is required")?;
+            (rpo_run::start(args.rpo_config()?, &dir)?, dir)
+        }
+    };
+    let total = trainer.config().num_iterations() as u64;
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total)
+    };
+    let episodes = args.evaluation_rollouts.unwrap_or(1000);
+    let summary = rpo_run::run_to_end(trainer, &dir, episodes, &mut |t, ret| {
+        bar.set_position(t.iteration() as u64);
+        if let Some(r) = ret {
+            bar.set_message(format!("eval return {r:.1}"));
+        }
+    })?;
+    bar.finish_and_clear();
+    let mut summary = summary;
+    if let Some(obj) = summary.as_object_mut() {
+        obj.remove("returns");
+    }
+    println!("{summary}");
+    Ok(())
+}
+
 fn train(args: TrainArgs) -> Result<()> {
+    let resuming_rpo = args.resume.as_deref().is_some_and(rpo_run::is_rpo_run);
+    if resuming_rpo || (args.resume.is_none() && matches!(args.algo, AlgoArg::Rpo | AlgoArg::Ppo)) {
+        return train_rpo(&args);
+    }
     let (trainer, dir) = match &args.resume {
         Some(dir) => (run::resume(dir)?, dir.clone()),
         None => {

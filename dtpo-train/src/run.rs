@@ -135,12 +135,17 @@ fn training_metadata(trainer: &Trainer, final_eval: Option<(usize, f64, f64)>) -
 
 fn save_tree(dir: &Path, trainer: &Trainer, final_eval: Option<(usize, f64, f64)>) -> Result<()> {
     let (policy, samples) = trainer.best_policy();
-    let doc = document(
-        &policy,
-        trainer.encoding(),
-        &samples,
-        training_metadata(trainer, final_eval),
-    );
+    save_policy_tree(dir, trainer, &policy, &samples, training_metadata(trainer, final_eval))
+}
+
+fn save_policy_tree(
+    dir: &Path,
+    trainer: &Trainer,
+    policy: &crate::policy::Policy,
+    samples: &[u64],
+    training: Map<String, Value>,
+) -> Result<()> {
+    let doc = document(policy, trainer.encoding(), samples, training);
     write_atomic(&dir.join(TREE), doc.to_json().as_bytes()).with_context(|| format!("{}", dir.join(TREE).display()))
 }
 
@@ -215,9 +220,41 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
     metrics.flush()?;
     save_checkpoint(dir, &trainer)?;
     let episodes = trainer.config().evaluation_rollouts;
-    let eval = trainer.final_evaluation(episodes);
-    let (mean, sem) = (eval.mean_return(), eval.sem_return());
-    save_tree(dir, &trainer, Some((episodes, mean, sem)))?;
+    let mut eval = trainer.final_evaluation(episodes);
+    let (mut mean, mut sem) = (eval.mean_return(), eval.sem_return());
+    let unpolished = mean;
+    let cfg = trainer.config().clone();
+    let (best, samples) = trainer.best_policy();
+    if cfg.polish_episodes > 0 && matches!(best, crate::policy::Policy::Continuous { .. }) {
+        let (polished, report) = crate::polish::polish(
+            &best,
+            trainer.encoding(),
+            cfg.seed,
+            cfg.polish_episodes,
+            cfg.polish_rounds,
+            episodes,
+        )
+        .map_err(anyhow::Error::msg)?;
+        eval = crate::rollout::evaluate(
+            &polished,
+            trainer.encoding(),
+            &crate::dtpo::final_start_states(cfg.seed, episodes),
+            cfg.gamma,
+        );
+        (mean, sem) = (eval.mean_return(), eval.sem_return());
+        let mut meta = training_metadata(&trainer, Some((episodes, mean, sem)));
+        meta.insert(
+            "polish".into(),
+            json!({
+                "search_episodes": cfg.polish_episodes, "rounds": cfg.polish_rounds, "moves": report.moves,
+                "search_return_before": report.search_before, "search_return_after": report.search_after,
+                "final_return_before": unpolished,
+            }),
+        );
+        save_policy_tree(dir, &trainer, &polished, &samples, meta)?;
+    } else {
+        save_tree(dir, &trainer, Some((episodes, mean, sem)))?;
+    }
     let cfg = trainer.config();
     let summary = json!({
         "algo": cfg.algo,
@@ -225,6 +262,7 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
         "episodes": episodes,
         "mean_return": mean,
         "sem_return": sem,
+        "unpolished_mean_return": unpolished,
         "returns": eval.returns,
         "iterations": trainer.iteration(),
         "timesteps": trainer.timesteps(),

@@ -1,0 +1,106 @@
+//! Leaf polishing: after training, tune a DTPO-c tree's leaf means by coordinate search on one
+//! fixed set of start states, without touching its structure. The tree keeps every split; only
+//! the torques change, so it is as readable as before. The result is scored on the final
+//! evaluation's start states, which the search never sees.
+
+use crate::dtpo::{final_start_states, start_states};
+use crate::policy::Policy;
+use crate::rng::Stream;
+use crate::rollout::evaluate;
+use dtpo_core::fixed::FixedPoint;
+use dtpo_core::tree::{ActionKind, OwnedTree};
+
+/// What a polish did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolishReport {
+    /// Mean return on the search's start states, before and after.
+    pub search_before: f64,
+    /// After.
+    pub search_after: f64,
+    /// Mean return on the held-out final start states, before.
+    pub final_before: f64,
+    /// After.
+    pub final_after: f64,
+    /// Its standard error after.
+    pub final_sem_after: f64,
+    /// Leaf means changed.
+    pub moves: usize,
+    /// Trees evaluated.
+    pub evaluations: usize,
+}
+
+/// Coordinate search on the leaf means: for every leaf, try moving its mean by each step (largest
+/// first) and keep a move when the mean return on `episodes` search start states improves.
+pub fn polish(
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    seed: u64,
+    episodes: usize,
+    rounds: usize,
+    final_episodes: usize,
+) -> Result<(Policy, PolishReport), String> {
+    let Policy::Continuous { tree, low, high } = policy else {
+        return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
+    };
+    if tree.kind() != (ActionKind::Continuous { dim: 1 }) {
+        return Err("polishing supports one action dimension".into());
+    }
+    let search = start_states(seed, Stream::Selection, episodes);
+    let finals = final_start_states(seed, final_episodes);
+    let score = |p: &Policy| evaluate(p, encoding, &search, 0.99).mean_return();
+    let mut params = tree.params().to_vec();
+    let build = |params: &[f32]| -> Result<Policy, String> {
+        let t = OwnedTree::new(tree.obs_dim(), tree.kind(), tree.nodes().to_vec(), params.to_vec())
+            .map_err(|e| e.to_string())?;
+        Ok(policy.with_tree(t))
+    };
+    let mut best = score(policy);
+    let search_before = best;
+    let (mut moves, mut evaluations) = (0, 1);
+    for _ in 0..rounds {
+        let mut improved = false;
+        for leaf in 0..tree.n_leaves() {
+            for step in [0.5f32, 0.25, 0.1, 0.05, 0.02] {
+                for sign in [1.0f32, -1.0] {
+                    let old = params[2 * leaf];
+                    let mut new = (old + sign * step).clamp(*low, *high);
+                    if let Some(fp) = encoding {
+                        new = fp.dequantize(fp.quantize(new)).clamp(*low, *high);
+                    }
+                    if new == old {
+                        continue;
+                    }
+                    params[2 * leaf] = new;
+                    let candidate = build(&params)?;
+                    let s = score(&candidate);
+                    evaluations += 1;
+                    if s > best {
+                        best = s;
+                        moves += 1;
+                        improved = true;
+                    } else {
+                        params[2 * leaf] = old;
+                    }
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    let polished = build(&params)?;
+    let before = evaluate(policy, encoding, &finals, 0.99);
+    let after = evaluate(&polished, encoding, &finals, 0.99);
+    Ok((
+        polished,
+        PolishReport {
+            search_before,
+            search_after: best,
+            final_before: before.mean_return(),
+            final_after: after.mean_return(),
+            final_sem_after: after.sem_return(),
+            moves,
+            evaluations,
+        },
+    ))
+}

@@ -1,0 +1,237 @@
+//! The paper's experiment grids as one command: every run is a `dtpo-train train` child process,
+//! single-threaded and deterministic, so the results do not depend on how many run at once.
+//! Finished runs (with `summary.json`) are skipped and interrupted ones resumed, so a sweep can be
+//! restarted; `--print-commands` prints the grid for an external scheduler instead.
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+
+/// Which grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Study {
+    /// Table 3: discrete DTPO for K ∈ {2,…,10, 16, 32, 64}, plus the zero action for even K.
+    Discretization,
+    /// Table 4 vs Table 5: DTPO-c against RPO and PPO.
+    Comparison,
+}
+
+/// Budget overrides for a reduced sweep (`None` keeps the paper's).
+#[derive(Clone, Debug, Default)]
+pub struct Budget {
+    /// Iterations of tree runs.
+    pub max_iterations: Option<usize>,
+    /// Steps per iteration of tree runs.
+    pub simulation_steps: Option<usize>,
+    /// Episodes of every final evaluation.
+    pub evaluation_rollouts: Option<usize>,
+    /// Total steps of RPO/PPO runs.
+    pub total_timesteps: Option<u64>,
+}
+
+/// One run of the grid.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Job {
+    /// Setting name (the subdirectory), e.g. `dtpo-k4-zero`.
+    pub setting: String,
+    /// Seed.
+    pub seed: u64,
+    /// `train` arguments, without `--out`.
+    pub args: Vec<String>,
+}
+
+/// Parses `1-6`, `1,3,5` or `2`.
+pub fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
+    let mut seeds = Vec::new();
+    for part in text.split(',') {
+        let part = part.trim();
+        let bad = || format!("--seeds {text:?}: expected e.g. 1-6 or 1,2,3");
+        if let Some((a, b)) = part.split_once('-') {
+            let (a, b): (u64, u64) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+            if a > b {
+                return Err(bad());
+            }
+            seeds.extend(a..=b);
+        } else {
+            seeds.push(part.parse().map_err(|_| bad())?);
+        }
+    }
+    Ok(seeds)
+}
+
+/// The grid of a study.
+pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
+    let mut tree_budget = Vec::new();
+    if let Some(n) = budget.max_iterations {
+        tree_budget.extend(["--max-iterations".to_owned(), n.to_string()]);
+    }
+    if let Some(n) = budget.simulation_steps {
+        tree_budget.extend(["--simulation-steps".to_owned(), n.to_string()]);
+    }
+    if let Some(n) = budget.evaluation_rollouts {
+        tree_budget.extend(["--evaluation-rollouts".to_owned(), n.to_string()]);
+    }
+    let strings = |v: &[&str]| v.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
+    let mut settings: Vec<(String, Vec<String>)> = Vec::new();
+    match study {
+        Study::Discretization => {
+            for k in [2usize, 3, 4, 5, 6, 7, 8, 9, 10, 16, 32, 64] {
+                let base = strings(&["--preset", "paper", "--algo", "dtpo", "--actions"]);
+                let mut args = base.clone();
+                args.push(k.to_string());
+                args.extend(tree_budget.iter().cloned());
+                settings.push((format!("dtpo-k{k}"), args.clone()));
+                // Table 2 starts at K = 4 (K = 2 plus zero is K = 3).
+                if k % 2 == 0 && k > 2 {
+                    args.push("--add-zero-action".into());
+                    settings.push((format!("dtpo-k{k}-zero"), args));
+                }
+            }
+        }
+        Study::Comparison => {
+            let mut c = strings(&["--preset", "paper", "--algo", "dtpo-c"]);
+            c.extend(tree_budget.iter().cloned());
+            settings.push(("dtpo-c".into(), c));
+            for algo in ["rpo", "ppo"] {
+                let mut a = strings(&["--algo", algo]);
+                if let Some(n) = budget.total_timesteps {
+                    a.extend(["--total-timesteps".to_owned(), n.to_string()]);
+                }
+                if let Some(n) = budget.evaluation_rollouts {
+                    a.extend(["--evaluation-rollouts".to_owned(), n.to_string()]);
+                }
+                settings.push((algo.into(), a));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (setting, args) in settings {
+        for seed in seeds {
+            let mut a = args.clone();
+            a.extend(["--seed".to_owned(), seed.to_string(), "--quiet".to_owned()]);
+            out.push(Job {
+                setting: setting.clone(),
+                seed: *seed,
+                args: a,
+            });
+        }
+    }
+    out
+}
+
+/// Where a job's run directory is.
+pub fn run_dir(root: &Path, job: &Job) -> PathBuf {
+    root.join(&job.setting).join(format!("seed{}", job.seed))
+}
+
+/// The shell command of a job (for `--print-commands`).
+pub fn command_line(exe: &str, root: &Path, job: &Job) -> String {
+    let dir = run_dir(root, job);
+    let resume = dir.join(crate::run::CHECKPOINT).exists() || crate::rpo_run::is_rpo_run(&dir);
+    if resume {
+        format!("{exe} train --resume {} --quiet", dir.display())
+    } else {
+        format!("{exe} train {} --out {}", job.args.join(" "), dir.display())
+    }
+}
+
+/// Runs every job not finished yet, `parallel` at a time. Returns (ran, skipped).
+pub fn run(root: &Path, jobs: &[Job], parallel: usize) -> Result<(usize, usize)> {
+    let exe = std::env::current_exe().context("locating dtpo-train")?;
+    let pending: Vec<&Job> = jobs
+        .iter()
+        .filter(|j| !run_dir(root, j).join(crate::run::SUMMARY).exists())
+        .collect();
+    let skipped = jobs.len() - pending.len();
+    eprintln!(
+        "sweep: {} runs, {} already complete, {} to run on {} cores",
+        jobs.len(),
+        skipped,
+        pending.len(),
+        parallel
+    );
+    let queue = Mutex::new(pending.into_iter());
+    let failures = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..parallel.max(1) {
+            s.spawn(|| {
+                // The closure drops the lock before the run starts, so runs proceed in parallel.
+                let next_job = || queue.lock().ok().and_then(|mut q| q.next());
+                while let Some(job) = next_job() {
+                    let dir = run_dir(root, job);
+                    let mut cmd = Command::new(&exe);
+                    if dir.join(crate::run::CHECKPOINT).exists() || crate::rpo_run::is_rpo_run(&dir) {
+                        cmd.args(["train", "--resume"]).arg(&dir).arg("--quiet");
+                    } else {
+                        cmd.arg("train").args(&job.args).arg("--out").arg(&dir);
+                    }
+                    let ok = cmd
+                        .stdout(std::process::Stdio::null())
+                        .status()
+                        .is_ok_and(|s| s.success());
+                    eprintln!(
+                        "sweep: {} seed {} {}",
+                        job.setting,
+                        job.seed,
+                        if ok { "done" } else { "FAILED" }
+                    );
+                    if !ok && let Ok(mut f) = failures.lock() {
+                        f.push(format!("{} seed {}", job.setting, job.seed));
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap_or_default();
+    if !failures.is_empty() {
+        bail!("{} runs failed: {}", failures.len(), failures.join(", "));
+    }
+    Ok((jobs.len() - skipped, skipped))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grids_have_the_papers_settings() {
+        let seeds = parse_seeds("1-6").unwrap();
+        assert_eq!(seeds, [1, 2, 3, 4, 5, 6]);
+        assert_eq!(parse_seeds("1,3").unwrap(), [1, 3]);
+        assert!(parse_seeds("3-1").is_err() && parse_seeds("x").is_err());
+        let d = jobs(Study::Discretization, &seeds, &Budget::default());
+        // 12 K values + 7 even ones with the zero action, 6 seeds each
+        assert_eq!(d.len(), 19 * 6);
+        assert!(
+            d.iter()
+                .any(|j| j.setting == "dtpo-k64-zero" && j.args.contains(&"--add-zero-action".to_owned()))
+        );
+        assert!(!d.iter().any(|j| j.setting == "dtpo-k5-zero"));
+        let c = jobs(
+            Study::Comparison,
+            &[1, 2, 3],
+            &Budget {
+                max_iterations: Some(50),
+                ..Budget::default()
+            },
+        );
+        assert_eq!(
+            c.iter()
+                .map(|j| j.setting.as_str())
+                .collect::<std::collections::BTreeSet<_>>()
+                .len(),
+            3
+        );
+        assert!(
+            c.iter()
+                .filter(|j| j.setting == "dtpo-c")
+                .all(|j| j.args.windows(2).any(|w| w == ["--max-iterations", "50"]))
+        );
+        let line = command_line("dtpo-train", Path::new("sw"), &c[0]);
+        assert!(
+            line.starts_with("dtpo-train train --preset paper --algo dtpo-c")
+                && line.ends_with("--out sw/dtpo-c/seed1")
+        );
+    }
+}
