@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Prints the firmware's embedded cost figures: .text size of each build, the policy's share of it
-# (the delta against the same firmware built with a one-leaf policy), instructions per control
+# (the delta against the same firmware built with a 3-split policy that reads every observation), instructions per control
 # step (callgrind, replaying recorded sensor frames), and closed-loop steps per second.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,13 +8,20 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cargo build -q --release -p dtpo-train -p dtpo-codegen
 
-# A one-leaf policy with the same interface, for the size delta.
+# A minimal policy with the same interface that still reads every observation (so that the
+# observation code stays live in the baseline), for the size delta: three splits, four leaves.
 cat > "$work/one-leaf.tree.json" <<'JSON'
 {"format": "dtpo-tree", "version": 1, "env": "Pendulum-v1",
  "features": ["cos_theta", "sin_theta", "theta_dot"],
  "action": {"kind": "continuous", "low": [-2.0], "high": [2.0]},
  "obs_encoding": {"kind": "fixed", "frac_bits": 16},
- "nodes": [{"mean": [0.0], "std": [1.0]}]}
+ "nodes": [{"feature": 0, "threshold": 0.5, "left": 1, "right": 2},
+           {"mean": [-1.0], "std": [1.0]},
+           {"feature": 1, "threshold": 0.0, "left": 3, "right": 4},
+           {"mean": [1.0], "std": [1.0]},
+           {"feature": 2, "threshold": 0.0, "left": 5, "right": 6},
+           {"mean": [0.5], "std": [1.0]},
+           {"mean": [-0.5], "std": [1.0]}]}
 JSON
 target/release/dtpo-codegen "$work/one-leaf.tree.json" -o "$work/one-leaf.rs"
 

@@ -19,8 +19,8 @@ if [ -f "$out/checkpoint.bin" ]; then
   echo "==> continuing the run in $out"
   target/release/dtpo-train train --resume "$out"
 else
-  echo "==> training (DTPO-c, default preset, 32 leaves, fixed:16 observations, seed $seed) into $out"
-  target/release/dtpo-train train --obs-encoding fixed:16 --seed "$seed" --out "$out"
+  echo "==> training (DTPO-c, best preset, 32 leaves, fixed:16 observations, seed $seed) into $out"
+  target/release/dtpo-train train --preset best --obs-encoding fixed:16 --seed "$seed" --out "$out"
 fi
 
 echo "==> generating $out/policy.rs"

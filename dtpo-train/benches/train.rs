@@ -1,8 +1,9 @@
 //! Time per training iteration, split into rollout, value fit, tree fit and evaluation.
 //!
 //! `cargo bench -p dtpo-train` runs `DTPO_BENCH_ITERS` iterations (default 200) of the paper's
-//! DTPO-c configuration (Table 4) and of a discretization run (Table 3, K = 5), single-threaded,
-//! and extrapolates to the full runs (2000 and 1500 iterations). The σ schedule is the full run's,
+//! DTPO-c configuration (Table 4) and of discretization runs (Table 3, K = 5 and, a quarter as
+//! many, K = 64), single-threaded, and extrapolates to the full runs (2000 and 1500 iterations);
+//! then RPO's environment steps per second (Table 5, a quarter as many iterations). The σ schedule is the full run's,
 //! so the iterations measured are the ones at the start of a full run.
 
 use dtpo_train::config::{Algo, Preset, TrainConfig};
@@ -33,6 +34,25 @@ fn measure(name: &str, config: TrainConfig, full: usize, iters: usize) {
     );
 }
 
+/// RPO (Table 5) environment steps per second, including its updates.
+fn measure_rpo(iters: usize) {
+    let mut cfg = dtpo_train::rpo::RpoConfig::rpo();
+    cfg.total_timesteps = 1_000_000;
+    let mut trainer = dtpo_train::rpo::RpoTrainer::new(cfg).expect("valid config");
+    let clock = Instant::now();
+    for _ in 0..iters {
+        if trainer.step().is_none() {
+            break;
+        }
+    }
+    let secs = clock.elapsed().as_secs_f64();
+    println!(
+        "rpo (Table 5, 2048 steps/iteration, 10 epochs × 32 minibatches): {:.0} environment steps/s, {:.1} ms/iteration",
+        trainer.timesteps() as f64 / secs,
+        secs / trainer.iteration().max(1) as f64 * 1e3
+    );
+}
+
 fn main() {
     let iters = std::env::var("DTPO_BENCH_ITERS")
         .ok()
@@ -47,4 +67,8 @@ fn main() {
     let mut disc = TrainConfig::preset(Preset::Paper, Algo::Dtpo);
     disc.num_discrete_actions = 5;
     measure("dtpo K=5 paper (16 leaves, 10 000 steps)", disc, 1500, iters);
+    let mut k64 = TrainConfig::preset(Preset::Paper, Algo::Dtpo);
+    k64.num_discrete_actions = 64;
+    measure("dtpo K=64 paper (16 leaves, 10 000 steps)", k64, 1500, iters / 4);
+    measure_rpo(iters / 4);
 }

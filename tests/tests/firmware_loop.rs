@@ -117,7 +117,9 @@ fn firmware_links_neither_std_nor_libc() {
 
 fn check_flight(fixed: bool) {
     let (policy, encoding, doc) = read_policy(&tree_path()).unwrap();
-    let starts = final_start_states(1, episodes());
+    // The start states of the tree's recorded final evaluation (its first `episodes()` of them).
+    let seed = doc.training["final_evaluation"]["seed"].as_u64().unwrap();
+    let starts = final_start_states(seed, episodes());
     let expected = evaluate(&policy, encoding, &starts, 0.99);
     let report = fly(firmware(fixed), &starts, None).unwrap();
     assert_eq!(report.returns.len(), starts.len());
