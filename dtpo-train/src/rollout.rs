@@ -169,6 +169,14 @@ pub fn sem(x: &[f64]) -> f64 {
 /// start state. This is the one evaluation of the project: training's selection and final report,
 /// `dtpo-train eval`, and the firmware loop test all compute returns this way.
 pub fn evaluate(policy: &Policy, encoding: Option<FixedPoint>, starts: &[PendulumState], gamma: f64) -> Evaluation {
+    evaluate_with(starts, gamma, |obs| {
+        policy.deterministic_torque(&tree_input(obs, encoding))
+    })
+}
+
+/// The evaluation protocol for any deterministic controller: one full Pendulum episode from each
+/// start state with the torque `act(obs)` (the neural baselines use this too).
+pub fn evaluate_with(starts: &[PendulumState], gamma: f64, mut act: impl FnMut([f32; OBS]) -> f32) -> Evaluation {
     let mut out = Evaluation {
         returns: Vec::with_capacity(starts.len()),
         discounted: Vec::with_capacity(starts.len()),
@@ -178,8 +186,7 @@ pub fn evaluate(policy: &Policy, encoding: Option<FixedPoint>, starts: &[Pendulu
         let mut obs = env.reset_to(*start);
         let (mut ret, mut disc, mut g) = (0.0, 0.0, 1.0);
         loop {
-            let torque = policy.deterministic_torque(&tree_input(obs, encoding));
-            let step = env.step(&[torque]);
+            let step = env.step(&[act(obs)]);
             ret += step.reward;
             disc += g * step.reward;
             g *= gamma;

@@ -18,7 +18,7 @@ use crate::mlp::init::shuffle;
 use crate::mlp::{MlpScratch, explained_variance};
 use crate::rng::{Stream, stream};
 use crate::rollout::Evaluation;
-use dtpo_core::env::{Env, Pendulum, PendulumState};
+use dtpo_core::env::PendulumState;
 use dtpo_core::gaussian::standard_normal;
 use serde::{Deserialize, Serialize};
 
@@ -249,29 +249,8 @@ impl RpoTrainer {
     /// Flies the deterministic policy for one full episode from each start state with
     /// dtpo-core's Pendulum, the protocol of `rollout::evaluate`. The statistics stay frozen.
     pub fn evaluate(&self, starts: &[PendulumState], gamma: f64) -> Evaluation {
-        let mut out = Evaluation {
-            returns: Vec::with_capacity(starts.len()),
-            discounted: Vec::with_capacity(starts.len()),
-        };
         let mut scratch = MlpScratch::new();
-        let mut env = Pendulum::default();
-        for start in starts {
-            let mut obs = env.reset_to(*start);
-            let (mut ret, mut disc, mut g) = (0.0, 0.0, 1.0);
-            loop {
-                let step = env.step(&[self.deterministic_torque(obs, &mut scratch)]);
-                ret += step.reward;
-                disc += g * step.reward;
-                g *= gamma;
-                obs = step.obs;
-                if step.done() {
-                    break;
-                }
-            }
-            out.returns.push(ret);
-            out.discounted.push(disc);
-        }
-        out
+        crate::rollout::evaluate_with(starts, gamma, |obs| self.deterministic_torque(obs, &mut scratch))
     }
 
     /// Runs one iteration. Returns `None` when the run is finished (nothing was done).
