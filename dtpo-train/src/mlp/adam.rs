@@ -6,6 +6,7 @@
 /// they differ only in operation order and hence f32 rounding:
 /// * `Optax` (`optax.adam`, eps_root = 0): `m̂ = m/(1−β1ᵗ)`, `v̂ = v/(1−β2ᵗ)`,
 ///   `p += −lr · m̂/(sqrt(v̂) + eps)`; moments `m = (1−β1)g + β1 m`, `v = (1−β2)g² + β2 v`.
+///   Every intermediate is flushed to zero when subnormal, as JAX on CPU does.
 /// * `Torch` (`torch.optim.Adam`, single-tensor path): `m.lerp_(g, 1−β1)`,
 ///   `v = v·β2 + (1−β2)·g·g`, `denom = sqrt(v)/sqrt(1−β2ᵗ) + eps`,
 ///   `p += (−lr/(1−β1ᵗ)) · m / denom` (bias corrections in f64, as Python floats).
@@ -123,12 +124,17 @@ impl Adam {
                     .zip(self.m.iter_mut())
                     .zip(self.v.iter_mut())
                 {
-                    *m = one_m_b1 * g + b1 * *m;
-                    *v = one_m_b2 * (g * g) + b2 * *v;
-                    let m_hat = *m / bc1;
-                    let v_hat = *v / bc2;
-                    let u = m_hat / (v_hat.sqrt() + eps);
-                    *p += neg_lr * u;
+                    // XLA:CPU runs with FTZ and DAZ set, so the reference never sees a subnormal.
+                    // Emulating that is faithful *and* fast: once the clipped value loss zeroes
+                    // whole minibatches, `m` decays geometrically, and subnormal arithmetic is
+                    // ~100× slower on x86 (it made late iterations 3× slower before this flush).
+                    let g = flush_subnormal(g);
+                    *m = flush_subnormal(one_m_b1 * g + b1 * *m);
+                    *v = flush_subnormal(one_m_b2 * (g * g) + b2 * *v);
+                    let m_hat = flush_subnormal(*m / bc1);
+                    let v_hat = flush_subnormal(*v / bc2);
+                    let u = flush_subnormal(m_hat / (v_hat.sqrt() + eps));
+                    *p = flush_subnormal(*p + flush_subnormal(neg_lr * u));
                 }
             }
             AdamVariant::Torch => {
@@ -153,6 +159,17 @@ impl Adam {
                 }
             }
         }
+    }
+}
+
+/// A subnormal `x` as a zero of the same sign, anything else unchanged: what an FPU in
+/// flush-to-zero / denormals-are-zero mode does (LLVM's `denormal-fp-math=preserve-sign`).
+#[inline]
+pub fn flush_subnormal(x: f32) -> f32 {
+    if x.abs() < f32::MIN_POSITIVE {
+        0.0f32.copysign(x)
+    } else {
+        x
     }
 }
 

@@ -458,6 +458,30 @@ fn adam_many_steps_match_f64_formula_and_set_lr() {
     }
 }
 
+/// Zero gradients after one real step make `m` decay by β1 per step; without the flush it
+/// would pass through the subnormal range (≈ 800 steps) and stay there for ≈ 200 more.
+#[test]
+fn optax_adam_flushes_decaying_moments_like_xla_cpu() {
+    assert_eq!(flush_subnormal(f32::MIN_POSITIVE), f32::MIN_POSITIVE);
+    assert_eq!(flush_subnormal(1e-40).to_bits(), 0);
+    assert_eq!(flush_subnormal(-1e-40).to_bits(), (-0.0f32).to_bits());
+    assert!(flush_subnormal(f32::NAN).is_nan());
+    for (variant, expect_flushed) in [(AdamVariant::Optax, true), (AdamVariant::Torch, false)] {
+        let mut adam = Adam::new(1, 1e-3, 1e-8, variant);
+        let mut p = [0.5f32];
+        adam.step(&mut p, &[1e-3]);
+        let mut saw_subnormal = false;
+        for _ in 0..1000 {
+            adam.step(&mut p, &[0.0]);
+            saw_subnormal |= adam.moments().0[0].is_subnormal();
+        }
+        assert_eq!(saw_subnormal, !expect_flushed, "{variant:?}");
+        if expect_flushed {
+            assert_eq!(adam.moments().0[0], 0.0);
+        }
+    }
+}
+
 #[test]
 fn clip_grad_norm_like_torch() {
     let mut g = [3.0f32, 4.0];
