@@ -14,7 +14,7 @@ use crate::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
 use crate::policy::Policy;
 use crate::rng::{Stream, stream};
 use crate::rollout::{self, EnvSlot, Evaluation, OBS};
-use crate::surrogate::{self, sigma_schedule};
+use crate::surrogate::{self, sigma_schedule_from};
 use dtpo_core::env::{DiscreteActions, PendulumState};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
@@ -355,6 +355,22 @@ impl Trainer {
         }
     }
 
+    /// Per batch step: V(final observation) at each time-limit done (in the critic's reward
+    /// units), 0 elsewhere.
+    fn truncation_values(&self, batch: &rollout::Batch) -> Vec<f64> {
+        let mut out = vec![0.0; batch.len()];
+        if batch.truncations.is_empty() {
+            return out;
+        }
+        let obs: Vec<f32> = batch.truncations.iter().flat_map(|(_, o)| *o).collect();
+        let mut v = vec![0.0f32; batch.truncations.len()];
+        self.value.predict(&obs, &mut v);
+        for ((i, _), v) in batch.truncations.iter().zip(v) {
+            out[*i] = f64::from(v);
+        }
+        out
+    }
+
     /// Runs one iteration. Returns `None` when the run is finished (nothing was done).
     pub fn step(&mut self) -> Option<IterationMetrics> {
         if self.finished() {
@@ -385,11 +401,13 @@ impl Trainer {
             scaled = batch.rewards.iter().map(|r| r * cfg.reward_scale).collect();
             &scaled
         };
-        let raw_adv = gae::advantages(
+        let done_values = cfg.bootstrap_truncation.then(|| self.truncation_values(&batch));
+        let raw_adv = gae::advantages_with_truncation(
             rewards,
             &v_old64,
             &batch.dones,
             &bootstrap,
+            done_values.as_deref(),
             cfg.num_envs,
             cfg.gamma,
             cfg.gae_lambda,
@@ -542,7 +560,7 @@ impl Trainer {
         } else {
             cfg.learning_rate
         };
-        let sigma = sigma_schedule(t, cfg.max_iterations) as f32;
+        let sigma = sigma_schedule_from(t, cfg.max_iterations, cfg.sigma_decay_start) as f32;
         let params = CartParams {
             max_leaf_nodes: Some(cfg.max_leaf_nodes),
             max_depth: cfg.max_depth,
@@ -790,7 +808,7 @@ mod tests {
             if m.accepted {
                 saw_accept = true;
                 assert!(m.surrogate >= m.surrogate_before);
-                let sigma = sigma_schedule(m.iteration, 20) as f32;
+                let sigma = surrogate::sigma_schedule(m.iteration, 20) as f32;
                 assert!(after.params.chunks(2).all(|p| p[1] == sigma));
             } else {
                 assert_eq!(

@@ -15,8 +15,26 @@ pub fn advantages(
     gamma: f64,
     lambda: f64,
 ) -> Vec<f64> {
+    advantages_with_truncation(rewards, values, dones, bootstrap, None, n_envs, gamma, lambda)
+}
+
+/// [`advantages`], but a done step `i` bootstraps with `done_values[i]` (V of the episode's final
+/// observation for a time limit, 0 for a true termination): `δ_t = r_t + γ·V_final − V_t`. The
+/// trace is still cut, so the next episode's advantages never leak back.
+#[allow(clippy::too_many_arguments)]
+pub fn advantages_with_truncation(
+    rewards: &[f64],
+    values: &[f64],
+    dones: &[bool],
+    bootstrap: &[f64],
+    done_values: Option<&[f64]>,
+    n_envs: usize,
+    gamma: f64,
+    lambda: f64,
+) -> Vec<f64> {
     let n = rewards.len();
     debug_assert!(values.len() == n && dones.len() == n && bootstrap.len() == n_envs && n.is_multiple_of(n_envs));
+    debug_assert!(done_values.is_none_or(|d| d.len() == n));
     let mut adv = vec![0.0; n];
     let steps = n / n_envs;
     for (e, last_value) in bootstrap.iter().enumerate() {
@@ -25,7 +43,11 @@ pub fn advantages(
         for t in (0..steps).rev() {
             let i = t * n_envs + e;
             let not_done = if dones[i] { 0.0 } else { 1.0 };
-            let delta = rewards[i] + gamma * not_done * next_value - values[i];
+            let after = match done_values {
+                Some(d) if dones[i] => d[i],
+                _ => not_done * next_value,
+            };
+            let delta = rewards[i] + gamma * after - values[i];
             next_adv = delta + gamma * lambda * not_done * next_adv;
             adv[i] = next_adv;
             next_value = values[i];
@@ -71,6 +93,27 @@ mod tests {
         for (x, y) in a.iter().zip([a0, a1, a2, a3]) {
             assert!((x - y).abs() < 1e-12, "{a:?}");
         }
+    }
+
+    #[test]
+    fn truncation_bootstraps_from_the_final_observation_but_cuts_the_trace() {
+        let r = [1.0, 2.0, 3.0, 4.0];
+        let v = [0.5, 0.25, 1.0, 2.0];
+        let d = [false, true, false, false];
+        let (g, l) = (0.9, 0.5);
+        let finals = [0.0, 8.0, 0.0, 0.0];
+        let a = advantages_with_truncation(&r, &v, &d, &[0.0], Some(&finals), 1, g, l);
+        let plain = advantages(&r, &v, &d, &[0.0], 1, g, l);
+        let d1 = 2.0 + g * 8.0 - 0.25;
+        let d0 = 1.0 + g * 0.25 - 0.5;
+        assert_eq!(&a[2..], &plain[2..], "the next episode is untouched");
+        assert!((a[1] - d1).abs() < 1e-12, "{a:?}");
+        assert!((a[0] - (d0 + g * l * d1)).abs() < 1e-12, "{a:?}");
+        // All-zero final values are the reference's terminal treatment.
+        assert_eq!(
+            advantages_with_truncation(&r, &v, &d, &[0.0], Some(&[0.0; 4]), 1, g, l),
+            plain
+        );
     }
 
     #[test]

@@ -240,6 +240,12 @@ struct TrainArgs {
     /// Floor of a learned σ.
     #[arg(long, default_value_t = 0.1)]
     min_std: f64,
+    /// Fraction of the run after which the σ schedule decays linearly to 0.1 (reference 0.75).
+    #[arg(long)]
+    sigma_decay_start: Option<f64>,
+    /// Bootstrap with V(final observation) at the time limit instead of treating it as terminal.
+    #[arg(long)]
+    bootstrap_truncation: Option<bool>,
     /// Also try the current structure with re-estimated leaves each iteration.
     #[arg(long)]
     refine: bool,
@@ -367,7 +373,9 @@ impl TrainArgs {
             reward_scale,
             value_epochs,
             value_learning_rate,
-            polish_episodes
+            polish_episodes,
+            sigma_decay_start,
+            bootstrap_truncation
         );
         if let Some(v) = &self.value_clip {
             c.value_clip = match v.as_str() {

@@ -33,6 +33,9 @@ pub struct Batch {
     pub dones: Vec<bool>,
     /// Undiscounted returns of the episodes that ended in this batch.
     pub episode_returns: Vec<f64>,
+    /// For every time-limit done, in order: its batch index and the episode's final observation
+    /// (what the tree would have seen next, before the reset), for bootstrapping at truncation.
+    pub truncations: Vec<(usize, [f32; OBS])>,
 }
 
 impl Batch {
@@ -87,6 +90,7 @@ pub fn collect(
         rewards: Vec::with_capacity(n),
         dones: Vec::with_capacity(n),
         episode_returns: Vec::new(),
+        truncations: Vec::new(),
     };
     let mut envs: Vec<Pendulum> = slots
         .iter()
@@ -107,6 +111,10 @@ pub fn collect(
             batch.dones.push(step.done());
             slot.episode_return += step.reward;
             if step.done() {
+                if step.truncated && !step.terminated {
+                    let last = batch.rewards.len() - 1;
+                    batch.truncations.push((last, tree_input(env.observation(), encoding)));
+                }
                 batch.episode_returns.push(slot.episode_return);
                 slot.episode_return = 0.0;
                 env.reset(rng);
@@ -199,4 +207,30 @@ pub fn evaluate_with(starts: &[PendulumState], gamma: f64, mut act: impl FnMut([
         out.discounted.push(disc);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Stream, stream};
+
+    #[test]
+    fn time_limits_record_the_final_observation_before_the_reset() {
+        let mut rng = stream(7, Stream::Rollout, 0);
+        let mut slots = new_slots(2, &mut rng);
+        slots[1].elapsed = 150; // the second env is 50 steps from its time limit
+        let policy = Policy::initial_continuous(-2.0, 2.0);
+        let batch = collect(&mut slots, &policy, None, 250, &mut rng);
+        // Interleaved index t·2 + e: env 1 ends at t = 49 and 249, env 0 at t = 199.
+        let ends: Vec<usize> = batch.truncations.iter().map(|(i, _)| *i).collect();
+        assert_eq!(ends, vec![49 * 2 + 1, 199 * 2, 249 * 2 + 1]);
+        let dones: Vec<usize> = (0..batch.len()).filter(|&i| batch.dones[i]).collect();
+        assert_eq!(dones, ends);
+        for (i, final_obs) in batch.truncations.iter().filter(|(i, _)| i + 2 < batch.len()) {
+            // The next row of that env is the new episode's first observation, not the final one.
+            let next = batch.obs_row(i + 2);
+            assert_ne!(next, &final_obs[..], "row {i}");
+            assert!(final_obs.iter().all(|x| x.is_finite()));
+        }
+    }
 }

@@ -147,12 +147,22 @@ pub fn discrete_targets(z: &[f64], grad: &[f64], eta: f64, k: usize) -> Vec<f64>
 /// The reference's σ schedule: 1 until 75 % of the run, then linear in σ down to 0.1 at the
 /// last iteration.
 pub fn sigma_schedule(t: usize, max_iterations: usize) -> f64 {
+    sigma_schedule_from(t, max_iterations, crate::config::PAPER_SIGMA_DECAY_START)
+}
+
+/// [`sigma_schedule`] with the decay starting at fraction `start` of the run instead of 0.75:
+/// σ = 1 while `f ≤ start`, then linear in σ to 0.1 at the last iteration.
+pub fn sigma_schedule_from(t: usize, max_iterations: usize, start: f64) -> f64 {
     let f = if max_iterations > 1 {
         t as f64 / (max_iterations - 1) as f64
     } else {
         1.0
     };
-    if f <= 0.75 { 1.0 } else { 1.0 - 0.9 * (f - 0.75) / 0.25 }
+    if f <= start || start >= 1.0 {
+        1.0
+    } else {
+        1.0 - 0.9 * (f - start) / (1.0 - start)
+    }
 }
 
 /// Mean Shannon entropy of the softmax of each row (the reference's early-stop statistic).
@@ -268,6 +278,10 @@ mod tests {
         assert_eq!(sigma_schedule(1499, 2000), 1.0);
         assert!(sigma_schedule(1500, 2000) < 1.0);
         assert!((sigma_schedule(1999, 2000) - 0.1).abs() < 1e-12);
+        assert_eq!(sigma_schedule_from(1499, 2000, 0.75), sigma_schedule(1499, 2000));
+        assert_eq!(sigma_schedule_from(0, 100, 0.0), 1.0);
+        assert!((sigma_schedule_from(99, 100, 0.0) - 0.1).abs() < 1e-12);
+        assert!((sigma_schedule_from(50, 101, 0.0) - 0.55).abs() < 1e-12);
         let mid = sigma_schedule(1749, 2000);
         assert!((mid - (1.0 - 0.9 * ((1749.0 / 1999.0) - 0.75) / 0.25)).abs() < 1e-12);
     }
