@@ -43,7 +43,9 @@ mod tests;
 
 use rand_core::Rng;
 
-pub use adam::{Adam, AdamVariant, CLEANRL_EPS, OPTAX_EPS, clip_grad_norm, clip_grad_norm_many, grad_norm_sq};
+pub use adam::{
+    Adam, AdamVariant, CLEANRL_EPS, OPTAX_EPS, clip_grad_norm, clip_grad_norm_many, flush_subnormal, grad_norm_sq,
+};
 pub use init::{standard_normal, truncated_standard_normal};
 pub use value::{ValueArch, ValueFunction, clipped_value_loss, explained_variance};
 
