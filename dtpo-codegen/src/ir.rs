@@ -25,7 +25,7 @@ pub(crate) enum Test {
 
 impl Test {
     /// The threshold as a number that orders both kinds exactly.
-    fn bound(self) -> f64 {
+    pub(crate) fn bound(self) -> f64 {
         match self {
             Test::F32Le(t) => f64::from(t),
             Test::I32Le(t) => f64::from(t),
@@ -215,6 +215,66 @@ pub(crate) struct Ir<L> {
     pub stats: Stats,
 }
 
+/// Builds a structure bottom-up, children before parents, with every subtree's shape interned.
+pub(crate) struct Assembler<L> {
+    ir: Ir<L>,
+    interned: HashMap<ShapeKey<L>, u32>,
+}
+
+impl<L: Clone + Eq + Hash> Assembler<L> {
+    pub fn new(capacity: usize) -> Self {
+        Assembler {
+            ir: Ir {
+                nodes: Vec::with_capacity(capacity),
+                shapes: Vec::with_capacity(capacity),
+                root: 0,
+                stats: Stats::default(),
+            },
+            interned: HashMap::new(),
+        }
+    }
+
+    fn shape_of(&mut self, key: ShapeKey<L>) -> u32 {
+        let next = self.interned.len() as u32;
+        *self.interned.entry(key).or_insert(next)
+    }
+
+    /// An output standing for the tree nodes `sources`.
+    pub fn leaf(&mut self, value: L, sources: Vec<usize>) -> usize {
+        let shape = self.shape_of(ShapeKey::Leaf(value.clone()));
+        self.ir.push(IrNode::Leaf { value, sources }, shape)
+    }
+
+    /// `test(obs[feature])` ? `left` : `right`; when both sides have the same shape, the left one
+    /// (which then also stands for the right one's tree nodes) instead.
+    pub fn split(&mut self, feature: usize, test: Test, threshold: f32, left: usize, right: usize) -> usize {
+        if self.ir.shapes[left] == self.ir.shapes[right] {
+            self.ir.stats.merged_splits += 1;
+            self.ir.merge_into(left, right);
+            return left;
+        }
+        let key = ShapeKey::Split(feature, test.key(), self.ir.shapes[left], self.ir.shapes[right]);
+        let shape = self.shape_of(key);
+        self.ir.push(
+            IrNode::Split {
+                feature,
+                test,
+                threshold,
+                left,
+                right,
+            },
+            shape,
+        )
+    }
+
+    /// The structure rooted at `root`, its comparisons and outputs counted.
+    pub fn finish(mut self, root: usize) -> Ir<L> {
+        self.ir.root = root;
+        self.ir.count();
+        self.ir
+    }
+}
+
 impl<L: Clone + Eq + Hash> Ir<L> {
     /// Builds the structure of `tree`: `leaf_value(leaf number)` is a leaf's output,
     /// `decide(feature, threshold)` a split's test.
@@ -223,37 +283,15 @@ impl<L: Clone + Eq + Hash> Ir<L> {
         mut leaf_value: impl FnMut(usize) -> L,
         decide: impl FnMut(usize, f32) -> Decision,
     ) -> Self {
-        let mut ir = Ir {
-            nodes: Vec::with_capacity(tree_nodes.len()),
-            shapes: Vec::with_capacity(tree_nodes.len()),
-            root: 0,
-            stats: Stats::default(),
-        };
-        let mut interned: HashMap<ShapeKey<L>, u32> = HashMap::new();
-        let mut shape_of = |key: ShapeKey<L>| {
-            let next = interned.len() as u32;
-            *interned.entry(key).or_insert(next)
-        };
+        let mut asm = Assembler::new(tree_nodes.len());
         let (decisions, constant, redundant) = path_decisions(tree_nodes, decide);
-        ir.stats.constant_splits = constant;
-        ir.stats.redundant_splits = redundant;
         // built[i]: the IR node standing for tree node i (filled in reverse preorder, reachable
         // nodes only).
         let mut built = vec![usize::MAX; tree_nodes.len()];
         for (i, node) in tree_nodes.iter().enumerate().rev() {
             let Some(decision) = decisions[i] else { continue };
             built[i] = match *node {
-                Node::Leaf { leaf } => {
-                    let value = leaf_value(leaf as usize);
-                    let shape = shape_of(ShapeKey::Leaf(value.clone()));
-                    ir.push(
-                        IrNode::Leaf {
-                            value,
-                            sources: vec![i],
-                        },
-                        shape,
-                    )
-                }
+                Node::Leaf { leaf } => asm.leaf(leaf_value(leaf as usize), vec![i]),
                 Node::Split {
                     feature,
                     threshold,
@@ -264,32 +302,14 @@ impl<L: Clone + Eq + Hash> Ir<L> {
                     match decision {
                         Decision::Left => built[left],
                         Decision::Right => built[right],
-                        Decision::Test(_) if ir.shapes[built[left]] == ir.shapes[built[right]] => {
-                            ir.stats.merged_splits += 1;
-                            ir.merge_into(built[left], built[right]);
-                            built[left]
-                        }
-                        Decision::Test(test) => {
-                            let (left, right) = (built[left], built[right]);
-                            let key = ShapeKey::Split(feature as usize, test.key(), ir.shapes[left], ir.shapes[right]);
-                            let shape = shape_of(key);
-                            ir.push(
-                                IrNode::Split {
-                                    feature: feature as usize,
-                                    test,
-                                    threshold,
-                                    left,
-                                    right,
-                                },
-                                shape,
-                            )
-                        }
+                        Decision::Test(test) => asm.split(feature as usize, test, threshold, built[left], built[right]),
                     }
                 }
             };
         }
-        ir.root = built.first().copied().unwrap_or(0);
-        ir.count();
+        let mut ir = asm.finish(built.first().copied().unwrap_or(0));
+        ir.stats.constant_splits = constant;
+        ir.stats.redundant_splits = redundant;
         ir
     }
 }
