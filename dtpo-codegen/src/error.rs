@@ -11,6 +11,15 @@ pub enum OptionError {
     BadFnName(String),
     /// `--frac-bits` above 31.
     BadFracBits(u32),
+    /// `--obs-bounds` is not `low:high,…` with finite `low < high`.
+    BadObsBounds(String),
+    /// `--obs-bounds` has a different number of dimensions than the tree's observations.
+    ObsBoundsLength {
+        /// The tree's observation dimensions.
+        expected: usize,
+        /// The bounds given.
+        found: usize,
+    },
     /// `--frac-bits` differs from the fixed-point tree's own.
     FracBitsConflict {
         /// Asked for.
@@ -28,6 +37,14 @@ impl fmt::Display for OptionError {
                 "--fn-name {name:?}: expected a lower-case identifier ([a-z_][a-z0-9_]*) that is no Rust or C keyword"
             ),
             OptionError::BadFracBits(b) => write!(f, "--frac-bits {b}: expected 0..=31"),
+            OptionError::BadObsBounds(text) => write!(
+                f,
+                "--obs-bounds {text:?}: expected LOW:HIGH per observation dimension, comma-separated, finite, LOW < HIGH"
+            ),
+            OptionError::ObsBoundsLength { expected, found } => write!(
+                f,
+                "--obs-bounds: {found} dimensions given, the tree has {expected} observation dimensions"
+            ),
             OptionError::FracBitsConflict { requested, tree } => write!(
                 f,
                 "field \"obs_encoding.frac_bits\": the tree is fixed point with {tree} fraction bits, \

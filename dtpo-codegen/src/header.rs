@@ -2,8 +2,9 @@
 //! training metadata), which generator made it, how to make it again, and what it decides.
 
 use crate::ir::Stats;
+use crate::layout::Chosen;
 use crate::lit::{comment_text, decimal};
-use crate::options::{Emit, Options};
+use crate::options::{Emit, Layout, Options};
 use crate::plan::{Body, Plan};
 use dtpo_core::format::{ActionSpace, ObsEncoding};
 use serde_json::{Map, Value};
@@ -49,13 +50,77 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
         Body::Discrete { float, fixed } => (float.as_ref().map(|i| i.stats), fixed.as_ref().map(|i| i.stats)),
     };
     let index = matches!(plan.body, Body::Discrete { .. });
-    if let Some(s) = float {
-        let name = if index { &names.index } else { &names.act };
-        out.push(format!("{name}: {}", stats_text(s)));
+    let (float_name, fixed_name) = if index {
+        (&names.index, &names.index_fixed)
+    } else {
+        (&names.act, &names.fixed)
+    };
+    let (mut any_expected, mut any_relaid) = (false, false);
+    for (name, stats, info) in [
+        (float_name, float, plan.float_layout),
+        (fixed_name, fixed, plan.fixed_layout),
+    ] {
+        let Some(s) = stats else { continue };
+        let Some(info) = info.filter(|_| s.comparisons > 0) else {
+            out.push(format!("{name}: {}", stats_text(s, None, "")));
+            continue;
+        };
+        any_expected |= info.expected.is_some();
+        match info.chosen {
+            Chosen::MinExpected => {
+                any_relaid = true;
+                out.push(format!(
+                    "{name}: {}",
+                    stats_text(s, info.expected, "layout min-expected")
+                ));
+                out.push(format!(
+                    "{name} as trained: {}",
+                    stats_text(info.trained, info.trained_expected, "")
+                ));
+            }
+            Chosen::Trained => out.push(format!("{name}: {}", stats_text(s, info.expected, "layout trained"))),
+            Chosen::TrainedIsBest => out.push(format!(
+                "{name}: {}",
+                stats_text(s, info.expected, "layout trained: already min-expected")
+            )),
+            Chosen::NoModel => {
+                let note = format!(
+                    "layout trained: no observation bounds known for {}, see --obs-bounds",
+                    comment_text(&doc.env)
+                );
+                out.push(format!("{name}: {}", stats_text(s, None, &note)));
+            }
+            Chosen::TooLarge(regions) => {
+                let note =
+                    format!("layout trained: a min-expected search over {regions:.1e} regions is beyond its limits");
+                out.push(format!("{name}: {}", stats_text(s, info.expected, &note)));
+            }
+        }
     }
-    if let Some(s) = fixed {
-        let name = if index { &names.index_fixed } else { &names.fixed };
-        out.push(format!("{name}: {}", stats_text(s)));
+    if let Some(model) = plan.model.as_ref().filter(|_| any_expected) {
+        let bounds: Vec<String> = model
+            .bounds
+            .iter()
+            .map(|(l, h)| format!("[{}, {}]", decimal(*l), decimal(*h)))
+            .collect();
+        let from = match model.env {
+            Some(env) => format!("{}'s", comment_text(env)),
+            None => "--obs-bounds".to_owned(),
+        };
+        let space = format!("the observation box {} ({from})", bounds.join(" × "));
+        out.push(if model.samples {
+            format!(
+                "Expected comparisons: inputs distributed as the training samples (uniform within each leaf) over {space}."
+            )
+        } else {
+            format!("Expected comparisons: inputs uniform over {space}.")
+        });
+    }
+    if any_relaid {
+        out.push(
+            "Layout min-expected: the trained comparisons rearranged so that fewer are made on average;".to_owned(),
+        );
+        out.push("every input is decided as by the trained tree, and a leaf may appear more than once.".to_owned());
     }
     out.push("A split sends obs[f] <= t left and anything else (NaN included) right, in f32, exactly as".to_owned());
     out.push("dtpo-core's interpreter (TreePolicy::leaf_id) does.".to_owned());
@@ -95,8 +160,15 @@ fn count(n: usize, what: &str) -> String {
     }
 }
 
-fn stats_text(s: Stats) -> String {
+/// `3 comparisons, 4 outputs, 1.70 expected per call (note); 1 split with equal sides merged`.
+fn stats_text(s: Stats, expected: Option<f64>, note: &str) -> String {
     let mut text = format!("{}, {}", count(s.comparisons, "comparison"), count(s.leaves, "output"));
+    if let Some(e) = expected {
+        text.push_str(&format!(", {e:.2} expected per call"));
+    }
+    if !note.is_empty() {
+        text.push_str(&format!(" ({note})"));
+    }
     let dropped = [
         (s.merged_splits, "with equal sides merged"),
         (s.redundant_splits, "decided by an earlier split on the path dropped"),
@@ -138,6 +210,12 @@ pub(crate) fn command(options: &Options) -> String {
     }
     if options.emit != Emit::Rust {
         words.push(format!("--emit {}", options.emit.name()));
+    }
+    if options.layout != Layout::default() {
+        words.push(format!("--layout {}", options.layout.name()));
+    }
+    if let Some(b) = &options.obs_bounds {
+        words.push(format!("--obs-bounds {}", shell_word(&b.text())));
     }
     if let Some(o) = &options.output {
         words.push(format!("-o {}", shell_word(o)));

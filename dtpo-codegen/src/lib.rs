@@ -6,7 +6,7 @@
 //!   `tree.json` first (with dtpo-core's reader, [`read_tree_json`]) and names the file in every
 //!   error. The `dtpo-codegen` binary is a thin CLI over the latter.
 //! - [`Options`] are the command-line flags: function name, precision (`f32`, `fixed`, `both`),
-//!   fraction bits, `--clamp`, output language.
+//!   fraction bits, `--clamp`, output language, [`Layout`] and [`ObsBounds`].
 //! - [`synth`] makes deterministic random trees, for tests and benchmarks.
 //!
 //! # What the generated Rust looks like
@@ -15,7 +15,10 @@
 //! `if`/`else` chain: `if obs[2] <= -0.4312_f32 { // theta_dot`. Every threshold is the
 //! shortest decimal that reads back to the same `f32`, so a split decides exactly as
 //! `x[f] <= t` in the interpreter, including at `t`, its neighbours, `±0.0`, NaN (right) and
-//! `±∞`. Equal sibling subtrees are merged; the decisions do not change. Discrete trees add
+//! `±∞`. Equal sibling subtrees are merged; the decisions do not change. By default the
+//! comparisons are then rearranged into the tree with the fewest expected comparisons per call
+//! over the observation box ([`Layout::MinExpected`]), which decides every input as the trained
+//! one does (the argument is in the `layout` module). Discrete trees add
 //! `act_index`. With fixed-point precision, `act_fixed(obs: &[i32; OBS_DIM])` is integer-only:
 //! it compares `q <= FixedPoint::threshold(t)` (no comparison at all where the threshold lies
 //! outside the `i32` range) and returns quantized leaf values. For a fixed-point tree those are
@@ -31,6 +34,7 @@ mod chain;
 mod error;
 mod header;
 mod ir;
+mod layout;
 mod lit;
 mod options;
 mod plan;
@@ -39,7 +43,7 @@ pub mod synth;
 
 pub use error::{CodegenError, OptionError};
 pub use header::GENERATOR;
-pub use options::{Emit, Options, Precision, Source};
+pub use options::{Emit, Layout, ObsBounds, Options, Precision, Source};
 
 use dtpo_core::format::{ReadOptions, TreeDocument, read_tree_json};
 

@@ -7,7 +7,7 @@
 #![forbid(unsafe_code)]
 
 use clap::{Parser, ValueEnum};
-use dtpo_codegen::{Emit, Options, Precision, generate_file};
+use dtpo_codegen::{CodegenError, Emit, Layout, ObsBounds, Options, Precision, generate_file};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -17,6 +17,12 @@ enum PrecisionArg {
     F32,
     Fixed,
     Both,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum LayoutArg {
+    Trained,
+    MinExpected,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -52,6 +58,14 @@ struct Cli {
     /// Output language.
     #[arg(long, value_enum, default_value = "rust")]
     emit: EmitArg,
+    /// How the comparisons are arranged: as trained, or rearranged (deciding every input the
+    /// same) for the fewest comparisons per call on average over the observation box.
+    #[arg(long, value_enum, default_value = "min-expected")]
+    layout: LayoutArg,
+    /// The observation box of min-expected, LOW:HIGH per observation dimension, comma-separated
+    /// [default: the environment's, if known (Pendulum-v1)].
+    #[arg(long, value_name = "LOW:HIGH,...", allow_hyphen_values = true)]
+    obs_bounds: Option<String>,
     /// Reject fields the format does not define.
     #[arg(long)]
     strict: bool,
@@ -96,6 +110,18 @@ fn write_atomically(path: &Path, text: &str) -> std::io::Result<()> {
 fn run(cli: &Cli) -> Result<(), String> {
     let shown = cli.tree.display().to_string();
     let bytes = std::fs::read(&cli.tree).map_err(|e| format!("{shown}: cannot read: {e}"))?;
+    let obs_bounds = cli
+        .obs_bounds
+        .as_deref()
+        .map(ObsBounds::parse)
+        .transpose()
+        .map_err(|error| {
+            CodegenError::Option {
+                path: Some(shown.clone()),
+                error,
+            }
+            .to_string()
+        })?;
     let options = Options {
         fn_name: cli.fn_name.clone(),
         precision: cli.precision.map(|p| match p {
@@ -109,6 +135,11 @@ fn run(cli: &Cli) -> Result<(), String> {
             EmitArg::Rust => Emit::Rust,
             EmitArg::C => Emit::C,
         },
+        layout: match cli.layout {
+            LayoutArg::Trained => Layout::Trained,
+            LayoutArg::MinExpected => Layout::MinExpected,
+        },
+        obs_bounds,
         source: None,
         strict: cli.strict,
         output: cli.output.as_ref().map(|p| p.display().to_string()),

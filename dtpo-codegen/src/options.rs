@@ -1,5 +1,6 @@
 //! What to generate.
 
+use crate::error::OptionError;
 use sha2::{Digest, Sha256};
 
 /// Which functions to emit.
@@ -52,6 +53,91 @@ impl Emit {
     }
 }
 
+/// How the comparisons of a generated function are arranged.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Layout {
+    /// The trained tree's shape (after dropping the splits that cannot change a decision).
+    Trained,
+    /// The same comparisons rearranged into the tree with the fewest comparisons per call on
+    /// average, on inputs uniform over the observation box (or distributed as the training
+    /// samples, when the tree records them); it decides every input as the trained shape does.
+    /// Falls back to the trained shape when no observation bounds are known (give
+    /// [`Options::obs_bounds`]) or the tree is too large for the search.
+    #[default]
+    MinExpected,
+}
+
+impl Layout {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Trained => "trained",
+            Layout::MinExpected => "min-expected",
+        }
+    }
+}
+
+/// `[low, high]` per observation dimension: the observation box of the input model that
+/// [`Layout::MinExpected`] optimizes for. Compared by bits.
+#[derive(Clone, Debug)]
+pub struct ObsBounds(Vec<(f32, f32)>);
+
+impl ObsBounds {
+    /// Bounds that are finite with `low < high` in every dimension (at least one).
+    pub fn new(bounds: Vec<(f32, f32)>) -> Result<Self, OptionError> {
+        let ok = !bounds.is_empty() && bounds.iter().all(|(l, h)| l.is_finite() && h.is_finite() && l < h);
+        if ok {
+            Ok(ObsBounds(bounds))
+        } else {
+            let text = bounds
+                .iter()
+                .map(|(l, h)| format!("{l:?}:{h:?}"))
+                .collect::<Vec<_>>()
+                .join(",");
+            Err(OptionError::BadObsBounds(text))
+        }
+    }
+
+    /// Parses the command-line form `low:high,low:high,…`.
+    pub fn parse(text: &str) -> Result<Self, OptionError> {
+        let bad = || OptionError::BadObsBounds(text.to_owned());
+        let bounds = text
+            .split(',')
+            .map(|pair| {
+                let (l, h) = pair.split_once(':').ok_or_else(bad)?;
+                Ok((
+                    l.trim().parse::<f32>().map_err(|_| bad())?,
+                    h.trim().parse::<f32>().map_err(|_| bad())?,
+                ))
+            })
+            .collect::<Result<Vec<_>, OptionError>>()?;
+        ObsBounds::new(bounds).map_err(|_| bad())
+    }
+
+    /// The bounds.
+    pub fn as_slice(&self) -> &[(f32, f32)] {
+        &self.0
+    }
+
+    /// The command-line form, each number the shortest decimal that reads back the same.
+    pub fn text(&self) -> String {
+        self.0
+            .iter()
+            .map(|(l, h)| format!("{l:?}:{h:?}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
+impl PartialEq for ObsBounds {
+    fn eq(&self, other: &Self) -> bool {
+        let bits = |b: &ObsBounds| b.0.iter().map(|(l, h)| (l.to_bits(), h.to_bits())).collect::<Vec<_>>();
+        bits(self) == bits(other)
+    }
+}
+
+impl Eq for ObsBounds {}
+
 /// The file a tree came from, for the generated header.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Source {
@@ -88,6 +174,11 @@ pub struct Options {
     pub clamp: bool,
     /// Output language.
     pub emit: Emit,
+    /// How the comparisons are arranged.
+    pub layout: Layout,
+    /// The observation box for [`Layout::MinExpected`]; `None`: the environment's, when
+    /// dtpo-core knows it (`Pendulum-v1`).
+    pub obs_bounds: Option<ObsBounds>,
     /// The source file, named in the header; `None` for a tree built in memory.
     pub source: Option<Source>,
     /// Recorded in the regenerate command: the tree was read with `--strict`.
@@ -104,6 +195,8 @@ impl Default for Options {
             frac_bits: None,
             clamp: false,
             emit: Emit::Rust,
+            layout: Layout::MinExpected,
+            obs_bounds: None,
             source: None,
             strict: false,
             output: None,
@@ -152,6 +245,21 @@ mod tests {
         }
         for bad in ["", "_", "Act", "2x", "a-b", "fn", "int", "é"] {
             assert!(!valid_fn_name(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn obs_bounds_parse_and_print() {
+        let b = ObsBounds::parse("-1:1, -1:1,-8.5:8").unwrap();
+        assert_eq!(b.as_slice(), &[(-1.0, 1.0), (-1.0, 1.0), (-8.5, 8.0)]);
+        assert_eq!(b.text(), "-1.0:1.0,-1.0:1.0,-8.5:8.0");
+        assert_eq!(ObsBounds::parse(&b.text()).unwrap(), b);
+        for bad in ["", "1", "1:0", "0:0", "0:inf", "nan:1", "0:1,", "a:b", "0:1:2"] {
+            assert_eq!(
+                ObsBounds::parse(bad),
+                Err(OptionError::BadObsBounds(bad.to_owned())),
+                "{bad}"
+            );
         }
     }
 }

@@ -4,10 +4,13 @@
 
 use crate::error::{CodegenError, OptionError};
 use crate::ir::{Decision, Ir, Test};
+use crate::layout::{InputModel, LayoutInfo, arrange};
 use crate::options::{Options, Precision, valid_fn_name};
+use dtpo_core::env::{Env, Pendulum};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, TreeDocument};
 use dtpo_core::tree::{Leaf, Node};
+use std::hash::Hash;
 
 /// Everything an emitter needs.
 #[derive(Debug)]
@@ -19,6 +22,43 @@ pub(crate) struct Plan<'a> {
     pub obs_dim: usize,
     pub act_dim: usize,
     pub body: Body,
+    /// The input model of the expected comparison counts, if there is one.
+    pub model: Option<Model>,
+    /// The layout of the `f32` function and of the integer one.
+    pub float_layout: Option<LayoutInfo>,
+    pub fixed_layout: Option<LayoutInfo>,
+}
+
+/// The input model: inputs uniform over the observation box, or distributed as the training
+/// samples (uniform within each leaf's part of the box).
+#[derive(Clone, Debug)]
+pub(crate) struct Model {
+    pub bounds: Vec<(f32, f32)>,
+    /// The environment the bounds come from (`None`: `--obs-bounds`).
+    pub env: Option<&'static str>,
+    /// Weighted by the tree's `samples`.
+    pub samples: bool,
+}
+
+/// The observation box of an environment dtpo-core knows, by id and feature names.
+fn known_bounds(doc: &TreeDocument) -> Option<(Vec<(f32, f32)>, &'static str)> {
+    let id = <Pendulum as Env<3, 1>>::ID;
+    if doc.env != id || doc.features != <Pendulum as Env<3, 1>>::FEATURES {
+        return None;
+    }
+    let (low, high) = Pendulum::default().observation_bounds();
+    Some((low.into_iter().zip(high).collect(), id))
+}
+
+/// Whether the tree records training samples on every leaf (a leaf without them reads as 0).
+fn has_samples(doc: &TreeDocument) -> bool {
+    doc.samples.as_ref().is_some_and(|samples| {
+        doc.tree
+            .nodes()
+            .iter()
+            .zip(samples)
+            .all(|(node, s)| matches!(node, Node::Split { .. }) || *s > 0)
+    })
 }
 
 /// The decision structures, per action kind and number type.
@@ -39,14 +79,14 @@ pub(crate) enum Body {
 
 /// The test an `f32` function makes: every split compares (even `t = f32::MAX` sends NaN and +∞
 /// right).
-fn decide_f32(_feature: usize, t: f32) -> Decision {
+pub(crate) fn decide_f32(_feature: usize, t: f32) -> Decision {
     Decision::Test(Test::F32Le(t))
 }
 
 /// The integer test: `q <= threshold(t)`, which [`FixedPoint::threshold`] makes equivalent to
 /// `dequantize(q) <= t`; a threshold below or at the top of the `i32` range is decided without a
 /// comparison.
-fn decide_fixed(fp: FixedPoint) -> impl Fn(usize, f32) -> Decision {
+pub(crate) fn decide_fixed(fp: FixedPoint) -> impl Fn(usize, f32) -> Decision {
     move |_, t| {
         let q = fp.threshold(t);
         if q < i64::from(i32::MIN) {
@@ -95,6 +135,28 @@ impl<'a> Plan<'a> {
                 Some((fp, false))
             }
         };
+        let obs_dim = doc.features.len();
+        let model = match &options.obs_bounds {
+            Some(b) if b.as_slice().len() != obs_dim => {
+                return Err(fail(OptionError::ObsBoundsLength {
+                    expected: obs_dim,
+                    found: b.as_slice().len(),
+                }));
+            }
+            Some(b) => Some((b.as_slice().to_vec(), None)),
+            None => known_bounds(doc).map(|(b, env)| (b, Some(env))),
+        }
+        .map(|(bounds, env)| Model {
+            bounds,
+            env,
+            samples: has_samples(doc),
+        });
+        let input = model.as_ref().map(|m| InputModel {
+            bounds: &m.bounds,
+            samples: if m.samples { doc.samples.as_deref() } else { None },
+        });
+        let (mut float_layout, mut fixed_layout) = (None, None);
+        let lay = |ir, slot: &mut Option<LayoutInfo>| lay_out(ir, obs_dim, options, input.as_ref(), slot);
         let tree = &doc.tree;
         let body = match &doc.action {
             ActionSpace::Continuous { .. } => {
@@ -104,18 +166,20 @@ impl<'a> Plan<'a> {
                 };
                 Body::Continuous {
                     float: precision.has_f32().then(|| {
-                        Ir::build(
+                        let ir = Ir::build(
                             tree.nodes(),
                             |l| mean(l).iter().map(|x| x.to_bits()).collect(),
                             decide_f32,
-                        )
+                        );
+                        lay_out(ir, obs_dim, options, input.as_ref(), &mut float_layout)
                     }),
                     fixed: fixed.map(|(fp, _)| {
-                        Ir::build(
+                        let ir = Ir::build(
                             tree.nodes(),
                             |l| mean(l).iter().map(|x| fp.quantize(*x)).collect(),
                             decide_fixed(fp),
-                        )
+                        );
+                        lay_out(ir, obs_dim, options, input.as_ref(), &mut fixed_layout)
                     }),
                 }
             }
@@ -125,8 +189,11 @@ impl<'a> Plan<'a> {
                     _ => 0,
                 };
                 Body::Discrete {
-                    float: precision.has_f32().then(|| Ir::build(tree.nodes(), action, decide_f32)),
-                    fixed: fixed.map(|(fp, _)| Ir::build(tree.nodes(), action, decide_fixed(fp))),
+                    float: precision
+                        .has_f32()
+                        .then(|| lay(Ir::build(tree.nodes(), action, decide_f32), &mut float_layout)),
+                    fixed: fixed
+                        .map(|(fp, _)| lay(Ir::build(tree.nodes(), action, decide_fixed(fp)), &mut fixed_layout)),
                 }
             }
         };
@@ -134,9 +201,12 @@ impl<'a> Plan<'a> {
             doc,
             options,
             fixed,
-            obs_dim: doc.features.len(),
+            obs_dim,
             act_dim: doc.action.command_dim(),
             body,
+            model,
+            float_layout,
+            fixed_layout,
         })
     }
 
@@ -216,6 +286,19 @@ impl<'a> Plan<'a> {
         }
         text
     }
+}
+
+/// Applies the layout option to one function's trained structure, recording what was done.
+fn lay_out<L: Clone + Eq + Hash>(
+    ir: Ir<L>,
+    obs_dim: usize,
+    options: &Options,
+    input: Option<&InputModel<'_>>,
+    slot: &mut Option<LayoutInfo>,
+) -> Ir<L> {
+    let (ir, info) = arrange(ir, obs_dim, options.layout, input);
+    *slot = Some(info);
+    ir
 }
 
 /// The generated functions' names.

@@ -50,6 +50,24 @@ fn stdout_and_output_file_hold_the_library_output() {
     let expected = dtpo_codegen::generate_file("tree.json", &data("small.tree.json"), &options).unwrap();
     assert_eq!(String::from_utf8(out.stdout).unwrap(), expected);
 
+    // The layout options reach the library (and the regenerate command), negative bounds included.
+    let out = run(
+        dir.path(),
+        &["tree.json", "--layout", "trained", "--obs-bounds", "-1:1,-1:1,-4:4"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let options = dtpo_codegen::Options {
+        layout: dtpo_codegen::Layout::Trained,
+        obs_bounds: Some(dtpo_codegen::ObsBounds::parse("-1:1,-1:1,-4:4").unwrap()),
+        ..Default::default()
+    };
+    let expected = dtpo_codegen::generate_file("tree.json", &data("small.tree.json"), &options).unwrap();
+    assert_eq!(String::from_utf8(out.stdout).unwrap(), expected);
+    assert!(
+        expected.contains("dtpo-codegen tree.json --layout trained --obs-bounds -1.0:1.0,-1.0:1.0,-4.0:4.0\n"),
+        "{expected}"
+    );
+
     let out = run(dir.path(), &["tree.json", "-o", "policy.rs", "--emit", "c"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let written = std::fs::read_to_string(dir.path().join("policy.rs")).unwrap();
@@ -113,6 +131,14 @@ fn every_failure_exits_2_names_the_file_and_writes_nothing() {
     failure(
         &run(p, &["fixed.json", "--fn-name", "Act", "-o", "out.rs"]),
         "dtpo-codegen: fixed.json: --fn-name \"Act\"",
+    );
+    failure(
+        &run(p, &["fixed.json", "--obs-bounds", "-1:1,-1:1", "-o", "out.rs"]),
+        "dtpo-codegen: fixed.json: --obs-bounds: 2 dimensions given, the tree has 3 observation dimensions",
+    );
+    failure(
+        &run(p, &["fixed.json", "--obs-bounds", "-1:1,1:-1,0:1", "-o", "out.rs"]),
+        "dtpo-codegen: fixed.json: --obs-bounds \"-1:1,1:-1,0:1\": expected LOW:HIGH",
     );
     failure(
         &run(p, &["fixed.json", "-o", "no/such/dir/out.rs"]),

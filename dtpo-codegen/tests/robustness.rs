@@ -4,7 +4,7 @@
 mod common;
 
 use common::data;
-use dtpo_codegen::{Emit, Options, Precision, generate_file};
+use dtpo_codegen::{Emit, Layout, ObsBounds, Options, Precision, generate_file};
 use proptest::prelude::*;
 use serde_json::Value;
 
@@ -38,14 +38,16 @@ fn any_options() -> impl Strategy<Value = Options> {
         any::<bool>(),
         prop_oneof![Just("act"), Just("p"), Just("fn"), Just("Bad")],
         any::<bool>(),
+        any::<bool>(),
     )
-        .prop_map(|(precision, frac_bits, clamp, c, name, strict)| Options {
+        .prop_map(|(precision, frac_bits, clamp, c, name, strict, trained)| Options {
             fn_name: name.to_owned(),
             precision,
             frac_bits,
             clamp,
             emit: if c { Emit::C } else { Emit::Rust },
             strict,
+            layout: if trained { Layout::Trained } else { Layout::MinExpected },
             ..Options::default()
         })
 }
@@ -139,6 +141,7 @@ proptest! {
         discrete in prop::option::of(1usize..5),
         frac_bits in prop::option::of(0u8..=31),
         distinct in 1usize..6,
+        bounded in any::<bool>(),
         options in any_options(),
     ) {
         let spec = dtpo_codegen::synth::RandomTree {
@@ -153,7 +156,9 @@ proptest! {
             samples: seed % 2 == 0,
         };
         let json = dtpo_codegen::synth::random_tree(&spec).to_json();
-        let options = Options { fn_name: "act".to_owned(), frac_bits: None, ..options };
+        // With an observation box, small trees get the min-expected search, larger ones its limits.
+        let obs_bounds = bounded.then(|| ObsBounds::new(vec![(-6.0, 6.0); obs_dim]).unwrap());
+        let options = Options { fn_name: "act".to_owned(), frac_bits: None, obs_bounds, ..options };
         let code = generate_file("t.json", json.as_bytes(), &options);
         prop_assert!(code.is_ok(), "{:?}", code.err());
         prop_assert_eq!(code.ok(), generate_file("t.json", json.as_bytes(), &options).ok());

@@ -3,7 +3,7 @@
 mod common;
 
 use common::{generate_data, options};
-use dtpo_codegen::{Emit, Options, Precision};
+use dtpo_codegen::{Emit, Layout, ObsBounds, Options, Precision};
 
 #[test]
 fn continuous_f32() {
@@ -57,5 +57,27 @@ fn output_is_deterministic() {
     assert_eq!(
         generate_data("small.tree.json", &opts),
         generate_data("small.tree.json", &opts)
+    );
+}
+
+/// A tree that min-expected re-lays (one leaf then appears twice), with --obs-bounds since
+/// dtpo-core does not know the environment; and the same with `--layout trained`.
+#[test]
+fn relaid() {
+    let opts = Options {
+        obs_bounds: Some(ObsBounds::parse("-1:3,-1:3").unwrap()),
+        ..options(Some(Precision::Both), Emit::Rust)
+    };
+    insta::assert_snapshot!(generate_data("small-relaid.tree.json", &opts));
+    let trained = Options {
+        layout: Layout::Trained,
+        ..opts.clone()
+    };
+    insta::assert_snapshot!("relaid_as_trained", generate_data("small-relaid.tree.json", &trained));
+    // Without bounds: the trained layout, and the header says why.
+    let unknown = generate_data("small-relaid.tree.json", &options(None, Emit::Rust));
+    assert!(
+        unknown.contains("(layout trained: no observation bounds known for Toy-v0, see --obs-bounds)"),
+        "{unknown}"
     );
 }
