@@ -4,7 +4,7 @@
 //! lists its functions.
 
 use dtpo_codegen::synth::{RandomTree, random_tree};
-use dtpo_codegen::{Options, Precision, generate_file};
+use dtpo_codegen::{ObsBounds, Options, Precision, generate_file};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::{ActionKind, Leaf, Node, TreePolicy};
@@ -30,6 +30,14 @@ fn options(precision: Precision) -> Options {
     Options {
         precision: Some(precision),
         ..Options::default()
+    }
+}
+
+/// Options with the min-expected layout over the observation box `bounds` (`lo:hi,…`).
+fn relaid(precision: Precision, bounds: &str) -> Options {
+    Options {
+        obs_bounds: Some(ObsBounds::parse(bounds).unwrap()),
+        ..options(precision)
     }
 }
 
@@ -198,6 +206,40 @@ fn cases() -> Vec<Case> {
             doc: random(7, 9, 2, 1, Some(1), Some(4), 1),
             options: Options::default(),
             random_inputs: 1000,
+        },
+        // Small random trees that the min-expected layout re-lays (`codegen.rs` checks that it
+        // did): few features, ±0.0 and repeated thresholds, few distinct outputs, observation
+        // boxes narrower than the thresholds' range (so that some cells have no probability),
+        // uniform or sample-weighted inputs.
+        Case {
+            name: "relaid_f32",
+            doc: random(13, 48, 2, 1, None, None, 4),
+            options: relaid(Precision::Both, "-3:3,-6:6"),
+            random_inputs: 200_000,
+        },
+        Case {
+            name: "relaid_one_feature",
+            doc: random(11, 64, 1, 2, None, None, 3),
+            options: relaid(Precision::Both, "-5:7"),
+            random_inputs: 200_000,
+        },
+        Case {
+            name: "relaid_fixed_samples",
+            doc: random(12, 24, 3, 1, None, Some(10), 5),
+            options: Options {
+                clamp: true,
+                ..relaid(Precision::Both, "-8:8,-2:2,-8:1")
+            },
+            random_inputs: 200_000,
+        },
+        Case {
+            name: "relaid_discrete",
+            doc: random(14, 40, 2, 1, Some(3), None, 3),
+            options: Options {
+                frac_bits: Some(12),
+                ..relaid(Precision::Both, "-4:4,-8:8")
+            },
+            random_inputs: 200_000,
         },
         // At the depth limit the interpreter walks up to 512 nodes per input: every threshold
         // neighbour, but 10^5 random inputs, to keep the dev-profile test time down.

@@ -289,6 +289,29 @@ fn generated_fixed_policies_match_integer_evaluation() {
     }
 }
 
+#[test]
+fn small_trees_with_known_bounds_are_relaid() {
+    // The fixture variants (Pendulum-v1's box) and the `relaid_*` trees (--obs-bounds) get the
+    // min-expected layout in every function, so the checks above exercise it.
+    let relaid: Vec<&Case> = cases::CASES
+        .iter()
+        .filter(|c| c.name.starts_with("fixture") || c.name.starts_with("relaid_"))
+        .collect();
+    assert!(relaid.len() >= 8);
+    for case in relaid {
+        let header: Vec<&str> = case.code.lines().take_while(|l| l.starts_with("//")).collect();
+        let functions: Vec<&&str> = header.iter().filter(|l| l.contains(" comparisons, ")).collect();
+        assert!(!functions.is_empty(), "{}", case.name);
+        for line in functions {
+            assert!(
+                line.contains("(layout min-expected)") || line.contains(" as trained: "),
+                "{}: {line}",
+                case.name
+            );
+        }
+    }
+}
+
 /// The code without comments.
 fn strip_comments(text: &str) -> String {
     text.lines()
