@@ -3,8 +3,13 @@
 // Source: firmware-example/tree.json (SHA-256 99b791b8935dc2dd10d94a2103fd401040cd3e806ed70d6c62f5a973d0cc2dfa)
 // Tree: Pendulum-v1, 63 nodes (32 leaves, depth 10), fixed-point observations (frac_bits 16), continuous action in [-2.0, 2.0]
 // Training: algorithm dtpo-c, seed 3, iterations 600, timesteps 6000000, wall_seconds 50.387, final evaluation: 1000 episodes, mean return -154.93551611517714 ± 2.9558386540481143 (s.e.m.)
-// act: 31 comparisons, 32 outputs
-// act_fixed: 31 comparisons, 32 outputs
+// act: 36 comparisons, 37 outputs, 4.85 expected per call (layout min-expected)
+// act as trained: 31 comparisons, 32 outputs, 5.04 expected per call
+// act_fixed: 36 comparisons, 37 outputs, 4.85 expected per call (layout min-expected)
+// act_fixed as trained: 31 comparisons, 32 outputs, 5.04 expected per call
+// Expected comparisons: inputs distributed as the training samples (uniform within each leaf) over the observation box [-1.0, 1.0] × [-1.0, 1.0] × [-8.0, 8.0] (Pendulum-v1's).
+// Layout min-expected: the trained comparisons rearranged so that fewer are made on average;
+// every input is decided as by the trained tree, and a leaf may appear more than once.
 // A split sends obs[f] <= t left and anything else (NaN included) right, in f32, exactly as
 // dtpo-core's interpreter (TreePolicy::leaf_id) does.
 // Fixed point: i32 with 16 fraction bits, as dtpo_core::fixed::FixedPoint::quantize makes them;
@@ -28,50 +33,65 @@ pub const ACTION_LOW_FIXED: [i32; ACT_DIM] = [-131072];
 pub const ACTION_HIGH_FIXED: [i32; ACT_DIM] = [131072];
 
 /// The policy: the mean of the leaf that `obs` falls into (`obs[f] <= t` goes left, NaN right).
-#[allow(clippy::if_same_then_else)] // equal outputs under different conditions
 pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
     if obs[1] <= -0.07019806_f32 { // sin_theta
-        if obs[2] <= -1.8982162_f32 { // theta_dot
-            if obs[0] <= 0.57871246_f32 { // cos_theta
-                [-2.0_f32] // node 3, σ 1.0, 3.5% of samples
-            } else if obs[0] <= 0.5804291_f32 { // cos_theta
-                [1.4199982_f32] // node 5, σ 1.0, 0.0% of samples
+        if obs[2] <= -0.3191452_f32 { // theta_dot
+            if obs[2] <= -1.8982162_f32 { // theta_dot
+                if obs[0] <= 0.57871246_f32 { // cos_theta
+                    [-2.0_f32] // node 3, σ 1.0, 3.5% of samples
+                } else if obs[0] <= 0.5804291_f32 { // cos_theta
+                    [1.4199982_f32] // node 5, σ 1.0, 0.0% of samples
+                } else {
+                    [-1.1372681_f32] // node 6, σ 1.0, 0.4% of samples
+                }
+            } else if obs[0] <= 0.6104965_f32 { // cos_theta
+                [-1.8352203_f32] // node 10, σ 1.0, 0.7% of samples
+            } else if obs[1] <= -0.086364746_f32 { // sin_theta
+                [1.5852966_f32] // node 14, σ 1.0, 4.3% of samples
             } else {
-                [-1.1372681_f32] // node 6, σ 1.0, 0.4% of samples
+                [1.0634918_f32] // node 16, σ 1.0, 10.3% of samples
+            }
+        } else if obs[0] <= 0.6104965_f32 { // cos_theta
+            if obs[2] <= 3.8712158_f32 { // theta_dot
+                if obs[2] <= 0.81308746_f32 { // theta_dot
+                    if obs[2] <= -0.13208771_f32 { // theta_dot
+                        [-1.8352203_f32] // node 10, σ 1.0, 0.7% of samples
+                    } else {
+                        [0.30880737_f32] // node 11, σ 1.0, 0.5% of samples
+                    }
+                } else {
+                    [1.9299927_f32] // node 19, σ 1.0, 2.7% of samples
+                }
+            } else if obs[0] <= -0.30796814_f32 { // cos_theta
+                if obs[2] <= 6.956703_f32 { // theta_dot
+                    if obs[2] <= 5.6471252_f32 { // theta_dot
+                        [1.8799896_f32] // node 22, σ 1.0, 1.0% of samples
+                    } else {
+                        [1.1392365_f32] // node 25, σ 1.0, 0.5% of samples
+                    }
+                } else if obs[2] <= 7.663269_f32 { // theta_dot
+                    [-0.30395508_f32] // node 27, σ 1.0, 0.5% of samples
+                } else {
+                    [-0.7737274_f32] // node 28, σ 1.0, 0.3% of samples
+                }
+            } else if obs[0] <= 0.31365204_f32 { // cos_theta
+                if obs[2] <= 5.6471252_f32 { // theta_dot
+                    [1.8799896_f32] // node 22, σ 1.0, 1.0% of samples
+                } else {
+                    [-0.76672363_f32] // node 29, σ 1.0, 0.5% of samples
+                }
+            } else {
+                [-1.3795319_f32] // node 30, σ 1.0, 0.5% of samples
             }
         } else if obs[2] <= 0.81308746_f32 { // theta_dot
-            if obs[0] <= 0.6104965_f32 { // cos_theta
-                if obs[2] <= -0.13208771_f32 { // theta_dot
-                    [-1.8352203_f32] // node 10, σ 1.0, 0.7% of samples
-                } else {
-                    [0.30880737_f32] // node 11, σ 1.0, 0.5% of samples
-                }
-            } else if obs[1] <= -0.086364746_f32 { // sin_theta
-                if obs[2] <= -0.3191452_f32 { // theta_dot
-                    [1.5852966_f32] // node 14, σ 1.0, 4.3% of samples
-                } else {
-                    [1.949997_f32] // node 15, σ 1.0, 12.0% of samples
-                }
+            if obs[1] <= -0.086364746_f32 { // sin_theta
+                [1.949997_f32] // node 15, σ 1.0, 12.0% of samples
             } else {
                 [1.0634918_f32] // node 16, σ 1.0, 10.3% of samples
             }
         } else if obs[0] <= 0.8701782_f32 { // cos_theta
             if obs[2] <= 3.8712158_f32 { // theta_dot
                 [1.9299927_f32] // node 19, σ 1.0, 2.7% of samples
-            } else if obs[0] <= 0.31365204_f32 { // cos_theta
-                if obs[2] <= 5.6471252_f32 { // theta_dot
-                    [1.8799896_f32] // node 22, σ 1.0, 1.0% of samples
-                } else if obs[0] <= -0.30796814_f32 { // cos_theta
-                    if obs[2] <= 6.956703_f32 { // theta_dot
-                        [1.1392365_f32] // node 25, σ 1.0, 0.5% of samples
-                    } else if obs[2] <= 7.663269_f32 { // theta_dot
-                        [-0.30395508_f32] // node 27, σ 1.0, 0.5% of samples
-                    } else {
-                        [-0.7737274_f32] // node 28, σ 1.0, 0.3% of samples
-                    }
-                } else {
-                    [-0.76672363_f32] // node 29, σ 1.0, 0.5% of samples
-                }
             } else {
                 [-1.3795319_f32] // node 30, σ 1.0, 0.5% of samples
             }
@@ -80,12 +100,12 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
         }
     } else if obs[2] <= -0.094070435_f32 { // theta_dot
         if obs[0] <= 0.99398804_f32 { // cos_theta
-            if obs[2] <= -6.8199387_f32 { // theta_dot
-                [1.6421356_f32] // node 35, σ 1.0, 1.2% of samples
-            } else if obs[0] <= -0.12363434_f32 { // cos_theta
-                [-2.0_f32] // node 37, σ 1.0, 2.5% of samples
-            } else if obs[2] <= -1.0933151_f32 { // theta_dot
-                if obs[0] <= 0.7753067_f32 { // cos_theta
+            if obs[2] <= -1.0933151_f32 { // theta_dot
+                if obs[2] <= -6.8199387_f32 { // theta_dot
+                    [1.6421356_f32] // node 35, σ 1.0, 1.2% of samples
+                } else if obs[0] <= -0.12363434_f32 { // cos_theta
+                    [-2.0_f32] // node 37, σ 1.0, 2.5% of samples
+                } else if obs[0] <= 0.7753067_f32 { // cos_theta
                     if obs[2] <= -3.9630356_f32 { // theta_dot
                         if obs[1] <= 0.9703522_f32 { // sin_theta
                             [0.9664154_f32] // node 42, σ 1.0, 0.7% of samples
@@ -101,7 +121,7 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
                     [1.3254395_f32] // node 47, σ 1.0, 1.6% of samples
                 }
             } else if obs[0] <= 0.97216034_f32 { // cos_theta
-                [-2.0_f32] // node 49, σ 1.0, 1.7% of samples
+                [-2.0_f32] // nodes 37, 49, σ 1.0, 4.2% of samples
             } else {
                 [-0.3149414_f32] // node 50, σ 1.0, 1.6% of samples
             }
@@ -131,50 +151,65 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
 
 /// The policy in integers only: `obs` quantized with `FRAC_BITS` fraction bits
 /// (`dtpo_core::fixed::FixedPoint::quantize`); returns the leaf mean quantized (exactly: it lies on the grid).
-#[allow(clippy::if_same_then_else)] // equal outputs under different conditions
 pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
     if obs[1] <= -4601 { // sin_theta <= -0.07019806
-        if obs[2] <= -124402 { // theta_dot <= -1.8982162
-            if obs[0] <= 37926 { // cos_theta <= 0.57871246
-                [-131072] // node 3, σ 1.0, 3.5% of samples
-            } else if obs[0] <= 38039 { // cos_theta <= 0.5804291
-                [93061] // node 5, σ 1.0, 0.0% of samples
+        if obs[2] <= -20916 { // theta_dot <= -0.3191452
+            if obs[2] <= -124402 { // theta_dot <= -1.8982162
+                if obs[0] <= 37926 { // cos_theta <= 0.57871246
+                    [-131072] // node 3, σ 1.0, 3.5% of samples
+                } else if obs[0] <= 38039 { // cos_theta <= 0.5804291
+                    [93061] // node 5, σ 1.0, 0.0% of samples
+                } else {
+                    [-74532] // node 6, σ 1.0, 0.4% of samples
+                }
+            } else if obs[0] <= 40009 { // cos_theta <= 0.6104965
+                [-120273] // node 10, σ 1.0, 0.7% of samples
+            } else if obs[1] <= -5660 { // sin_theta <= -0.086364746
+                [103894] // node 14, σ 1.0, 4.3% of samples
             } else {
-                [-74532] // node 6, σ 1.0, 0.4% of samples
+                [69697] // node 16, σ 1.0, 10.3% of samples
+            }
+        } else if obs[0] <= 40009 { // cos_theta <= 0.6104965
+            if obs[2] <= 253704 { // theta_dot <= 3.8712158
+                if obs[2] <= 53286 { // theta_dot <= 0.81308746
+                    if obs[2] <= -8657 { // theta_dot <= -0.13208771
+                        [-120273] // node 10, σ 1.0, 0.7% of samples
+                    } else {
+                        [20238] // node 11, σ 1.0, 0.5% of samples
+                    }
+                } else {
+                    [126484] // node 19, σ 1.0, 2.7% of samples
+                }
+            } else if obs[0] <= -20183 { // cos_theta <= -0.30796814
+                if obs[2] <= 455914 { // theta_dot <= 6.956703
+                    if obs[2] <= 370090 { // theta_dot <= 5.6471252
+                        [123207] // node 22, σ 1.0, 1.0% of samples
+                    } else {
+                        [74661] // node 25, σ 1.0, 0.5% of samples
+                    }
+                } else if obs[2] <= 502220 { // theta_dot <= 7.663269
+                    [-19920] // node 27, σ 1.0, 0.5% of samples
+                } else {
+                    [-50707] // node 28, σ 1.0, 0.3% of samples
+                }
+            } else if obs[0] <= 20555 { // cos_theta <= 0.31365204
+                if obs[2] <= 370090 { // theta_dot <= 5.6471252
+                    [123207] // node 22, σ 1.0, 1.0% of samples
+                } else {
+                    [-50248] // node 29, σ 1.0, 0.5% of samples
+                }
+            } else {
+                [-90409] // node 30, σ 1.0, 0.5% of samples
             }
         } else if obs[2] <= 53286 { // theta_dot <= 0.81308746
-            if obs[0] <= 40009 { // cos_theta <= 0.6104965
-                if obs[2] <= -8657 { // theta_dot <= -0.13208771
-                    [-120273] // node 10, σ 1.0, 0.7% of samples
-                } else {
-                    [20238] // node 11, σ 1.0, 0.5% of samples
-                }
-            } else if obs[1] <= -5660 { // sin_theta <= -0.086364746
-                if obs[2] <= -20916 { // theta_dot <= -0.3191452
-                    [103894] // node 14, σ 1.0, 4.3% of samples
-                } else {
-                    [127795] // node 15, σ 1.0, 12.0% of samples
-                }
+            if obs[1] <= -5660 { // sin_theta <= -0.086364746
+                [127795] // node 15, σ 1.0, 12.0% of samples
             } else {
                 [69697] // node 16, σ 1.0, 10.3% of samples
             }
         } else if obs[0] <= 57028 { // cos_theta <= 0.8701782
             if obs[2] <= 253704 { // theta_dot <= 3.8712158
                 [126484] // node 19, σ 1.0, 2.7% of samples
-            } else if obs[0] <= 20555 { // cos_theta <= 0.31365204
-                if obs[2] <= 370090 { // theta_dot <= 5.6471252
-                    [123207] // node 22, σ 1.0, 1.0% of samples
-                } else if obs[0] <= -20183 { // cos_theta <= -0.30796814
-                    if obs[2] <= 455914 { // theta_dot <= 6.956703
-                        [74661] // node 25, σ 1.0, 0.5% of samples
-                    } else if obs[2] <= 502220 { // theta_dot <= 7.663269
-                        [-19920] // node 27, σ 1.0, 0.5% of samples
-                    } else {
-                        [-50707] // node 28, σ 1.0, 0.3% of samples
-                    }
-                } else {
-                    [-50248] // node 29, σ 1.0, 0.5% of samples
-                }
             } else {
                 [-90409] // node 30, σ 1.0, 0.5% of samples
             }
@@ -183,12 +218,12 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
         }
     } else if obs[2] <= -6165 { // theta_dot <= -0.094070435
         if obs[0] <= 65142 { // cos_theta <= 0.99398804
-            if obs[2] <= -446952 { // theta_dot <= -6.8199387
-                [107619] // node 35, σ 1.0, 1.2% of samples
-            } else if obs[0] <= -8103 { // cos_theta <= -0.12363434
-                [-131072] // node 37, σ 1.0, 2.5% of samples
-            } else if obs[2] <= -71652 { // theta_dot <= -1.0933151
-                if obs[0] <= 50810 { // cos_theta <= 0.7753067
+            if obs[2] <= -71652 { // theta_dot <= -1.0933151
+                if obs[2] <= -446952 { // theta_dot <= -6.8199387
+                    [107619] // node 35, σ 1.0, 1.2% of samples
+                } else if obs[0] <= -8103 { // cos_theta <= -0.12363434
+                    [-131072] // node 37, σ 1.0, 2.5% of samples
+                } else if obs[0] <= 50810 { // cos_theta <= 0.7753067
                     if obs[2] <= -259722 { // theta_dot <= -3.9630356
                         if obs[1] <= 63593 { // sin_theta <= 0.9703522
                             [63335] // node 42, σ 1.0, 0.7% of samples
@@ -204,7 +239,7 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
                     [86864] // node 47, σ 1.0, 1.6% of samples
                 }
             } else if obs[0] <= 63711 { // cos_theta <= 0.97216034
-                [-131072] // node 49, σ 1.0, 1.7% of samples
+                [-131072] // nodes 37, 49, σ 1.0, 4.2% of samples
             } else {
                 [-20640] // node 50, σ 1.0, 1.6% of samples
             }
