@@ -13,6 +13,7 @@
 
 pub mod artifacts;
 pub mod cart;
+pub mod checkpoint_file;
 pub mod commands;
 pub mod config;
 pub mod convert;

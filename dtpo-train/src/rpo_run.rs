@@ -27,7 +27,7 @@ pub fn is_rpo_run(dir: &Path) -> bool {
 }
 
 fn save_checkpoint(dir: &Path, t: &RpoTrainer) -> Result<()> {
-    let bytes = postcard::to_stdvec(&t.checkpoint()).context("encoding the checkpoint")?;
+    let bytes = crate::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
@@ -69,8 +69,7 @@ fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
 pub fn resume(dir: &Path) -> Result<RpoTrainer> {
     let path = dir.join(CHECKPOINT);
     let bytes = std::fs::read(&path).with_context(|| format!("{}", path.display()))?;
-    let cp: RpoCheckpoint =
-        postcard::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: corrupt checkpoint: {e}", path.display()))?;
+    let cp: RpoCheckpoint = crate::checkpoint_file::decode(&bytes, &path)?;
     let trainer = RpoTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     let (iters, steps) = (trainer.iteration(), trainer.timesteps());
     keep_lines(&dir.join("metrics.csv"), |l| {

@@ -150,7 +150,7 @@ fn save_policy_tree(
 }
 
 fn save_checkpoint(dir: &Path, trainer: &Trainer) -> Result<()> {
-    let bytes = postcard::to_stdvec(&trainer.checkpoint()).context("encoding the checkpoint")?;
+    let bytes = crate::checkpoint_file::encode(&trainer.checkpoint()).context("encoding the checkpoint")?;
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
@@ -159,7 +159,7 @@ pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes =
         std::fs::read(&path).with_context(|| format!("{}: cannot read (is this a run directory?)", path.display()))?;
-    postcard::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: corrupt checkpoint: {e}", path.display()))
+    crate::checkpoint_file::decode(&bytes, &path)
 }
 
 /// Keeps the header and the first `rows` data rows of metrics.csv (rows of an iteration that
