@@ -11,6 +11,7 @@ cd "$(dirname "$0")/.."
 out=${1:-runs/pipeline}
 seed=${SEED:-3}
 episodes=${EPISODES:-100}
+case "$out" in /*) out_abs=$out ;; *) out_abs=$PWD/$out ;; esac
 
 echo "==> building dtpo-train and dtpo-codegen"
 cargo build -q --release -p dtpo-train -p dtpo-codegen
@@ -31,7 +32,7 @@ for variant in f32 fixed; do
   features=freestanding
   [ "$variant" = fixed ] && features=freestanding,fixed-policy
   echo "==> building the freestanding firmware ($variant policy)"
-  DTPO_POLICY="$PWD/$out/policy.rs" cargo build -q -p firmware-example --profile firmware \
+  DTPO_POLICY="$out_abs/policy.rs" cargo build -q -p firmware-example --profile firmware \
     --features "$features" --target-dir "target/pipeline-$variant"
   bin="target/pipeline-$variant/firmware/firmware"
   size -A "$bin" | awk '$1 == ".text" {print "    .text bytes: " $2}'
