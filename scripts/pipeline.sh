@@ -16,7 +16,9 @@ case "$out" in /*) out_abs=$out ;; *) out_abs=$PWD/$out ;; esac
 echo "==> building dtpo-train and dtpo-codegen"
 cargo build -q --release -p dtpo-train -p dtpo-codegen
 
-if [ -f "$out/checkpoint.bin" ]; then
+if [ -f "$out/summary.json" ]; then
+  echo "==> $out holds a finished run; using its tree.json (delete the directory to train again)"
+elif [ -f "$out/checkpoint.bin" ]; then
   echo "==> continuing the run in $out"
   target/release/dtpo-train train --resume "$out"
 else
