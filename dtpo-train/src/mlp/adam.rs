@@ -131,8 +131,10 @@ impl Adam {
                     let g = flush_subnormal(g);
                     *m = flush_subnormal(one_m_b1 * g + b1 * *m);
                     *v = flush_subnormal(one_m_b2 * (g * g) + b2 * *v);
-                    let m_hat = flush_subnormal(*m / bc1);
-                    let v_hat = flush_subnormal(*v / bc2);
+                    // No flush needed: m and v are normal or ±0 and bc1, bc2 ∈ (0, 1], so the
+                    // quotients are at least as large as m and v.
+                    let m_hat = *m / bc1;
+                    let v_hat = *v / bc2;
                     let u = flush_subnormal(m_hat / (v_hat.sqrt() + eps));
                     *p = flush_subnormal(*p + flush_subnormal(neg_lr * u));
                 }
@@ -166,8 +168,11 @@ impl Adam {
 /// flush-to-zero / denormals-are-zero mode does (LLVM's `denormal-fp-math=preserve-sign`).
 #[inline]
 pub fn flush_subnormal(x: f32) -> f32 {
-    if x.abs() < f32::MIN_POSITIVE {
-        0.0f32.copysign(x)
+    // Exponent field 0 means zero or subnormal; keep only the sign bit then. Written on the
+    // bits so that it vectorizes to three or four integer SIMD operations.
+    let bits = x.to_bits();
+    if bits & 0x7f80_0000 == 0 {
+        f32::from_bits(bits & 0x8000_0000)
     } else {
         x
     }
