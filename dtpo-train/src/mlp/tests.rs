@@ -995,3 +995,38 @@ fn bench_kernel_breakdown() {
         );
     }
 }
+
+#[test]
+fn replaying_the_shuffled_orders_reproduces_the_update() {
+    let (obs, ret) = pendulum_like_data(300, 7);
+    let mut r = rng(8);
+    let vf0 = ValueFunction::new(3, &ValueArch::dtpo(), &mut r);
+    let mut v_old = vec![0.0; 300];
+    vf0.predict(&obs, &mut v_old);
+    // The orders `update_clipped` draws: each epoch shuffles the previous epoch's order.
+    let mut orders = Vec::new();
+    let (mut perm, mut order_rng) = ((0..300).collect::<Vec<usize>>(), rng(9));
+    for _ in 0..3 {
+        shuffle(&mut perm, &mut order_rng);
+        orders.push(perm.clone());
+    }
+    let mut a = vf0.clone();
+    let mut b = vf0.clone();
+    let la = a.update_clipped(&obs, &ret, &v_old, Some(0.2), 3, 64, &mut rng(9));
+    let lb = b.update_clipped_in_orders(&obs, &ret, &v_old, Some(0.2), &orders, 64);
+    assert_eq!(la.to_bits(), lb.to_bits());
+    assert_eq!(a.net().params(), b.net().params());
+    // Another order gives another network, so the orders are really used.
+    orders[0].swap(0, 299);
+    let mut c = vf0.clone();
+    c.update_clipped_in_orders(&obs, &ret, &v_old, Some(0.2), &orders, 64);
+    assert_ne!(a.net().params(), c.net().params());
+}
+
+#[test]
+#[should_panic(expected = "permutation")]
+fn an_order_that_is_not_a_permutation_is_refused() {
+    let (obs, ret) = pendulum_like_data(10, 7);
+    let mut vf = ValueFunction::new(3, &ValueArch::dtpo(), &mut rng(8));
+    vf.update_clipped_in_orders(&obs, &ret, &[], None, &[vec![0; 10]], 4);
+}

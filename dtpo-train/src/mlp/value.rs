@@ -141,6 +141,51 @@ impl ValueFunction {
         minibatch: usize,
         rng: &mut R,
     ) -> f32 {
+        self.update_clipped_by(obs, returns, v_old, clip, epochs, minibatch, |perm| shuffle(perm, rng))
+    }
+
+    /// [`ValueFunction::update_clipped`] with the sample order of every epoch given: one epoch
+    /// per entry of `orders`, each a permutation of `0..n`. This replays an update whose
+    /// minibatches were recorded elsewhere (the tests replay one recorded from the reference).
+    ///
+    /// Panics if an order is not a permutation of `0..n`.
+    pub fn update_clipped_in_orders(
+        &mut self,
+        obs: &[f32],
+        returns: &[f32],
+        v_old: &[f32],
+        clip: Option<f32>,
+        orders: &[Vec<usize>],
+        minibatch: usize,
+    ) -> f32 {
+        let n = returns.len();
+        for order in orders {
+            let mut seen = vec![false; n];
+            assert!(
+                order.len() == n && order.iter().all(|&i| i < n && !std::mem::replace(&mut seen[i], true)),
+                "an epoch order must be a permutation of 0..{n}"
+            );
+        }
+        let mut epoch = orders.iter();
+        self.update_clipped_by(obs, returns, v_old, clip, orders.len(), minibatch, |perm| {
+            if let Some(order) = epoch.next() {
+                perm.copy_from_slice(order);
+            }
+        })
+    }
+
+    /// The update loop; `next_order` turns the previous epoch's order into this epoch's.
+    #[allow(clippy::too_many_arguments)]
+    fn update_clipped_by(
+        &mut self,
+        obs: &[f32],
+        returns: &[f32],
+        v_old: &[f32],
+        clip: Option<f32>,
+        epochs: usize,
+        minibatch: usize,
+        mut next_order: impl FnMut(&mut Vec<usize>),
+    ) -> f32 {
         let d = self.net.in_dim();
         let n = returns.len();
         assert!(minibatch > 0, "minibatch must be positive");
@@ -170,7 +215,7 @@ impl ValueFunction {
         let mut loss_sum = 0.0f64;
         let mut steps = 0usize;
         for _ in 0..epochs {
-            shuffle(perm, rng);
+            next_order(perm);
             for idx in perm.chunks(minibatch) {
                 let b = idx.len();
                 for (k, &i) in idx.iter().enumerate() {
