@@ -5,6 +5,9 @@
 //! many, K = 64), single-threaded, and extrapolates to the full runs (2000 and 1500 iterations);
 //! then RPO's environment steps per second (Table 5, a quarter as many iterations). The σ schedule is the full run's,
 //! so the iterations measured are the ones at the start of a full run.
+//!
+//! For the build the README's faster figures come from (same results, this CPU only):
+//! `RUSTFLAGS="-C target-cpu=native" cargo bench -p dtpo-train --target-dir target/native`.
 
 use dtpo_train::config::{Algo, Preset, TrainConfig};
 use dtpo_train::dtpo::Trainer;
