@@ -163,13 +163,18 @@ fn continuous_fn<L>(
 ) {
     let ty = number.ty();
     let p = plan.names().act.to_ascii_uppercase();
+    let places = ir.leaf_places();
     let leaf = |value: &L, sources: &[usize]| {
         let stores: Vec<String> = leaf_text(value)
             .iter()
             .enumerate()
             .map(|(d, v)| format!("out[{d}] = {v};"))
             .collect();
-        vec![format!("{} // {}", stores.join(" "), plan.leaf_comment(sources))]
+        vec![format!(
+            "{} // {}",
+            stores.join(" "),
+            plan.leaf_comment(sources, &places)
+        )]
     };
     let comment = cond_comment(plan);
     let spell = Spelling {
@@ -206,7 +211,9 @@ fn continuous_fn<L>(
 fn index_fn(plan: &Plan<'_>, ir: &Ir<usize>, name: &str, number: Number, out: &mut String) {
     let ty = number.ty();
     let p = plan.names().act.to_ascii_uppercase();
-    let leaf = |value: &usize, sources: &[usize]| vec![format!("return {value}; // {}", plan.leaf_comment(sources))];
+    let places = ir.leaf_places();
+    let leaf =
+        |value: &usize, sources: &[usize]| vec![format!("return {value}; // {}", plan.leaf_comment(sources, &places))];
     let comment = cond_comment(plan);
     let spell = Spelling {
         cond: &cond,

@@ -394,6 +394,31 @@ impl<L> Ir<L> {
         false
     }
 
+    /// For each tree node (by preorder index), how many emitted leaves stand for it: 0 for
+    /// internal nodes, 1 normally, more when a re-laid structure cuts one tree leaf's box into
+    /// several places. Indices past the end count 0.
+    pub fn leaf_places(&self) -> Vec<usize> {
+        let mut places = Vec::new();
+        let mut stack = vec![self.root];
+        while let Some(i) = stack.pop() {
+            match &self.nodes[i] {
+                IrNode::Leaf { sources, .. } => {
+                    for &s in sources {
+                        if places.len() <= s {
+                            places.resize(s + 1, 0);
+                        }
+                        places[s] += 1;
+                    }
+                }
+                IrNode::Split { left, right, .. } => {
+                    stack.push(*right);
+                    stack.push(*left);
+                }
+            }
+        }
+        places
+    }
+
     /// Every test of the emitted code.
     pub fn tests(&self) -> Vec<Test> {
         let mut out = Vec::new();
@@ -500,5 +525,18 @@ mod tests {
             |_, t| Decision::Test(Test::F32Le(t)),
         );
         assert_eq!(ir.stats.leaves, 3);
+    }
+
+    #[test]
+    fn leaf_places_count_every_emitted_copy_of_a_tree_leaf() {
+        // x0 <= 0 ? A(node 1) : (x1 <= 0 ? B(node 2) : A(node 1) again), as a re-laid tree can be.
+        let mut asm = Assembler::new(5);
+        let a = asm.leaf(1u32, vec![1]);
+        let b = asm.leaf(2u32, vec![2]);
+        let a_again = asm.leaf(1u32, vec![1]);
+        let inner = asm.split(1, Test::F32Le(0.0), 0.0, b, a_again);
+        let root = asm.split(0, Test::F32Le(0.0), 0.0, a, inner);
+        let ir = asm.finish(root);
+        assert_eq!(ir.leaf_places(), vec![0, 2, 1]);
     }
 }

@@ -233,8 +233,10 @@ impl<'a> Plan<'a> {
     }
 
     /// The comment after a leaf: its tree node(s) in the file's numbering, σ or the chosen
-    /// action's probability, and its share of the training samples when recorded.
-    pub fn leaf_comment(&self, sources: &[usize]) -> String {
+    /// action's probability, and its share of the training samples when recorded. `places` is
+    /// [`Ir::leaf_places`] of the function: a tree leaf emitted in several places carries its
+    /// whole share at each, so the comment says the share is theirs together.
+    pub fn leaf_comment(&self, sources: &[usize], places: &[usize]) -> String {
         const SHOWN: usize = 6;
         let doc = self.doc;
         let tree = doc.tree.as_ref();
@@ -283,6 +285,12 @@ impl<'a> Plan<'a> {
         {
             let here: u64 = sources.iter().filter_map(|i| samples.get(*i)).sum();
             text.push_str(&format!(", {:.1}% of samples", 100.0 * here as f64 / root as f64));
+            let most = sources.iter().map(|i| places.get(*i).copied().unwrap_or(0)).max();
+            match (sources, most) {
+                ([_], Some(k)) if k > 1 => text.push_str(&format!(" over its {k} places")),
+                (_, Some(k)) if k > 1 => text.push_str(" over all places of these nodes"),
+                _ => {}
+            }
         }
         text
     }

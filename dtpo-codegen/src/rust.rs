@@ -244,7 +244,14 @@ fn continuous_fn<L>(
     out: &mut String,
 ) {
     let ty = number.ty();
-    let leaf = |value: &L, sources: &[usize]| vec![format!("{} // {}", leaf_text(value), plan.leaf_comment(sources))];
+    let places = ir.leaf_places();
+    let leaf = |value: &L, sources: &[usize]| {
+        vec![format!(
+            "{} // {}",
+            leaf_text(value),
+            plan.leaf_comment(sources, &places)
+        )]
+    };
     let comment = cond_comment(plan, number);
     let spell = Spelling {
         cond: &cond,
@@ -300,7 +307,8 @@ fn continuous_fn<L>(
 /// `act_index` / `act_index_fixed` of a discrete tree.
 fn index_fn(plan: &Plan<'_>, ir: &Ir<usize>, name: &str, number: Number, out: &mut String) {
     let ty = number.ty();
-    let leaf = |value: &usize, sources: &[usize]| vec![format!("{value} // {}", plan.leaf_comment(sources))];
+    let places = ir.leaf_places();
+    let leaf = |value: &usize, sources: &[usize]| vec![format!("{value} // {}", plan.leaf_comment(sources, &places))];
     let comment = cond_comment(plan, number);
     let spell = Spelling {
         cond: &cond,

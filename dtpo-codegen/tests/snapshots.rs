@@ -74,6 +74,16 @@ fn relaid() {
         ..opts.clone()
     };
     insta::assert_snapshot!("relaid_as_trained", generate_data("small-relaid.tree.json", &trained));
+    // With recorded samples, a leaf emitted twice says its share is for both places together.
+    let counted = generate_data("small-relaid-samples.tree.json", &opts);
+    assert_eq!(
+        counted
+            .matches("node 5, σ 0.25, 18.8% of samples over its 2 places")
+            .count(),
+        4,
+        "{counted}"
+    );
+    assert!(counted.contains("node 3, σ 0.5, 37.5% of samples\n"), "{counted}");
     // Without bounds: the trained layout, and the header says why.
     let unknown = generate_data("small-relaid.tree.json", &options(None, Emit::Rust));
     assert!(

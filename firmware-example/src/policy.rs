@@ -46,7 +46,7 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
                 if obs[2] <= 6.909813_f32 { // theta_dot
                     [1.9799957_f32] // node 9, σ 1.0, 2.3% of samples
                 } else {
-                    [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples
+                    [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples over its 2 places
                 }
             } else if obs[2] <= 2.8402023_f32 { // theta_dot
                 if obs[0] <= 0.92046356_f32 { // cos_theta
@@ -54,7 +54,7 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
                 } else if obs[2] <= 1.2699661_f32 { // theta_dot
                     [1.4797363_f32] // node 22, σ 1.0, 1.6% of samples
                 } else {
-                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples
+                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples over its 3 places
                 }
             } else if obs[2] <= 5.2549286_f32 { // theta_dot
                 if obs[0] <= 0.6837387_f32 { // cos_theta
@@ -68,20 +68,20 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
                         [1.8453369_f32] // node 18, σ 1.0, 1.6% of samples
                     }
                 } else if obs[0] <= 0.92046356_f32 { // cos_theta
-                    [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples
+                    [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples over its 2 places
                 } else {
-                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples
+                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples over its 3 places
                 }
             } else if obs[2] <= 6.909813_f32 { // theta_dot
                 if obs[0] <= 0.6837387_f32 { // cos_theta
                     [-1.0371094_f32] // node 19, σ 1.0, 0.7% of samples
                 } else if obs[0] <= 0.92046356_f32 { // cos_theta
-                    [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples
+                    [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples over its 2 places
                 } else {
-                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples
+                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples over its 3 places
                 }
             } else {
-                [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples
+                [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples over its 2 places
             }
         } else if obs[2] <= 0.52021027_f32 { // theta_dot
             [-0.42951965_f32] // node 26, σ 1.0, 16.5% of samples
@@ -100,12 +100,12 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
                         } else if obs[0] <= -0.7549057_f32 { // cos_theta
                             [1.4799957_f32] // node 38, σ 1.0, 0.0% of samples
                         } else {
-                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples
+                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples over its 2 places
                         }
                     } else if obs[1] <= 0.6476364_f32 { // sin_theta
-                        [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples
+                        [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples over its 2 places
                     } else {
-                        [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples
+                        [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples over its 2 places
                     }
                 } else if obs[1] <= 0.99276733_f32 { // sin_theta
                     [-2.0_f32] // node 45, σ 1.0, 1.9% of samples
@@ -118,11 +118,11 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
                 if obs[2] <= -4.173683_f32 { // theta_dot
                     if obs[2] <= -6.5767517_f32 { // theta_dot
                         if obs[2] <= -7.4524536_f32 { // theta_dot
-                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples
+                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples over its 2 places
                         } else if obs[1] <= 0.6476364_f32 { // sin_theta
-                            [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples
+                            [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples over its 2 places
                         } else {
-                            [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples
+                            [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples over its 2 places
                         }
                     } else {
                         [1.5056458_f32] // node 50, σ 1.0, 0.3% of samples
@@ -168,7 +168,7 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
                 if obs[2] <= 452841 { // theta_dot <= 6.909813
                     [129761] // node 9, σ 1.0, 2.3% of samples
                 } else {
-                    [-22338] // node 24, σ 1.0, 0.6% of samples
+                    [-22338] // node 24, σ 1.0, 0.6% of samples over its 2 places
                 }
             } else if obs[2] <= 186135 { // theta_dot <= 2.8402023
                 if obs[0] <= 60323 { // cos_theta <= 0.92046356
@@ -176,7 +176,7 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
                 } else if obs[2] <= 83228 { // theta_dot <= 1.2699661
                     [96976] // node 22, σ 1.0, 1.6% of samples
                 } else {
-                    [-131072] // node 23, σ 1.0, 0.6% of samples
+                    [-131072] // node 23, σ 1.0, 0.6% of samples over its 3 places
                 }
             } else if obs[2] <= 344387 { // theta_dot <= 5.2549286
                 if obs[0] <= 44809 { // cos_theta <= 0.6837387
@@ -190,20 +190,20 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
                         [120936] // node 18, σ 1.0, 1.6% of samples
                     }
                 } else if obs[0] <= 60323 { // cos_theta <= 0.92046356
-                    [-127795] // node 20, σ 1.0, 0.3% of samples
+                    [-127795] // node 20, σ 1.0, 0.3% of samples over its 2 places
                 } else {
-                    [-131072] // node 23, σ 1.0, 0.6% of samples
+                    [-131072] // node 23, σ 1.0, 0.6% of samples over its 3 places
                 }
             } else if obs[2] <= 452841 { // theta_dot <= 6.909813
                 if obs[0] <= 44809 { // cos_theta <= 0.6837387
                     [-67968] // node 19, σ 1.0, 0.7% of samples
                 } else if obs[0] <= 60323 { // cos_theta <= 0.92046356
-                    [-127795] // node 20, σ 1.0, 0.3% of samples
+                    [-127795] // node 20, σ 1.0, 0.3% of samples over its 2 places
                 } else {
-                    [-131072] // node 23, σ 1.0, 0.6% of samples
+                    [-131072] // node 23, σ 1.0, 0.6% of samples over its 3 places
                 }
             } else {
-                [-22338] // node 24, σ 1.0, 0.6% of samples
+                [-22338] // node 24, σ 1.0, 0.6% of samples over its 2 places
             }
         } else if obs[2] <= 34092 { // theta_dot <= 0.52021027
             [-28149] // node 26, σ 1.0, 16.5% of samples
@@ -222,12 +222,12 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
                         } else if obs[0] <= -49474 { // cos_theta <= -0.7549057
                             [96993] // node 38, σ 1.0, 0.0% of samples
                         } else {
-                            [94619] // node 39, σ 1.0, 0.1% of samples
+                            [94619] // node 39, σ 1.0, 0.1% of samples over its 2 places
                         }
                     } else if obs[1] <= 42443 { // sin_theta <= 0.6476364
-                        [-67159] // node 41, σ 1.0, 0.2% of samples
+                        [-67159] // node 41, σ 1.0, 0.2% of samples over its 2 places
                     } else {
-                        [28851] // node 42, σ 1.0, 0.4% of samples
+                        [28851] // node 42, σ 1.0, 0.4% of samples over its 2 places
                     }
                 } else if obs[1] <= 65062 { // sin_theta <= 0.99276733
                     [-131072] // node 45, σ 1.0, 1.9% of samples
@@ -240,11 +240,11 @@ pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
                 if obs[2] <= -273527 { // theta_dot <= -4.173683
                     if obs[2] <= -431014 { // theta_dot <= -6.5767517
                         if obs[2] <= -488404 { // theta_dot <= -7.4524536
-                            [94619] // node 39, σ 1.0, 0.1% of samples
+                            [94619] // node 39, σ 1.0, 0.1% of samples over its 2 places
                         } else if obs[1] <= 42443 { // sin_theta <= 0.6476364
-                            [-67159] // node 41, σ 1.0, 0.2% of samples
+                            [-67159] // node 41, σ 1.0, 0.2% of samples over its 2 places
                         } else {
-                            [28851] // node 42, σ 1.0, 0.4% of samples
+                            [28851] // node 42, σ 1.0, 0.4% of samples over its 2 places
                         }
                     } else {
                         [98674] // node 50, σ 1.0, 0.3% of samples
