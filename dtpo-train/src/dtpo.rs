@@ -539,8 +539,9 @@ impl Trainer {
         };
         let prev_proba: Vec<f64> = if discrete {
             let mut p = vec![0.0; z_old.len()];
+            let mut memo = surrogate::SoftmaxMemo::default();
             for (o, z) in p.chunks_exact_mut(k).zip(z_old.chunks_exact(k)) {
-                surrogate::softmax(z, o);
+                o.copy_from_slice(memo.get(z));
             }
             p
         } else {

@@ -70,6 +70,31 @@ pub fn softmax(logits: &[f64], out: &mut [f64]) {
     }
 }
 
+/// [`softmax`] of the last row asked for, kept while the next rows are bit-for-bit the same.
+///
+/// A tree gives every sample of a leaf the same logit row, and consecutive samples of a rollout
+/// often share a leaf, so most rows repeat the previous one; reusing its softmax saves `k` calls
+/// of `exp` and changes no bit of the result.
+#[derive(Debug, Default)]
+pub struct SoftmaxMemo {
+    key: Vec<u64>,
+    value: Vec<f64>,
+}
+
+impl SoftmaxMemo {
+    /// The softmax of `row`.
+    pub fn get(&mut self, row: &[f64]) -> &[f64] {
+        let same = self.key.len() == row.len() && self.key.iter().zip(row).all(|(k, v)| *k == v.to_bits());
+        if !same {
+            self.key.clear();
+            self.key.extend(row.iter().map(|v| v.to_bits()));
+            self.value.resize(row.len(), 0.0);
+            softmax(row, &mut self.value);
+        }
+        &self.value
+    }
+}
+
 /// Discrete DTPO surrogate over logit rows `z` (`N × k`): `r = π(a)/(π_old(a) + 1e-6)`.
 pub fn discrete_surrogate(
     z: &[f64],
@@ -80,11 +105,11 @@ pub fn discrete_surrogate(
     eps: f64,
     mut grad: Option<&mut [f64]>,
 ) -> f64 {
-    let mut pi = vec![0.0; k];
+    let mut memo = SoftmaxMemo::default();
     let mut total = 0.0;
     for i in 0..actions.len() {
         let a = actions[i] as usize;
-        softmax(&z[i * k..(i + 1) * k], &mut pi);
+        let pi = memo.get(&z[i * k..(i + 1) * k]);
         let r = pi[a] / (prev_proba[i * k + a] + 1e-6);
         let (term, active) = clipped_term(r, adv[i], eps);
         total += term;
@@ -167,11 +192,11 @@ pub fn sigma_schedule_from(t: usize, max_iterations: usize, start: f64) -> f64 {
 
 /// Mean Shannon entropy of the softmax of each row (the reference's early-stop statistic).
 pub fn mean_softmax_entropy(z: &[f64], k: usize) -> f64 {
-    let mut p = vec![0.0; k];
+    let mut memo = SoftmaxMemo::default();
     let rows = z.len() / k.max(1);
     let mut total = 0.0;
     for r in z.chunks_exact(k) {
-        softmax(r, &mut p);
+        let p = memo.get(r);
         total -= p.iter().filter(|v| **v > 0.0).map(|v| v * v.ln()).sum::<f64>();
     }
     if rows == 0 { 0.0 } else { total / rows as f64 }
@@ -284,5 +309,29 @@ mod tests {
         assert!((sigma_schedule_from(50, 101, 0.0) - 0.55).abs() < 1e-12);
         let mid = sigma_schedule(1749, 2000);
         assert!((mid - (1.0 - 0.9 * ((1749.0 / 1999.0) - 0.75) / 0.25)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn softmax_memo_gives_softmax_bit_for_bit() {
+        let rows = [
+            vec![0.5, -1.0, 2.0],
+            vec![0.5, -1.0, 2.0],
+            vec![0.5, -1.0, 2.5],
+            vec![0.0, 0.0, 0.0],
+            vec![-0.0, 0.0, 0.0],
+            vec![0.5, -1.0, 2.0],
+        ];
+        let mut memo = SoftmaxMemo::default();
+        for row in &rows {
+            let mut want = vec![0.0; 3];
+            softmax(row, &mut want);
+            let got = memo.get(row);
+            assert_eq!(
+                got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                want.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+        }
+        // A row of another width is not confused with the cached one.
+        assert_eq!(memo.get(&[1.0]), &[1.0]);
     }
 }
