@@ -574,7 +574,7 @@ impl Trainer {
         let sigma_mode = cfg.sigma;
         let leaf = |v: &[f64]| -> Vec<f32> {
             if discrete {
-                return discrete_leaf(v);
+                return surrogate::discrete_leaf(v);
             }
             let mut mean = (v[0] as f32).clamp(-TORQUE, TORQUE);
             if let Some(fp) = encoding {
@@ -685,14 +685,6 @@ fn refit_leaves(
         }
     }
     OwnedTree::new(tree.obs_dim(), tree.kind(), tree.nodes().to_vec(), params).ok()
-}
-
-/// A discrete leaf from the mean target probabilities: the reference's logits `ln(p + 1e-6)`,
-/// stored as the policy they define, `softmax(ln(p + 1e-6))`.
-fn discrete_leaf(p: &[f64]) -> Vec<f32> {
-    let shifted: Vec<f64> = p.iter().map(|v| v.max(0.0) + 1e-6).collect();
-    let total: f64 = shifted.iter().sum();
-    shifted.iter().map(|v| (v / total) as f32).collect()
 }
 
 /// Per-sample outputs `Z` of a tree: DTPO-c `[μ, ln σ]`, DTPO logits `ln p`.

@@ -169,6 +169,16 @@ pub fn discrete_targets(z: &[f64], grad: &[f64], eta: f64, k: usize) -> Vec<f64>
     out
 }
 
+/// A discrete leaf from its samples' mean target probabilities `p`: the reference's logits
+/// `ln(p + 1e-6)`, stored as the policy they define, `softmax(ln(p + 1e-6))` (the trainer's
+/// logits are the logarithms of these, equal to the reference's up to a constant per leaf,
+/// which no softmax sees).
+pub fn discrete_leaf(p: &[f64]) -> Vec<f32> {
+    let shifted: Vec<f64> = p.iter().map(|v| v.max(0.0) + 1e-6).collect();
+    let total: f64 = shifted.iter().sum();
+    shifted.iter().map(|v| (v / total) as f32).collect()
+}
+
 /// The reference's σ schedule: 1 until 75 % of the run, then linear in σ down to 0.1 at the
 /// last iteration.
 pub fn sigma_schedule(t: usize, max_iterations: usize) -> f64 {

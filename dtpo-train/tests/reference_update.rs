@@ -8,7 +8,10 @@ use dtpo_train::gae;
 use dtpo_train::mlp::Mlp;
 use dtpo_train::mlp::adam::{Adam, AdamVariant, OPTAX_EPS};
 use dtpo_train::mlp::value::ValueFunction;
-use dtpo_train::surrogate::{clip_global_norm, continuous_surrogate, continuous_targets, gaussian_logp};
+use dtpo_train::surrogate::{
+    clip_global_norm, continuous_surrogate, continuous_targets, discrete_leaf, discrete_surrogate, discrete_targets,
+    gaussian_logp, softmax,
+};
 use serde_json::Value;
 
 fn load(name: &str) -> Value {
@@ -299,4 +302,122 @@ fn critic_update_matches_the_reference() {
         diff < 1e-3 * moved,
         "critic after the update differs by {diff} (it moved by {moved})"
     );
+}
+
+/// A fitted discrete tree as the trainer keeps it: each leaf's probabilities from
+/// [`discrete_leaf`], whose logarithms are the logits the surrogate sees.
+struct DiscreteTree {
+    reg: dtpo_train::cart::RegressionTree,
+}
+
+impl DiscreteTree {
+    fn logits(&self, row: &[f32]) -> Vec<f64> {
+        discrete_leaf(self.reg.predict(row))
+            .iter()
+            .map(|p| f64::from(*p).ln())
+            .collect()
+    }
+}
+
+/// Softmax of each row of `z` (`n × k`).
+fn softmax_rows(z: &[f64], k: usize) -> Vec<f64> {
+    let mut out = vec![0.0; z.len()];
+    for (o, r) in out.chunks_exact_mut(k).zip(z.chunks_exact(k)) {
+        softmax(r, o);
+    }
+    out
+}
+
+#[test]
+fn discrete_updates_match_the_reference() {
+    let case = Case::load("seed1-iteration0.json");
+    let d = load("discrete-k5.json");
+    let k = d["k"].as_u64().unwrap() as usize;
+    let n = case.n;
+    let adv = f32s_wide(case.expected("advantages"));
+    // Update A starts from the uniform single leaf; update B from the tree A fitted.
+    let mut z = vec![0.0; n * k];
+    for (u, rec) in d["updates"].as_array().unwrap().iter().enumerate() {
+        let actions: Vec<f32> = ints(&rec["actions"]).iter().map(|&a| a as f32).collect();
+        let prev = softmax_rows(&z, k);
+        let before = discrete_surrogate(&z, k, &actions, &prev, &adv, 0.2, None);
+        let want_before = rec["surrogate_before"].as_f64().unwrap();
+        assert!(
+            (before - want_before).abs() < 1e-3,
+            "update {u}: surrogate before {before} vs {want_before}"
+        );
+        let mut grad = vec![0.0; n * k];
+        discrete_surrogate(&z, k, &actions, &prev, &adv, 0.2, Some(&mut grad));
+        let targets = discrete_targets(&z, &grad, 1.0, k);
+        let want_targets = f32s_wide(&rec["targets"]);
+        let dt = max_rel_diff(&targets, &want_targets);
+        assert!(dt < 1e-5, "update {u}: probability targets differ by {dt:e}");
+
+        let params = CartParams {
+            max_leaf_nodes: Some(d["max_leaf_nodes"].as_u64().unwrap() as usize),
+            random_state: rec["random_state"].as_u64().unwrap() as u32,
+            ..CartParams::default()
+        };
+        let reg = fit_regression_tree(&case.obs, 3, &want_targets, k, &params).expect("fit");
+        let fitted = &rec["fitted"];
+        assert_eq!(
+            reg.nodes.len(),
+            ints(&fitted["features"]).len(),
+            "update {u}: node count"
+        );
+        let want_logits = f32s_wide(&fitted["leaf_logits"]);
+        for (i, node) in reg.nodes.iter().enumerate() {
+            match node {
+                CartNode::Split {
+                    feature,
+                    threshold_f64,
+                    left,
+                    right,
+                    ..
+                } => {
+                    assert_eq!(
+                        *feature as i64,
+                        ints(&fitted["features"])[i],
+                        "update {u}, node {i}: feature"
+                    );
+                    assert_eq!(
+                        *threshold_f64,
+                        f64s(&fitted["thresholds"])[i],
+                        "update {u}, node {i}: threshold"
+                    );
+                    assert_eq!(
+                        (*left as i64, *right as i64),
+                        (ints(&fitted["children_left"])[i], ints(&fitted["children_right"])[i]),
+                        "update {u}, node {i}: children"
+                    );
+                }
+                CartNode::Leaf { value, .. } => {
+                    // Our leaf (probabilities) and the reference's logits ln(p + 1e-6) define
+                    // the same policy.
+                    let ours: Vec<f64> = discrete_leaf(value).iter().map(|p| f64::from(*p)).collect();
+                    let mut theirs = vec![0.0; k];
+                    softmax(&want_logits[i * k..(i + 1) * k], &mut theirs);
+                    let dp = max_rel_diff(&ours, &theirs);
+                    assert!(dp < 1e-5, "update {u}, node {i}: leaf policy differs by {dp:e}");
+                }
+            }
+        }
+        // The candidate's surrogate, and the whole update on our own targets.
+        for (label, y) in [("reference targets", &want_targets), ("our targets", &targets)] {
+            let tree = DiscreteTree {
+                reg: fit_regression_tree(&case.obs, 3, y, k, &params).expect("fit"),
+            };
+            let z_new: Vec<f64> = case.obs.chunks_exact(3).flat_map(|row| tree.logits(row)).collect();
+            let after = discrete_surrogate(&z_new, k, &actions, &prev, &adv, 0.2, None);
+            let want = rec["surrogate_after"].as_f64().unwrap();
+            assert!(
+                (after - want).abs() <= 1e-4 * want.abs().max(1.0),
+                "update {u}, {label}: surrogate after {after} vs {want}"
+            );
+            assert_eq!(after >= before, want >= want_before, "update {u}: acceptance decision");
+        }
+        // The next update starts from this one's tree, as the trainer keeps it.
+        let tree = DiscreteTree { reg };
+        z = case.obs.chunks_exact(3).flat_map(|row| tree.logits(row)).collect();
+    }
 }
