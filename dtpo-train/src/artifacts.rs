@@ -12,7 +12,8 @@ use std::path::Path;
 pub const FEATURES: [&str; 3] = ["cos_theta", "sin_theta", "theta_dot"];
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so that a
-/// reader (or a crash) never sees a half-written file.
+/// reader (or a crash) never sees a half-written file. On Unix the file is made `rw-r--r--`, as
+/// a plain write would leave it under the usual umask (a temporary file starts owner-only).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path
         .parent()
@@ -21,6 +22,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
     tmp.write_all(bytes)?;
     tmp.as_file().sync_all()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
     tmp.persist(path).map_err(|e| e.error)?;
     Ok(())
 }
@@ -82,4 +88,35 @@ pub fn read_policy(path: &Path) -> anyhow::Result<(Policy, Option<FixedPoint>, T
         ObsEncoding::Fixed(fp) => Some(fp),
     };
     Ok((policy, encoding, doc))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_writes_replace_the_file_and_leave_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tree.json");
+        write_atomic(&path, b"first").unwrap();
+        write_atomic(&path, b"second").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"second");
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("tree.json")]);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o644, "readable like a plainly written file");
+        }
+    }
+
+    #[test]
+    fn an_atomic_write_into_a_missing_folder_fails_cleanly() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(write_atomic(&dir.path().join("missing/tree.json"), b"x").is_err());
+    }
 }
