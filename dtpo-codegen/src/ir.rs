@@ -439,13 +439,8 @@ mod tests {
     use super::*;
     use dtpo_core::tree::{ActionKind, TreePolicy};
 
-    fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
-        Node::Split {
-            feature,
-            threshold,
-            left,
-            right,
-        }
+    const fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
+        Node::split(feature, threshold, left, right)
     }
 
     #[test]

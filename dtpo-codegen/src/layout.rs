@@ -907,13 +907,8 @@ mod tests {
         }
     }
 
-    fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
-        Node::Split {
-            feature,
-            threshold,
-            left,
-            right,
-        }
+    const fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
+        Node::split(feature, threshold, left, right)
     }
 
     /// x <= 0 ? A : x <= 1 ? B : x <= 2 ? C : D, with samples per leaf.

@@ -37,6 +37,23 @@ pub enum Node {
     },
 }
 
+impl Node {
+    /// A split: `obs[feature] <= threshold` goes to `left`, anything else to `right`.
+    pub const fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
+        Node::Split {
+            feature,
+            threshold,
+            left,
+            right,
+        }
+    }
+
+    /// The leaf with number `leaf`.
+    pub const fn leaf(leaf: u32) -> Node {
+        Node::Leaf { leaf }
+    }
+}
+
 /// What a leaf holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ActionKind {
@@ -527,16 +544,11 @@ mod tests {
 
     const C1: ActionKind = ActionKind::Continuous { dim: 1 };
 
-    fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
-        Node::Split {
-            feature,
-            threshold,
-            left,
-            right,
-        }
+    const fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
+        Node::split(feature, threshold, left, right)
     }
-    fn leaf(leaf: u32) -> Node {
-        Node::Leaf { leaf }
+    const fn leaf(leaf: u32) -> Node {
+        Node::leaf(leaf)
     }
 
     fn small() -> ([Node; 5], [f32; 6]) {
