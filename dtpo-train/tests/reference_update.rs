@@ -3,7 +3,7 @@
 //! its clipped gradient, the targets, the tree fit, the acceptance test and the critic's
 //! clipped-value Adam updates must agree with the reference's jax/scikit-learn arithmetic.
 
-use dtpo_train::cart::{CartNode, CartParams, fit_regression_tree};
+use dtpo_train::cart::{CartNode, CartParams, RegressionTree, fit_regression_tree};
 use dtpo_train::gae;
 use dtpo_train::mlp::Mlp;
 use dtpo_train::mlp::adam::{Adam, AdamVariant, OPTAX_EPS};
@@ -93,6 +93,45 @@ impl FlatTree {
     }
 }
 
+/// Asserts that `reg` has sklearn's recorded structure `fitted` (node order, features, `f64`
+/// thresholds, children) and calls `leaf(node, value)` for every leaf.
+fn assert_same_tree(reg: &RegressionTree, fitted: &Value, label: &str, mut leaf: impl FnMut(usize, &[f64])) {
+    let (features, left, right) = (
+        ints(&fitted["features"]),
+        ints(&fitted["children_left"]),
+        ints(&fitted["children_right"]),
+    );
+    let thresholds = f64s(&fitted["thresholds"]);
+    assert_eq!(reg.nodes.len(), features.len(), "{label}: node count");
+    for (i, node) in reg.nodes.iter().enumerate() {
+        match node {
+            CartNode::Split {
+                feature,
+                threshold_f64,
+                left: l,
+                right: r,
+                ..
+            } => {
+                assert_eq!(*feature as i64, features[i], "{label}, node {i}: feature");
+                assert_eq!(*threshold_f64, thresholds[i], "{label}, node {i}: threshold");
+                assert_eq!(
+                    (*l as i64, *r as i64),
+                    (left[i], right[i]),
+                    "{label}, node {i}: children"
+                );
+            }
+            CartNode::Leaf { value, .. } => {
+                assert_eq!(
+                    (left[i], right[i]),
+                    (-1, -1),
+                    "{label}, node {i}: the reference splits here"
+                );
+                leaf(i, value);
+            }
+        }
+    }
+}
+
 struct Case {
     v: Value,
     n: usize,
@@ -168,39 +207,15 @@ fn check_tree_update(case: &Case) -> usize {
     };
     let ref_targets = f32s_wide(case.expected("targets"));
     let reg = fit_regression_tree(&case.obs, 3, &ref_targets, 2, &params).expect("fit");
-    let fitted = case.expected("fitted");
-    let (features, left, right) = (
-        ints(&fitted["features"]),
-        ints(&fitted["children_left"]),
-        ints(&fitted["children_right"]),
-    );
-    let thresholds = f64s(&fitted["thresholds"]);
-    let mu = f32s(&fitted["mu"]);
-    assert_eq!(reg.nodes.len(), features.len(), "node count");
-    for (i, node) in reg.nodes.iter().enumerate() {
-        match node {
-            CartNode::Split {
-                feature,
-                threshold_f64,
-                left: l,
-                right: r,
-                ..
-            } => {
-                assert_eq!(*feature as i64, features[i], "node {i}: feature");
-                assert_eq!(*threshold_f64, thresholds[i], "node {i}: threshold");
-                assert_eq!((*l as i64, *r as i64), (left[i], right[i]), "node {i}: children");
-            }
-            CartNode::Leaf { value, .. } => {
-                assert_eq!((left[i], right[i]), (-1, -1), "node {i}: the reference splits here");
-                assert!(
-                    (value[0] as f32 - mu[i]).abs() <= 1e-6,
-                    "node {i}: leaf μ {} vs {}",
-                    value[0],
-                    mu[i]
-                );
-            }
-        }
-    }
+    let mu = f32s(&case.expected("fitted")["mu"]);
+    assert_same_tree(&reg, case.expected("fitted"), "DTPO-c", |i, value| {
+        assert!(
+            (value[0] as f32 - mu[i]).abs() <= 1e-6,
+            "node {i}: leaf μ {} vs {}",
+            value[0],
+            mu[i]
+        );
+    });
 
     // The candidate's surrogate with σ from the schedule: 1 before the decay, 0.4 during it.
     for (sigma, key) in [(1.0f64, "1.0"), (0.4, "0.4")] {
@@ -307,7 +322,7 @@ fn critic_update_matches_the_reference() {
 /// A fitted discrete tree as the trainer keeps it: each leaf's probabilities from
 /// [`discrete_leaf`], whose logarithms are the logits the surrogate sees.
 struct DiscreteTree {
-    reg: dtpo_train::cart::RegressionTree,
+    reg: RegressionTree,
 }
 
 impl DiscreteTree {
@@ -359,49 +374,16 @@ fn discrete_updates_match_the_reference() {
             ..CartParams::default()
         };
         let reg = fit_regression_tree(&case.obs, 3, &want_targets, k, &params).expect("fit");
-        let fitted = &rec["fitted"];
-        assert_eq!(
-            reg.nodes.len(),
-            ints(&fitted["features"]).len(),
-            "update {u}: node count"
-        );
-        let want_logits = f32s_wide(&fitted["leaf_logits"]);
-        for (i, node) in reg.nodes.iter().enumerate() {
-            match node {
-                CartNode::Split {
-                    feature,
-                    threshold_f64,
-                    left,
-                    right,
-                    ..
-                } => {
-                    assert_eq!(
-                        *feature as i64,
-                        ints(&fitted["features"])[i],
-                        "update {u}, node {i}: feature"
-                    );
-                    assert_eq!(
-                        *threshold_f64,
-                        f64s(&fitted["thresholds"])[i],
-                        "update {u}, node {i}: threshold"
-                    );
-                    assert_eq!(
-                        (*left as i64, *right as i64),
-                        (ints(&fitted["children_left"])[i], ints(&fitted["children_right"])[i]),
-                        "update {u}, node {i}: children"
-                    );
-                }
-                CartNode::Leaf { value, .. } => {
-                    // Our leaf (probabilities) and the reference's logits ln(p + 1e-6) define
-                    // the same policy.
-                    let ours: Vec<f64> = discrete_leaf(value).iter().map(|p| f64::from(*p)).collect();
-                    let mut theirs = vec![0.0; k];
-                    softmax(&want_logits[i * k..(i + 1) * k], &mut theirs);
-                    let dp = max_rel_diff(&ours, &theirs);
-                    assert!(dp < 1e-5, "update {u}, node {i}: leaf policy differs by {dp:e}");
-                }
-            }
-        }
+        let want_logits = f32s_wide(&rec["fitted"]["leaf_logits"]);
+        assert_same_tree(&reg, &rec["fitted"], &format!("update {u}"), |i, value| {
+            // Our leaf (probabilities) and the reference's logits ln(p + 1e-6) define the same
+            // policy.
+            let ours: Vec<f64> = discrete_leaf(value).iter().map(|p| f64::from(*p)).collect();
+            let mut theirs = vec![0.0; k];
+            softmax(&want_logits[i * k..(i + 1) * k], &mut theirs);
+            let dp = max_rel_diff(&ours, &theirs);
+            assert!(dp < 1e-5, "update {u}, node {i}: leaf policy differs by {dp:e}");
+        });
         // The candidate's surrogate, and the whole update on our own targets.
         for (label, y) in [("reference targets", &want_targets), ("our targets", &targets)] {
             let tree = DiscreteTree {
