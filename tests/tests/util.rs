@@ -18,6 +18,11 @@ pub fn shared_dir() -> PathBuf {
     candidate
 }
 
+/// A file of the repository's test data, `tests/fixtures/<relative>` (see the READMEs there).
+pub fn fixture_path(relative: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(relative)
+}
+
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
