@@ -1,7 +1,7 @@
 //! Prints Pendulum steps per second and tree inference nanoseconds per call.
 //!
 //! `cargo bench -p dtpo-core --features alloc`. Uses the reference DTPO-c tree (32 leaves, depth
-//! 10) from `shared/fixtures` when it is there, and uniform random observations over the
+//! 10) from `tests/fixtures/trees`, and uniform random observations over the
 //! observation box. Each figure is the best of 7 timed runs, to keep a shared machine's noise out.
 
 use dtpo_core::env::{Env, Pendulum, PendulumState};
@@ -46,11 +46,8 @@ fn main() {
     );
 
     let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/reference-dtpoc-seed1.tree.json");
-    let Ok(bytes) = std::fs::read(&path) else {
-        println!("tree_inference: skipped ({} not found)", path.display());
-        return;
-    };
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let doc = read_tree_json(&bytes, ReadOptions::default()).expect("fixture is valid");
     let tree = doc.tree;
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);

@@ -10,13 +10,9 @@ pub fn data(name: &str) -> Vec<u8> {
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// The reference fixture from `shared/` (`$DTPO_SHARED`, else beside the checkout).
+/// The reference seed-1 tree from the workspace's test data (`tests/fixtures/trees`).
 pub fn fixture() -> (String, Vec<u8>) {
-    let shared = match std::env::var_os("DTPO_SHARED") {
-        Some(dir) => PathBuf::from(dir),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"),
-    };
-    let path = shared.join("fixtures/reference-dtpoc-seed1.tree.json");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     ("reference-dtpoc-seed1.tree.json".to_owned(), bytes)
 }
