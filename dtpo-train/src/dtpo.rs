@@ -15,7 +15,7 @@ use crate::policy::Policy;
 use crate::rng::{Stream, stream};
 use crate::rollout::{self, EnvSlot, Evaluation, OBS};
 use crate::surrogate::{self, sigma_schedule_from};
-use dtpo_core::env::{DiscreteActions, PendulumState};
+use dtpo_core::env::{DiscreteActions, Env, Pendulum, PendulumState};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
 use rand_core::Rng;
@@ -47,6 +47,19 @@ impl StoredTree {
 
     fn to_tree(&self, kind: ActionKind) -> Result<OwnedTree, String> {
         OwnedTree::new(OBS, kind, self.nodes.clone(), self.params.clone()).map_err(|e| e.to_string())
+    }
+
+    /// The per-node sample counts are absent (the initial tree) or one per node.
+    fn check_samples(&self) -> Result<(), String> {
+        if self.samples.is_empty() || self.samples.len() == self.nodes.len() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{} sample counts for {} nodes",
+                self.samples.len(),
+                self.nodes.len()
+            ))
+        }
     }
 }
 
@@ -178,6 +191,15 @@ pub fn final_start_states(seed: u64, n: usize) -> Vec<PendulumState> {
     start_states(seed, Stream::FinalEval, n)
 }
 
+/// The critic a config asks for.
+fn value_arch(config: &TrainConfig) -> ValueArch {
+    if config.use_linear_value_function {
+        ValueArch::Linear
+    } else {
+        ValueArch::dtpo()
+    }
+}
+
 fn kind_of(config: &TrainConfig) -> ActionKind {
     match config.algo {
         Algo::DtpoC => ActionKind::Continuous { dim: 1 },
@@ -210,12 +232,7 @@ impl Trainer {
             Algo::DtpoC => Policy::initial_continuous(-TORQUE, TORQUE),
             Algo::Dtpo => Policy::initial_discrete(torques(&config)),
         };
-        let arch = if config.use_linear_value_function {
-            ValueArch::Linear
-        } else {
-            ValueArch::dtpo()
-        };
-        let mut value = ValueFunction::new(OBS, &arch, &mut stream(config.seed, Stream::Init, 0));
+        let mut value = ValueFunction::new(OBS, &value_arch(&config), &mut stream(config.seed, Stream::Init, 0));
         value.adam_mut().set_lr(config.value_learning_rate);
         let slots = rollout::new_slots(config.num_envs, &mut stream(config.seed, Stream::Rollout, u64::MAX));
         Ok(Self::assemble(config, policy, value, slots))
@@ -244,11 +261,60 @@ impl Trainer {
         }
     }
 
-    /// Continues a run from a checkpoint.
+    /// Continues a run from a checkpoint, refusing one whose parts do not fit its own config
+    /// (a damaged file, or one written by a build with other network sizes): every size is
+    /// checked here, so that nothing further down can panic on it or silently fall back.
     pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, String> {
         cp.config.validate()?;
         let kind = kind_of(&cp.config);
         let tree = cp.tree.to_tree(kind).map_err(|e| format!("checkpoint tree: {e}"))?;
+        cp.tree.check_samples().map_err(|e| format!("checkpoint tree: {e}"))?;
+        if let Some(best) = &cp.best {
+            best.tree
+                .to_tree(kind)
+                .map_err(|e| format!("checkpoint best tree: {e}"))?;
+            best.tree
+                .check_samples()
+                .map_err(|e| format!("checkpoint best tree: {e}"))?;
+        }
+        let sizes = value_arch(&cp.config).sizes(OBS);
+        if cp.value_sizes != sizes {
+            return Err(format!(
+                "checkpoint value network: layer sizes {:?}, the config's network has {sizes:?}",
+                cp.value_sizes
+            ));
+        }
+        let n_params = Mlp::zeros(&sizes).num_params();
+        if cp.value_params.len() != n_params {
+            return Err(format!(
+                "checkpoint value network: {} parameters, a {sizes:?} network has {n_params}",
+                cp.value_params.len()
+            ));
+        }
+        if !cp.value_adam.is_sized_for(n_params) {
+            return Err(format!(
+                "checkpoint value optimizer: moments sized for {} parameters, the network has {n_params}",
+                cp.value_adam.num_params()
+            ));
+        }
+        if cp.slots.len() != cp.config.num_envs {
+            return Err(format!(
+                "checkpoint rollout: {} environment slots, the config runs {} environments",
+                cp.slots.len(),
+                cp.config.num_envs
+            ));
+        }
+        let max_steps = Pendulum::default().max_episode_steps();
+        if let Some((e, slot)) = cp
+            .slots
+            .iter()
+            .enumerate()
+            .find(|(_, s)| s.elapsed > max_steps || !s.state.theta.is_finite() || !s.state.theta_dot.is_finite())
+        {
+            return Err(format!(
+                "checkpoint rollout: environment slot {e} is not a Pendulum-v1 state ({slot:?})"
+            ));
+        }
         let policy = match cp.config.algo {
             Algo::DtpoC => Policy::Continuous {
                 tree,
@@ -347,10 +413,14 @@ impl Trainer {
     /// evaluated yet) and its per-node sample counts.
     pub fn best_policy(&self) -> (Policy, Vec<u64>) {
         match &self.best {
-            Some(b) => match b.tree.to_tree(kind_of(&self.config)) {
-                Ok(tree) => (self.policy.with_tree(tree), b.tree.samples.clone()),
-                Err(_) => (self.policy.clone(), self.samples.clone()),
-            },
+            Some(b) => {
+                // Valid by construction: stored from a fitted tree, or checked by `from_checkpoint`.
+                let tree = b
+                    .tree
+                    .to_tree(kind_of(&self.config))
+                    .expect("the best tree was validated");
+                (self.policy.with_tree(tree), b.tree.samples.clone())
+            }
             None => (self.policy.clone(), self.samples.clone()),
         }
     }

@@ -162,6 +162,38 @@ pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint> {
     crate::checkpoint_file::decode(&bytes, &path)
 }
 
+/// The checkpoint must belong to the run whose `config.json` sits beside it: a checkpoint
+/// copied in from another run would otherwise continue that run under this one's name.
+fn check_config_matches(dir: &Path, config: &TrainConfig) -> Result<()> {
+    let path = dir.join(CONFIG);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        // A run directory without config.json (deleted by hand) resumes from the checkpoint alone.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => bail!("{}: {e}", path.display()),
+    };
+    let on_disk: Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    let in_checkpoint = serde_json::to_value(config)?;
+    if on_disk == in_checkpoint {
+        return Ok(());
+    }
+    let field = match (&on_disk, &in_checkpoint) {
+        (Value::Object(a), Value::Object(b)) => b
+            .iter()
+            .find(|(k, v)| a.get(*k) != Some(v))
+            .map(|(k, _)| k.clone())
+            .or_else(|| a.keys().find(|k| !b.contains_key(*k)).cloned()),
+        _ => None,
+    }
+    .unwrap_or_default();
+    bail!(
+        "{}: written by another run's configuration (field \"{field}\" differs from {}); \
+         resume the run it belongs to, or start this one again",
+        dir.join(CHECKPOINT).display(),
+        path.display()
+    )
+}
+
 /// Keeps the header and the first `rows` data rows of metrics.csv (rows of an iteration that
 /// the checkpoint does not cover are dropped on resume).
 fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
@@ -195,8 +227,10 @@ pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
 /// Reopens a run in `dir` from its checkpoint.
 pub fn resume(dir: &Path) -> Result<Trainer> {
     let cp = load_checkpoint(dir)?;
+    check_config_matches(dir, &cp.config)?;
     let rows = cp.iteration;
-    let trainer = Trainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let trainer =
+        Trainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.join(CHECKPOINT).display()))?;
     truncate_metrics(&dir.join(METRICS), rows)?;
     Ok(trainer)
 }

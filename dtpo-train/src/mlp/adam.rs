@@ -88,6 +88,11 @@ impl Adam {
         self.m.len()
     }
 
+    /// Both moment vectors hold `num_params` entries (a deserialized state may not).
+    pub fn is_sized_for(&self, num_params: usize) -> bool {
+        self.m.len() == num_params && self.v.len() == num_params
+    }
+
     /// First and second moment estimates.
     pub fn moments(&self) -> (&[f32], &[f32]) {
         (&self.m, &self.v)

@@ -1,0 +1,218 @@
+//! The binary refuses bad input with exit code 2 and one line naming the file and what is wrong:
+//! damaged or foreign checkpoints on `--resume`, and trees made for another plant on `eval`.
+
+use dtpo_train::checkpoint_file;
+use dtpo_train::dtpo::Checkpoint;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn dtpo_train(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Exit code 2, nothing on stdout, one line on stderr containing every one of `needles`.
+fn refused(out: &Output, needles: &[&str]) -> String {
+    let message = stderr(out);
+    assert_eq!(out.status.code(), Some(2), "{message}");
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(message.lines().count(), 1, "{message}");
+    for needle in needles {
+        assert!(message.contains(needle), "expected {needle:?} in: {message}");
+    }
+    message
+}
+
+/// A two-iteration run in `dir`, evaluated every iteration so that it has a best tree.
+fn tiny_run(dir: &Path, extra: &[&str]) {
+    let out_dir = dir.to_str().unwrap();
+    let mut args = vec![
+        "train",
+        "--out",
+        out_dir,
+        "--max-iterations",
+        "2",
+        "--simulation-steps",
+        "200",
+        "--max-leaf-nodes",
+        "4",
+        "--eval-interval",
+        "1",
+        "--eval-episodes",
+        "2",
+        "--evaluation-rollouts",
+        "2",
+        "--polish-episodes",
+        "0",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let out = dtpo_train(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+fn checkpoint_path(dir: &Path) -> PathBuf {
+    dir.join("checkpoint.bin")
+}
+
+fn read_checkpoint(dir: &Path) -> Checkpoint {
+    let path = checkpoint_path(dir);
+    checkpoint_file::decode(&std::fs::read(&path).unwrap(), &path).unwrap()
+}
+
+fn write_checkpoint(dir: &Path, cp: &Checkpoint) {
+    std::fs::write(checkpoint_path(dir), checkpoint_file::encode(cp).unwrap()).unwrap();
+}
+
+fn resume(dir: &Path) -> Output {
+    dtpo_train(&["train", "--resume", dir.to_str().unwrap(), "--quiet"])
+}
+
+/// Edits the run's checkpoint with `edit`, then expects `--resume` to refuse it naming `needles`,
+/// and to leave the checkpoint as it found it.
+fn refused_after(dir: &Path, edit: impl FnOnce(&mut Checkpoint), needles: &[&str]) {
+    let good = std::fs::read(checkpoint_path(dir)).unwrap();
+    let mut cp = read_checkpoint(dir);
+    edit(&mut cp);
+    write_checkpoint(dir, &cp);
+    let damaged = std::fs::read(checkpoint_path(dir)).unwrap();
+    refused(&resume(dir), needles);
+    assert_eq!(
+        std::fs::read(checkpoint_path(dir)).unwrap(),
+        damaged,
+        "a refused resume writes nothing"
+    );
+    std::fs::write(checkpoint_path(dir), good).unwrap();
+}
+
+#[test]
+fn resume_refuses_checkpoints_whose_parts_do_not_fit_the_config() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    tiny_run(&dir, &[]);
+    assert!(
+        read_checkpoint(&dir).best.is_some(),
+        "the run evaluated, so it has a best tree"
+    );
+
+    refused_after(
+        &dir,
+        |cp| cp.value_sizes = vec![3, 32, 32, 1],
+        &["checkpoint.bin", "value network", "[3, 32, 32, 1]", "[3, 64, 64, 1]"],
+    );
+    refused_after(
+        &dir,
+        |cp| {
+            cp.value_params.pop();
+        },
+        &["checkpoint.bin", "value network", "parameters"],
+    );
+    refused_after(
+        &dir,
+        |cp| cp.value_adam = dtpo_train::mlp::Adam::new(7, 1e-3, 1e-8, dtpo_train::mlp::AdamVariant::Optax),
+        &["checkpoint.bin", "value optimizer", "7 parameters"],
+    );
+    refused_after(&dir, |cp| cp.slots.clear(), &["checkpoint.bin", "0 environment slots"]);
+    refused_after(
+        &dir,
+        |cp| cp.slots[0].elapsed = 201,
+        &["checkpoint.bin", "environment slot 0"],
+    );
+    refused_after(
+        &dir,
+        |cp| cp.tree.params.push(0.5),
+        &["checkpoint.bin", "checkpoint tree"],
+    );
+    refused_after(
+        &dir,
+        |cp| {
+            let best = cp.best.as_mut().unwrap();
+            let last = best.tree.nodes.len() as u32;
+            if let Some(dtpo_core::tree::Node::Split { right, .. }) = best.tree.nodes.first_mut() {
+                *right = last; // out of range
+            } else {
+                panic!("the best tree of this run has a split at the root");
+            }
+        },
+        &["checkpoint.bin", "checkpoint best tree"],
+    );
+    refused_after(
+        &dir,
+        |cp| {
+            cp.best.as_mut().unwrap().tree.samples.push(1);
+        },
+        &["checkpoint.bin", "checkpoint best tree", "sample counts"],
+    );
+
+    // And the untouched checkpoint still resumes (a finished run: it only re-writes its tree).
+    let out = resume(&dir);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+#[test]
+fn resume_refuses_a_truncated_checkpoint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    tiny_run(&dir, &[]);
+    let bytes = std::fs::read(checkpoint_path(&dir)).unwrap();
+    for keep in [bytes.len() / 2, 9, 0] {
+        std::fs::write(checkpoint_path(&dir), &bytes[..keep]).unwrap();
+        refused(&resume(&dir), &["checkpoint.bin"]);
+    }
+}
+
+#[test]
+fn resume_refuses_a_checkpoint_from_another_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    tiny_run(&a, &[]);
+    tiny_run(&b, &["--seed", "2"]);
+    std::fs::copy(checkpoint_path(&b), checkpoint_path(&a)).unwrap();
+    refused(
+        &resume(&a),
+        &[
+            "checkpoint.bin",
+            "another run's configuration",
+            "\"seed\"",
+            "config.json",
+        ],
+    );
+}
+
+/// The checked-in firmware tree with `edit` applied to its JSON.
+fn firmware_tree_with(dir: &Path, edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware-example/tree.json");
+    let mut doc: serde_json::Value = serde_json::from_slice(&std::fs::read(source).unwrap()).unwrap();
+    edit(&mut doc);
+    let path = dir.join("tree.json");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    path
+}
+
+#[test]
+fn eval_refuses_a_tree_made_for_another_plant() {
+    let tmp = tempfile::tempdir().unwrap();
+    let eval = |path: &Path| dtpo_train(&["eval", path.to_str().unwrap(), "--episodes", "2"]);
+
+    // Reads three floats and commands one, like a Pendulum tree, but says it is for CartPole.
+    let other_env = firmware_tree_with(tmp.path(), |doc| doc["env"] = "CartPole-v1".into());
+    refused(
+        &eval(&other_env),
+        &["tree.json", "field \"env\"", "CartPole-v1", "Pendulum-v1"],
+    );
+
+    let other_features = firmware_tree_with(tmp.path(), |doc| {
+        doc["features"] = serde_json::json!(["x", "x_dot", "theta"]);
+    });
+    refused(&eval(&other_features), &["tree.json", "field \"features\"", "x_dot"]);
+
+    let pendulum = firmware_tree_with(tmp.path(), |_| {});
+    let out = eval(&pendulum);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
