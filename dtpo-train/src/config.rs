@@ -225,8 +225,12 @@ impl TrainConfig {
             sigma_decay_start: PAPER_SIGMA_DECAY_START,
             bootstrap_truncation: !faithful,
             refine: false,
-            polish_episodes: if best && !discrete { 200 } else { 0 },
-            polish_rounds: 4,
+            polish_episodes: if best && !discrete {
+                crate::polish::DEFAULT_EPISODES
+            } else {
+                0
+            },
+            polish_rounds: crate::polish::DEFAULT_ROUNDS,
         }
     }
 

@@ -91,14 +91,15 @@ struct PolishArgs {
     /// Where to write the polished tree.json.
     #[arg(long)]
     out: PathBuf,
-    /// Search start states (the training selection set of --seed).
-    #[arg(long, default_value_t = 50)]
+    /// Search start states (the training selection set of --seed); `--preset best` polishes with
+    /// the same number.
+    #[arg(long, default_value_t = dtpo_train::polish::DEFAULT_EPISODES)]
     episodes: usize,
     /// Seed of the search and final start states.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Passes over the leaves.
-    #[arg(long, default_value_t = 3)]
+    /// Passes over the leaves (as `--preset best`).
+    #[arg(long, default_value_t = dtpo_train::polish::DEFAULT_ROUNDS)]
     rounds: usize,
 }
 

@@ -10,6 +10,13 @@ use crate::rollout::evaluate;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, OwnedTree};
 
+/// Search start states of a polish, in `--preset best` and in `dtpo-train polish`: the one
+/// setting the README's polish figures were measured with.
+pub const DEFAULT_EPISODES: usize = 200;
+
+/// Passes over the leaves, likewise.
+pub const DEFAULT_ROUNDS: usize = 4;
+
 /// What a polish did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolishReport {
