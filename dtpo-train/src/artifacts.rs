@@ -1,6 +1,7 @@
 //! Turning a policy into a `tree.json` document, and writing files atomically.
 
 use crate::policy::Policy;
+use dtpo_core::env::{Env, Pendulum};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::OwnedTree;
@@ -8,8 +9,11 @@ use serde_json::{Map, Value};
 use std::io::Write;
 use std::path::Path;
 
-/// Pendulum's feature names, as tree.json `features`.
-pub const FEATURES: [&str; 3] = ["cos_theta", "sin_theta", "theta_dot"];
+/// The plant these tools train and fly, as tree.json `env`.
+pub const ENV_ID: &str = <Pendulum as Env<3, 1>>::ID;
+
+/// Its feature names, as tree.json `features`.
+pub const FEATURES: [&str; 3] = <Pendulum as Env<3, 1>>::FEATURES;
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so that a
 /// reader (or a crash) never sees a half-written file. On Unix the file is made `rw-r--r--`, as
@@ -47,7 +51,7 @@ pub fn document(
             values: torques.iter().map(|t| vec![*t]).collect(),
         },
     };
-    let mut doc = TreeDocument::new("Pendulum-v1", &FEATURES, action, policy.tree().clone());
+    let mut doc = TreeDocument::new(ENV_ID, &FEATURES, action, policy.tree().clone());
     doc.obs_encoding = encoding.map_or(ObsEncoding::F32, ObsEncoding::Fixed);
     if samples.len() == policy.tree().nodes().len() {
         doc.samples = Some(samples.to_vec());
@@ -60,11 +64,20 @@ pub fn document(
 pub fn read_policy(path: &Path) -> anyhow::Result<(Policy, Option<FixedPoint>, TreeDocument)> {
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let doc = read_tree_json(&bytes, ReadOptions::default()).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    if doc.features.len() != 3 {
+    // A tree is only meaningful on the plant it was trained on: a CartPole tree also reads a
+    // few floats, and would fly without complaint on the wrong observations.
+    if doc.env != ENV_ID {
         anyhow::bail!(
-            "{}: field \"features\": a Pendulum tree reads 3 observations, this one {}",
+            "{}: field \"env\": this tree was made for {:?}, these tools fly {ENV_ID:?}",
             path.display(),
-            doc.features.len()
+            doc.env
+        );
+    }
+    if doc.features != FEATURES {
+        anyhow::bail!(
+            "{}: field \"features\": {ENV_ID} observes {FEATURES:?}, this tree reads {:?}",
+            path.display(),
+            doc.features
         );
     }
     let tree: OwnedTree = doc.tree.clone();
