@@ -21,7 +21,8 @@ struct Case {
 
 /// The reference seed-1 tree, in the repository's test data (see `fixtures/trees/README.md`).
 fn reference_fixture_path() -> PathBuf {
-    PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap()).join("fixtures/trees/reference-dtpoc-seed1.tree.json")
+    PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap())
+        .join("fixtures/trees/reference-dtpoc-seed1.tree.json")
 }
 
 fn options(precision: Precision) -> Options {

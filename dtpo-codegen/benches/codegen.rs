@@ -29,7 +29,8 @@ const CALLGRIND_CALLS: usize = 100_000;
 const PROBES_PER_THRESHOLD: usize = 400;
 
 fn fixture() -> TreeDocument {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     read_tree_json(&bytes, ReadOptions::default()).unwrap()
 }

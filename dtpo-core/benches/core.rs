@@ -45,8 +45,8 @@ fn main() {
         secs / steps as f64 * 1e9
     );
 
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let doc = read_tree_json(&bytes, ReadOptions::default()).expect("fixture is valid");
     let tree = doc.tree;

@@ -12,7 +12,8 @@ pub fn data(name: &str) -> Vec<u8> {
 
 /// The reference seed-1 tree from the workspace's test data (`tests/fixtures/trees`).
 pub fn fixture() -> (String, Vec<u8>) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/trees/reference-dtpoc-seed1.tree.json");
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     ("reference-dtpoc-seed1.tree.json".to_owned(), bytes)
 }
