@@ -7,7 +7,7 @@ use crate::chain::{Spelling, write_chain};
 use crate::ir::{Ir, Test};
 use crate::lit::{comment_text, decimal, may_look_like_a_constant, rust_f32, rust_i32, rust_str};
 use crate::plan::{Body, Plan};
-use dtpo_core::format::ActionSpace;
+use dtpo_core::format::{ActionSpace, ObsEncoding};
 use std::fmt::Write as _;
 
 const APPROX_ALLOW: &str = "#[allow(clippy::approx_constant)] // data that merely looks like a math constant\n";
@@ -112,6 +112,19 @@ fn consts(plan: &Plan<'_>, out: &mut String) {
         plan.obs_dim,
         plan.act_dim,
         names.join(", ")
+    );
+    // A firmware must feed the tree what it was trained on; `FRAC_BITS` alone does not say
+    // that, since an f32 tree compiled with `--precision both` has it too.
+    let _ = writeln!(
+        out,
+        "/// The observations the tree was trained on, so what a caller must feed it: `None` for raw\n\
+         /// `f32` observations; `Some(b)` for observations quantized with `b` fraction bits\n\
+         /// (`dtpo_core::fixed::FixedPoint::quantize`), given to `act` dequantized.\n\
+         pub const TRAINED_OBS_FRAC_BITS: Option<u32> = {};",
+        match doc.obs_encoding {
+            ObsEncoding::F32 => "None".to_owned(),
+            ObsEncoding::Fixed(fp) => format!("Some({})", fp.frac_bits()),
+        }
     );
     let fixed = plan.fixed.map(|(fp, _)| fp);
     if let Some(fp) = fixed {

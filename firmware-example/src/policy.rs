@@ -21,6 +21,10 @@ pub const OBS_DIM: usize = 3;
 pub const ACT_DIM: usize = 1;
 /// Observation names, in `obs` order.
 pub const FEATURES: [&str; OBS_DIM] = ["cos_theta", "sin_theta", "theta_dot"];
+/// The observations the tree was trained on, so what a caller must feed it: `None` for raw
+/// `f32` observations; `Some(b)` for observations quantized with `b` fraction bits
+/// (`dtpo_core::fixed::FixedPoint::quantize`), given to `act` dequantized.
+pub const TRAINED_OBS_FRAC_BITS: Option<u32> = Some(16);
 /// Fraction bits of the fixed-point observations and outputs: `q` stands for `q / 2^16`.
 pub const FRAC_BITS: u32 = 16;
 /// Lower action bounds.
