@@ -1,7 +1,7 @@
 //! `tree.json` format 1: reading with validation, and writing (feature `alloc`).
 //!
-//! The contract is `shared/spec/tree-format.md`. The reader accepts any child numbering the
-//! format allows (children after parents, one parent each, all reachable) and renumbers the tree
+//! The contract is `docs/tree-format.md` in the repository. The reader accepts any child
+//! numbering the format allows (children after parents, one parent each, all reachable) and renumbers the tree
 //! into the preorder that [`TreePolicy`] keeps; [`TreeDocument::source_ids`] maps back to the
 //! file's node numbers, which every error message uses. The writer prints preorder trees, one node
 //! per line, with every `f32` in its shortest round-trip decimal, so that reading what was

@@ -101,7 +101,8 @@ pub struct TrainConfig {
     pub max_iterations: usize,
     /// Tree candidates per iteration.
     pub max_policy_updates: usize,
-    /// PPO clip ε (policy and value).
+    /// PPO clip ε of the policy surrogate. (The reference uses the same ε for the value clip;
+    /// here that is [`TrainConfig::value_clip`], 0.2 in `paper` and `default` whatever ε is.)
     pub ppo_epsilon: f64,
     /// Tree target step η.
     pub learning_rate: f64,

@@ -1,6 +1,6 @@
-//! The DTPO / DTPO-c training loop (reference spec §2–§7), one iteration at a time.
+//! The DTPO / DTPO-c training loop ([reference notes](../../docs/reference-algorithm.md) §2–§7), one iteration at a time.
 //!
-//! Order of operations per iteration `t` (spec pitfall 11): rollout with the current tree →
+//! Order of operations per iteration `t` (reference notes §13, pitfall 11): rollout with the current tree →
 //! `V_old` → GAE → value targets `R = A + V_old` → advantage normalization → early-stop check →
 //! value update → old outputs and log-probabilities from the current tree → tree update
 //! (gradient, clip, targets, refit from scratch, acceptance) → every `eval_interval` iterations,

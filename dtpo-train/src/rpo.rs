@@ -1,5 +1,5 @@
 //! The neural baselines of the paper's comparison: CleanRL's `rpo_continuous_action.py` (RPO)
-//! and `ppo_continuous_action.py` (PPO) on Pendulum-v1, reimplemented (reference spec §12).
+//! and `ppo_continuous_action.py` (PPO) on Pendulum-v1, reimplemented ([reference notes](../../docs/reference-algorithm.md) §12).
 //!
 //! # Brief overview
 //! - [`RpoConfig`]: the Table 5 hyperparameters ([`RpoConfig::rpo`], [`RpoConfig::ppo`]).

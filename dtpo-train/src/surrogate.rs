@@ -1,5 +1,5 @@
 //! The PPO surrogate of DTPO and DTPO-c, its gradient with respect to the per-sample tree
-//! outputs, the global gradient clip, and the regression targets (reference spec §3).
+//! outputs, the global gradient clip, and the regression targets ([reference notes](../../docs/reference-algorithm.md) §3).
 //!
 //! The surrogate is **summed** over samples and **maximized**; targets are `Z + η·G` (ascent).
 
