@@ -3,21 +3,6 @@
 
 use std::path::PathBuf;
 
-/// The project's `shared/` folder: `$DTPO_SHARED`, else `../shared` beside the checkout.
-pub fn shared_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("DTPO_SHARED") {
-        return PathBuf::from(dir);
-    }
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let candidate = root.join("..").join("shared");
-    assert!(
-        candidate.join("golden").is_dir(),
-        "shared/ not found at {} (set DTPO_SHARED to its path)",
-        candidate.display()
-    );
-    candidate
-}
-
 /// A file of the repository's test data, `tests/fixtures/<relative>` (see the READMEs there).
 pub fn fixture_path(relative: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
