@@ -5,12 +5,19 @@
 #   build the freestanding firmware with that policy, twice (f32, fixed point)
 #   fly it in the simulated hardware-in-the-loop rig and check every episode's return against
 #   `dtpo-train eval` bit for bit.
-# Usage: scripts/pipeline.sh [OUT_DIR]   (default runs/pipeline; SEED=3 by default)
+# Usage: scripts/pipeline.sh [OUT_DIR]   (default runs/pipeline; SEED=3 by default;
+#        OBS_ENCODING=f32 trains on raw f32 observations and flies only the f32 policy)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-runs/pipeline}
 seed=${SEED:-3}
 episodes=${EPISODES:-100}
+obs_encoding=${OBS_ENCODING:-fixed:16}
+case "$obs_encoding" in
+  f32) variants=f32 ;;
+  fixed:*) variants="f32 fixed" ;;
+  *) echo "pipeline.sh: OBS_ENCODING must be f32 or fixed:<bits>, not '$obs_encoding'" >&2; exit 2 ;;
+esac
 case "$out" in /*) out_abs=$out ;; *) out_abs=$PWD/$out ;; esac
 
 echo "==> building dtpo-train and dtpo-codegen"
@@ -22,15 +29,15 @@ elif [ -f "$out/checkpoint.bin" ]; then
   echo "==> continuing the run in $out"
   target/release/dtpo-train train --resume "$out"
 else
-  echo "==> training (DTPO-c, best preset, 32 leaves, fixed:16 observations, seed $seed) into $out"
-  target/release/dtpo-train train --preset best --obs-encoding fixed:16 --seed "$seed" --out "$out"
+  echo "==> training (DTPO-c, best preset, 32 leaves, $obs_encoding observations, seed $seed) into $out"
+  target/release/dtpo-train train --preset best --obs-encoding "$obs_encoding" --seed "$seed" --out "$out"
 fi
 
 echo "==> generating $out/policy.rs"
 target/release/dtpo-codegen "$out/tree.json" -o "$out/policy.rs"
-grep -c "if obs" "$out/policy.rs" | sed 's/^/    comparisons in act and act_fixed: /'
+grep -c "if obs" "$out/policy.rs" | sed 's/^/    comparisons in the generated functions: /'
 
-for variant in f32 fixed; do
+for variant in $variants; do
   features=freestanding
   [ "$variant" = fixed ] && features=freestanding,fixed-policy
   echo "==> building the freestanding firmware ($variant policy)"
