@@ -22,13 +22,15 @@ pub const CHECKPOINT: &str = "checkpoint.bin";
 /// Written when a run is complete: what reports and sweeps read.
 pub const SUMMARY: &str = "summary.json";
 
-const HEADER: &str = "iteration,timesteps,wall_seconds,surrogate,surrogate_before,accepted,sigma,eval_return,eval_discounted,best_score,value_loss,explained_variance,train_return,grad_norm,leaves";
+/// The header row of metrics.csv.
+pub const HEADER: &str = "iteration,timesteps,wall_seconds,surrogate,surrogate_before,accepted,sigma,eval_return,eval_discounted,best_score,value_loss,explained_variance,train_return,grad_norm,leaves";
 
 fn opt(x: Option<f64>) -> String {
     x.map_or(String::new(), |v| format!("{v}"))
 }
 
-fn csv_row(m: &IterationMetrics) -> String {
+/// One metrics.csv row.
+pub fn csv_row(m: &IterationMetrics) -> String {
     format!(
         "{},{},{:.3},{},{},{},{},{},{},{},{},{},{},{},{}",
         m.iteration,
