@@ -1,19 +1,14 @@
-//! Turning a policy into a `tree.json` document, and writing files atomically.
+//! Turning a policy into a `tree.json` document and back, and writing files atomically.
 
+use crate::plant::{Actions, Plant};
 use crate::policy::Policy;
-use dtpo_core::env::{Env, Pendulum};
+use crate::registry;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::OwnedTree;
 use serde_json::{Map, Value};
 use std::io::Write;
 use std::path::Path;
-
-/// The plant these tools train and fly, as tree.json `env`.
-pub const ENV_ID: &str = <Pendulum as Env<3, 1>>::ID;
-
-/// Its feature names, as tree.json `features`.
-pub const FEATURES: [&str; 3] = <Pendulum as Env<3, 1>>::FEATURES;
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so that a
 /// reader (or a crash) never sees a half-written file. On Unix the file is made `rw-r--r--`, as
@@ -35,8 +30,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
-/// A tree.json document for `policy`.
+/// A tree.json document for `policy`, trained on `plant`.
 pub fn document(
+    plant: &dyn Plant,
     policy: &Policy,
     encoding: Option<FixedPoint>,
     samples: &[u64],
@@ -44,14 +40,16 @@ pub fn document(
 ) -> TreeDocument {
     let action = match policy {
         Policy::Continuous { low, high, .. } => ActionSpace::Continuous {
-            low: vec![*low],
-            high: vec![*high],
+            low: low.clone(),
+            high: high.clone(),
         },
-        Policy::Discrete { torques, .. } => ActionSpace::Discrete {
-            values: torques.iter().map(|t| vec![*t]).collect(),
+        Policy::Discrete { commands, .. } => ActionSpace::Discrete {
+            values: commands.clone(),
         },
     };
-    let mut doc = TreeDocument::new(ENV_ID, &FEATURES, action, policy.tree().clone());
+    let features = plant.features();
+    let names: Vec<&str> = features.iter().map(String::as_str).collect();
+    let mut doc = TreeDocument::new(&plant.id(), &names, action, policy.tree().clone());
     doc.obs_encoding = encoding.map_or(ObsEncoding::F32, ObsEncoding::Fixed);
     if samples.len() == policy.tree().nodes().len() {
         doc.samples = Some(samples.to_vec());
@@ -60,47 +58,85 @@ pub fn document(
     doc
 }
 
-/// Reads a tree.json into a policy, with an error naming the file and the node or field.
-pub fn read_policy(path: &Path) -> anyhow::Result<(Policy, Option<FixedPoint>, TreeDocument)> {
+/// A tree.json read for flying: the policy, the plant it was made for, and the document.
+#[derive(Debug)]
+pub struct LoadedTree {
+    /// The policy.
+    pub policy: Policy,
+    /// What the tree sees (`None`: raw `f32` observations).
+    pub encoding: Option<FixedPoint>,
+    /// The plant named by its `env`.
+    pub plant: Box<dyn Plant>,
+    /// The document as read.
+    pub doc: TreeDocument,
+}
+
+/// Reads a tree.json for the registered plant its `env` names, with an error naming the file and
+/// the node or field.
+pub fn read_policy(path: &Path) -> anyhow::Result<LoadedTree> {
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let doc = read_tree_json(&bytes, ReadOptions::default()).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    // A tree is only meaningful on the plant it was trained on: a CartPole tree also reads a
-    // few floats, and would fly without complaint on the wrong observations.
-    if doc.env != ENV_ID {
-        anyhow::bail!(
-            "{}: field \"env\": this tree was made for {:?}, these tools fly {ENV_ID:?}",
-            path.display(),
-            doc.env
-        );
+    let plant = registry::make(&doc.env).map_err(|e| anyhow::anyhow!("{}: field \"env\": {e}", path.display()))?;
+    read_policy_for(path, doc, plant)
+}
+
+/// Checks that `doc` was made for `plant` (its `env`, `features` and action space) and builds
+/// its policy: a tree is only meaningful on the plant it was trained on, and a tree for another
+/// plant that happens to read as many floats would otherwise fly on the wrong observations.
+pub fn read_policy_for(path: &Path, doc: TreeDocument, plant: Box<dyn Plant>) -> anyhow::Result<LoadedTree> {
+    let p = path.display();
+    let id = plant.id();
+    if doc.env != id {
+        anyhow::bail!("{p}: field \"env\": this tree was made for {:?}, not {id:?}", doc.env);
     }
-    if doc.features != FEATURES {
+    let features = plant.features();
+    if doc.features != features {
         anyhow::bail!(
-            "{}: field \"features\": {ENV_ID} observes {FEATURES:?}, this tree reads {:?}",
-            path.display(),
+            "{p}: field \"features\": {id} observes {features:?}, this tree reads {:?}",
             doc.features
         );
     }
     let tree: OwnedTree = doc.tree.clone();
-    let policy = match &doc.action {
-        ActionSpace::Continuous { low, high } if low.len() == 1 => Policy::Continuous {
+    let dim = plant.actions().dim();
+    let policy = match (&doc.action, plant.actions()) {
+        (ActionSpace::Continuous { low, high }, Actions::Box { .. }) if low.len() == dim => Policy::Continuous {
             tree,
-            low: low[0],
-            high: high[0],
+            low: low.clone(),
+            high: high.clone(),
         },
-        ActionSpace::Discrete { values } if values.iter().all(|v| v.len() == 1) => Policy::Discrete {
-            tree,
-            torques: values.iter().map(|v| v[0]).collect(),
-        },
-        _ => anyhow::bail!(
-            "{}: field \"action\": a Pendulum tree has one torque dimension",
-            path.display()
+        (ActionSpace::Discrete { values }, Actions::Discrete(n)) if values.len() == n as usize => {
+            if let Some(i) = (0..n as usize).find(|&i| values[i] != [i as f32]) {
+                anyhow::bail!(
+                    "{p}: field \"action\": {id}'s actions are the indices 0..{n}; value {i} is {:?}",
+                    values[i]
+                );
+            }
+            Policy::Discrete {
+                tree,
+                commands: values.clone(),
+            }
+        }
+        (ActionSpace::Discrete { values }, Actions::Box { .. }) if values.iter().all(|v| v.len() == dim) => {
+            Policy::Discrete {
+                tree,
+                commands: values.clone(),
+            }
+        }
+        (_, actions) => anyhow::bail!(
+            "{p}: field \"action\": does not fit {id}'s action space {}",
+            actions.describe()
         ),
     };
     let encoding = match doc.obs_encoding {
         ObsEncoding::F32 => None,
         ObsEncoding::Fixed(fp) => Some(fp),
     };
-    Ok((policy, encoding, doc))
+    Ok(LoadedTree {
+        policy,
+        encoding,
+        plant,
+        doc,
+    })
 }
 
 #[cfg(test)]

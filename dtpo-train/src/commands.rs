@@ -1,12 +1,13 @@
 //! The `eval`, `show` and `check` commands, and the training progress bar.
 
-use crate::artifacts::{FEATURES, read_policy};
+use crate::artifacts::{LoadedTree, read_policy};
 use crate::dtpo::{IterationMetrics, Trainer, final_start_states};
+use crate::plant::{Plant, PlantState};
 use crate::policy::{Policy, tree_input};
 use crate::rollout::{self, Evaluation};
 use crate::run::Progress;
 use anyhow::{Context, Result, bail};
-use dtpo_core::env::{Env, Pendulum, PendulumState};
+use dtpo_core::env::PendulumState;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::TreeDocument;
 use dtpo_core::tree::{Leaf, Node};
@@ -14,18 +15,36 @@ use serde_json::json;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Reads a JSON list of `[θ, θ̇]` pairs.
-pub fn read_initial_states(path: &Path) -> Result<Vec<PendulumState>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let pairs: Vec<[f64; 2]> = serde_json::from_str(&text)
-        .with_context(|| format!("{}: expected a JSON list of [theta, theta_dot] pairs", path.display()))?;
-    if let Some(i) = pairs.iter().position(|p| !p[0].is_finite() || !p[1].is_finite()) {
-        bail!("{}: state {i} is not finite", path.display());
-    }
-    Ok(pairs
-        .into_iter()
-        .map(|[theta, theta_dot]| PendulumState { theta, theta_dot })
-        .collect())
+/// Reads a JSON list of start states of `plant`, each as its state type reads from JSON (for
+/// Pendulum-v1 `[θ, θ̇]` pairs).
+pub fn read_initial_states(path: &Path, plant: &dyn Plant) -> Result<Vec<PlantState>> {
+    let p = path.display();
+    let text = std::fs::read_to_string(path).with_context(|| format!("{p}"))?;
+    let list: Vec<serde_json::Value> =
+        serde_json::from_str(&text).with_context(|| format!("{p}: expected a JSON list of start states"))?;
+    let mut scratch = plant.clone_box();
+    let mut obs = vec![0.0f32; plant.obs_dim()];
+    list.iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let state = plant
+                .state_from_json(v)
+                .map_err(|e| anyhow::anyhow!("{p}: state {i}: not a {} state ({e})", plant.id()))?;
+            scratch
+                .restore(&state)
+                .map_err(|e| anyhow::anyhow!("{p}: state {i}: {e}"))?;
+            scratch.observation(&mut obs);
+            if obs.iter().any(|x| !x.is_finite()) {
+                bail!("{p}: state {i} is not finite");
+            }
+            Ok(state)
+        })
+        .collect()
+}
+
+/// The Pendulum states of `starts` (the firmware rig flies Pendulum-v1).
+fn pendulum_states(starts: &[PlantState]) -> Result<Vec<PendulumState>> {
+    starts.iter().map(|s| s.decode().map_err(anyhow::Error::msg)).collect()
 }
 
 /// The JSON object `dtpo-train eval` prints.
@@ -47,15 +66,20 @@ pub fn eval_json(eval: &Evaluation, per_episode: bool) -> serde_json::Value {
 
 /// `dtpo-train eval`.
 pub fn eval(tree: &Path, episodes: usize, seed: u64, initial: Option<&Path>, per_episode: bool) -> Result<()> {
-    let (policy, encoding, _) = read_policy(tree)?;
+    let LoadedTree {
+        policy,
+        encoding,
+        plant,
+        ..
+    } = read_policy(tree)?;
     let starts = match initial {
-        Some(file) => read_initial_states(file)?,
-        None => final_start_states(seed, episodes),
+        Some(file) => read_initial_states(file, plant.as_ref())?,
+        None => final_start_states(plant.as_ref(), seed, episodes),
     };
     if starts.is_empty() {
         bail!("no episodes to run");
     }
-    let result = rollout::evaluate(&policy, encoding, &starts, 0.99);
+    let result = rollout::evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
     println!("{}", eval_json(&result, per_episode));
     Ok(())
 }
@@ -73,14 +97,30 @@ fn share(doc: &TreeDocument, node: usize) -> String {
     }
 }
 
+/// `v` with three decimals, or `[a, b, …]` for several.
+fn values_text(v: &[f32]) -> String {
+    match v {
+        [x] => format!("{x:.3}"),
+        _ => {
+            let items: Vec<String> = v.iter().map(|x| format!("{x:.3}")).collect();
+            format!("[{}]", items.join(", "))
+        }
+    }
+}
+
 fn leaf_text(doc: &TreeDocument, policy: &Policy, node: usize, leaf: u32) -> String {
     match (doc.tree.leaf_by_id(leaf as usize), policy) {
         (Some(Leaf::Continuous { mean, std }), _) => {
-            format!("torque = {:.3}  (σ {:.3}{})", mean[0], std[0], share(doc, node))
+            format!(
+                "action = {}  (σ {}{})",
+                values_text(mean),
+                values_text(std),
+                share(doc, node)
+            )
         }
-        (Some(Leaf::Discrete { action, probs }), Policy::Discrete { torques, .. }) => format!(
-            "torque = {:.3}  (action {action}, p = {:.2}{})",
-            torques.get(action).copied().unwrap_or(0.0),
+        (Some(Leaf::Discrete { action, probs }), Policy::Discrete { commands, .. }) => format!(
+            "action = {}  (action {action}, p = {:.2}{})",
+            commands.get(action).map_or_else(|| "?".to_owned(), |c| values_text(c)),
             probs.get(action).copied().unwrap_or(0.0),
             share(doc, node)
         ),
@@ -146,7 +186,7 @@ pub fn dot(doc: &TreeDocument, policy: &Policy) -> String {
 
 /// `dtpo-train show`.
 pub fn show(tree: &Path, as_dot: bool) -> Result<()> {
-    let (policy, _, doc) = read_policy(tree)?;
+    let LoadedTree { policy, doc, .. } = read_policy(tree)?;
     print!(
         "{}",
         if as_dot {
@@ -160,32 +200,34 @@ pub fn show(tree: &Path, as_dot: bool) -> Result<()> {
 
 /// `dtpo-train check`: would this tree decide the same with fixed-point observations?
 pub fn check(tree: &Path, frac_bits: u8, episodes: usize, seed: u64) -> Result<()> {
-    let (policy, encoding, doc) = read_policy(tree)?;
+    let LoadedTree {
+        policy,
+        encoding,
+        plant,
+        doc,
+    } = read_policy(tree)?;
     let fp = FixedPoint::new(frac_bits).with_context(|| format!("--frac-bits {frac_bits}: must be 0..=31"))?;
-    let starts = final_start_states(seed, episodes);
+    let starts = final_start_states(plant.as_ref(), seed, episodes);
     // States the f32 closed loop visits.
     let (mut visited, mut changed) = (0u64, 0u64);
     let mut margin = f64::INFINITY;
-    let mut env = Pendulum::default();
-    for s in &starts {
-        let mut obs = env.reset_to(*s);
-        loop {
-            let x = tree_input(obs, encoding);
-            let q = tree_input(x, Some(fp));
-            visited += 1;
-            if doc.tree.leaf_id(&x).ok() != doc.tree.leaf_id(&q).ok() {
-                changed += 1;
-            }
-            margin = margin.min(path_margin(&doc, &x));
-            let step = env.step(&[policy.deterministic_torque(&x)]);
-            obs = step.obs;
-            if step.done() {
-                break;
-            }
+    let (mut x, mut q) = (vec![0.0f32; plant.obs_dim()], vec![0.0f32; plant.obs_dim()]);
+    let mut action = vec![0.0f32; policy.action_dim()];
+    rollout::evaluate_with(plant.as_ref(), &starts, 0.99, |obs, act| {
+        x.copy_from_slice(obs);
+        tree_input(&mut x, encoding);
+        q.copy_from_slice(&x);
+        tree_input(&mut q, Some(fp));
+        visited += 1;
+        if doc.tree.leaf_id(&x).ok() != doc.tree.leaf_id(&q).ok() {
+            changed += 1;
         }
-    }
-    let float = rollout::evaluate(&policy, encoding, &starts, 0.99);
-    let fixed = rollout::evaluate(&policy, Some(fp), &starts, 0.99);
+        margin = margin.min(path_margin(&doc, &x));
+        policy.deterministic_action(&x, &mut action);
+        act.copy_from_slice(&action);
+    });
+    let float = rollout::evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
+    let fixed = rollout::evaluate(plant.as_ref(), &policy, Some(fp), &starts, 0.99);
     println!(
         "{}",
         json!({
@@ -198,14 +240,14 @@ pub fn check(tree: &Path, frac_bits: u8, episodes: usize, seed: u64) -> Result<(
             "f32_mean_return": float.mean_return(),
             "fixed_mean_return": fixed.mean_return(),
             "episodes": episodes,
-            "features": FEATURES,
+            "features": plant.features(),
         })
     );
     Ok(())
 }
 
 /// Smallest |x[f] − t| over the splits on `x`'s decision path.
-fn path_margin(doc: &TreeDocument, x: &[f32; 3]) -> f64 {
+fn path_margin(doc: &TreeDocument, x: &[f32]) -> f64 {
     let mut i = 0;
     let mut m = f64::INFINITY;
     while let Some(Node::Split {
@@ -225,8 +267,13 @@ fn path_margin(doc: &TreeDocument, x: &[f32; 3]) -> f64 {
 /// `dtpo-train polish`: coordinate search on the leaf means; writes the tree with the final
 /// evaluation on held-out start states recorded beside the search's figures.
 pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize) -> Result<()> {
-    let (policy, encoding, doc) = read_policy(tree)?;
-    let (polished, report) = crate::polish::polish(&policy, encoding, seed, episodes, rounds, 1000)
+    let LoadedTree {
+        policy,
+        encoding,
+        plant,
+        doc,
+    } = read_policy(tree)?;
+    let (polished, report) = crate::polish::polish(plant.as_ref(), &policy, encoding, seed, episodes, rounds, 1000)
         .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
     let mut training = doc.training.clone();
     training.insert(
@@ -244,7 +291,7 @@ pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize
                "initial_states": format!("dtpo-train eval --seed {seed} --episodes 1000")}),
     );
     let samples = doc.samples.clone().unwrap_or_default();
-    let new_doc = crate::artifacts::document(&polished, encoding, &samples, training);
+    let new_doc = crate::artifacts::document(plant.as_ref(), &polished, encoding, &samples, training);
     crate::artifacts::write_atomic(out, new_doc.to_json().as_bytes()).with_context(|| format!("{}", out.display()))?;
     println!(
         "{}",
@@ -280,15 +327,27 @@ pub struct FlyRequest<'a> {
 
 /// `dtpo-train fly`: the firmware in the loop; with a tree, the returns must equal `eval`'s bit for bit.
 pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
+    // The rig's frames carry Pendulum-v1's measurements; a tree must be one of its trees.
+    let loaded = req.tree.map(read_policy).transpose()?;
+    let plant = crate::registry::make("Pendulum-v1").map_err(anyhow::Error::msg)?;
+    if let (Some(l), Some(tree)) = (&loaded, req.tree)
+        && l.plant.id() != plant.id()
+    {
+        bail!(
+            "{}: a {} tree; the firmware rig flies Pendulum-v1 trees only",
+            tree.display(),
+            l.plant.id()
+        );
+    }
     let starts = match req.initial_states {
-        Some(file) => read_initial_states(file)?,
-        None => final_start_states(req.seed, req.episodes),
+        Some(file) => read_initial_states(file, plant.as_ref())?,
+        None => final_start_states(plant.as_ref(), req.seed, req.episodes),
     };
     let noise = req.noise.map(|rate| crate::hil::Noise {
         rate,
         seed: req.noise_seed,
     });
-    let report = crate::hil::fly(req.firmware, &starts, noise)?;
+    let report = crate::hil::fly(req.firmware, &pendulum_states(&starts)?, noise)?;
     if let Some(path) = req.record {
         crate::artifacts::write_atomic(path, &report.sent).with_context(|| format!("{}", path.display()))?;
     }
@@ -303,9 +362,14 @@ pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
     out["safe_answers"] = json!(report.safe_answers);
     out["firmware_errors"] = json!(report.firmware_errors);
     out["missed_good_frames"] = json!(report.missed_good_frames);
-    if let Some(tree) = req.tree {
-        let (policy, encoding, _) = read_policy(tree)?;
-        let eval = rollout::evaluate(&policy, encoding, &starts, 0.99);
+    if let Some(LoadedTree {
+        policy,
+        encoding,
+        plant,
+        ..
+    }) = loaded
+    {
+        let eval = rollout::evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
         let same = eval
             .returns
             .iter()

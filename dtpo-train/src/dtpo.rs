@@ -11,19 +11,18 @@ use crate::config::{Algo, ObsEncodingConfig, Selection, SigmaMode, TrainConfig};
 use crate::convert::to_tree;
 use crate::gae;
 use crate::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
+use crate::plant::{Actions, Plant, PlantState};
 use crate::policy::Policy;
+use crate::registry;
 use crate::rng::{Stream, stream};
-use crate::rollout::{self, EnvSlot, Evaluation, OBS};
+use crate::rollout::{self, EnvSlot, Evaluation};
 use crate::surrogate::{self, sigma_schedule_from};
-use dtpo_core::env::{DiscreteActions, Env, Pendulum, PendulumState};
+use dtpo_core::env::DiscreteActions;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-
-/// Torque bounds of Pendulum-v1.
-const TORQUE: f32 = 2.0;
 
 /// A tree as stored in a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -45,8 +44,8 @@ impl StoredTree {
         }
     }
 
-    fn to_tree(&self, kind: ActionKind) -> Result<OwnedTree, String> {
-        OwnedTree::new(OBS, kind, self.nodes.clone(), self.params.clone()).map_err(|e| e.to_string())
+    fn to_tree(&self, obs_dim: usize, kind: ActionKind) -> Result<OwnedTree, String> {
+        OwnedTree::new(obs_dim, kind, self.nodes.clone(), self.params.clone()).map_err(|e| e.to_string())
     }
 
     /// The per-node sample counts are absent (the initial tree) or one per node.
@@ -105,8 +104,8 @@ pub struct Checkpoint {
     pub averaged_entropy: f64,
     /// The entropy early stop fired.
     pub stopped_early: bool,
-    /// First evaluation with mean return ≥ −200: (timesteps, wall seconds).
-    pub first_reach_200: Option<(u64, f64)>,
+    /// First evaluation with a mean return at or above the plant's target: (timesteps, wall seconds).
+    pub first_reach_target: Option<(u64, f64)>,
 }
 
 /// One row of `metrics.csv`.
@@ -161,6 +160,8 @@ pub struct PhaseTimes {
 #[derive(Debug)]
 pub struct Trainer {
     config: TrainConfig,
+    plant: Box<dyn Plant>,
+    target_return: Option<f64>,
     policy: Policy,
     encoding: Option<FixedPoint>,
     value: ValueFunction,
@@ -173,22 +174,38 @@ pub struct Trainer {
     best: Option<BestTree>,
     averaged_entropy: f64,
     stopped_early: bool,
-    first_reach_200: Option<(u64, f64)>,
-    selection_starts: Vec<PendulumState>,
+    first_reach_target: Option<(u64, f64)>,
+    selection_starts: Vec<PlantState>,
     cart: CartWorkspace,
     /// Time per phase, summed over the iterations run by this process.
     pub times: PhaseTimes,
 }
 
-/// `n` start states drawn like `Pendulum::reset` from `stream` of `seed`.
-pub fn start_states(seed: u64, which: Stream, n: usize) -> Vec<PendulumState> {
+/// `n` start states drawn from the plant's reset distribution with `stream` of `seed`.
+pub fn start_states(plant: &dyn Plant, seed: u64, which: Stream, n: usize) -> Vec<PlantState> {
     let mut rng = stream(seed, which, 0);
-    (0..n).map(|_| rollout::draw_start_state(&mut rng)).collect()
+    let mut scratch = plant.clone_box();
+    (0..n)
+        .map(|_| rollout::draw_start_state(scratch.as_mut(), &mut rng))
+        .collect()
 }
 
 /// The start states of the final evaluation, and of `dtpo-train eval --seed`.
-pub fn final_start_states(seed: u64, n: usize) -> Vec<PendulumState> {
-    start_states(seed, Stream::FinalEval, n)
+pub fn final_start_states(plant: &dyn Plant, seed: u64, n: usize) -> Vec<PlantState> {
+    start_states(plant, seed, Stream::FinalEval, n)
+}
+
+/// The config names the plant it is run on (so that a checkpoint or tree.json says which).
+fn check_plant(config: &TrainConfig, plant: &dyn Plant) -> Result<(), String> {
+    if config.env_name == plant.id() {
+        Ok(())
+    } else {
+        Err(format!(
+            "the config is for {:?}, the plant is {:?}",
+            config.env_name,
+            plant.id()
+        ))
+    }
 }
 
 /// The critic a config asks for.
@@ -200,20 +217,34 @@ fn value_arch(config: &TrainConfig) -> ValueArch {
     }
 }
 
-fn kind_of(config: &TrainConfig) -> ActionKind {
-    match config.algo {
-        Algo::DtpoC => ActionKind::Continuous { dim: 1 },
-        Algo::Dtpo => ActionKind::Discrete {
-            n_actions: torques(config).len() as u32,
-        },
+/// The command table of a discrete run: the plant's own actions `[i]` when it is discrete, or
+/// K evenly spaced values over a one-dimensional box (the paper's discretization study).
+pub fn commands(config: &TrainConfig, plant: &dyn Plant) -> Result<Vec<Vec<f32>>, String> {
+    match plant.actions() {
+        Actions::Discrete(n) => Ok((0..n).map(|i| vec![i as f32]).collect()),
+        Actions::Box { low, high } if low.len() == 1 => {
+            DiscreteActions::evenly_spaced(low[0], high[0], config.num_discrete_actions, config.add_zero_action)
+                .map(|t| t.commands().iter().map(|c| c.to_vec()).collect())
+                .map_err(|e| format!("--actions {}: {e}", config.num_discrete_actions))
+        }
+        Actions::Box { low, .. } => Err(format!(
+            "--algo dtpo discretizes a one-dimensional action; {} has {} dimensions (use --algo dtpo-c)",
+            plant.id(),
+            low.len()
+        )),
     }
 }
 
-/// The torque table of a discrete run.
-pub fn torques(config: &TrainConfig) -> Vec<f32> {
-    DiscreteActions::pendulum_torques(config.num_discrete_actions, config.add_zero_action)
-        .map(|t| t.commands().iter().map(|c| c[0]).collect())
-        .unwrap_or_else(|_| vec![-TORQUE, TORQUE])
+/// The policy a run starts from: the reference's single leaf.
+fn initial_policy(config: &TrainConfig, plant: &dyn Plant) -> Result<Policy, String> {
+    match (config.algo, plant.actions()) {
+        (Algo::DtpoC, Actions::Box { low, high }) => Ok(Policy::initial_continuous(plant.obs_dim(), low, high)),
+        (Algo::DtpoC, Actions::Discrete(n)) => Err(format!(
+            "--algo dtpo-c needs continuous actions; {} has {n} discrete actions (use --algo dtpo)",
+            plant.id()
+        )),
+        (Algo::Dtpo, _) => Ok(Policy::initial_discrete(plant.obs_dim(), commands(config, plant)?)),
+    }
 }
 
 /// The observation encoding as dtpo-core's fixed-point format.
@@ -225,22 +256,43 @@ pub fn encoding_of(config: &TrainConfig) -> Option<FixedPoint> {
 }
 
 impl Trainer {
-    /// A new run.
+    /// A new run on the registered plant `config.env_name`.
     pub fn new(config: TrainConfig) -> Result<Self, String> {
-        config.validate()?;
-        let policy = match config.algo {
-            Algo::DtpoC => Policy::initial_continuous(-TORQUE, TORQUE),
-            Algo::Dtpo => Policy::initial_discrete(torques(&config)),
-        };
-        let mut value = ValueFunction::new(OBS, &value_arch(&config), &mut stream(config.seed, Stream::Init, 0));
-        value.adam_mut().set_lr(config.value_learning_rate);
-        let slots = rollout::new_slots(config.num_envs, &mut stream(config.seed, Stream::Rollout, u64::MAX));
-        Ok(Self::assemble(config, policy, value, slots))
+        let plant = registry::make(&config.env_name)?;
+        Self::with_plant(config, plant)
     }
 
-    fn assemble(config: TrainConfig, policy: Policy, value: ValueFunction, slots: Vec<EnvSlot>) -> Self {
-        let selection_starts = start_states(config.seed, Stream::Selection, config.eval_episodes);
+    /// A new run on `plant` (a registered one, or the caller's own); `config.env_name` must be
+    /// its id.
+    pub fn with_plant(config: TrainConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
+        config.validate()?;
+        check_plant(&config, plant.as_ref())?;
+        let policy = initial_policy(&config, plant.as_ref())?;
+        let mut value = ValueFunction::new(
+            plant.obs_dim(),
+            &value_arch(&config),
+            &mut stream(config.seed, Stream::Init, 0),
+        );
+        value.adam_mut().set_lr(config.value_learning_rate);
+        let slots = rollout::new_slots(
+            plant.as_ref(),
+            config.num_envs,
+            &mut stream(config.seed, Stream::Rollout, u64::MAX),
+        );
+        Ok(Self::assemble(config, plant, policy, value, slots))
+    }
+
+    fn assemble(
+        config: TrainConfig,
+        plant: Box<dyn Plant>,
+        policy: Policy,
+        value: ValueFunction,
+        slots: Vec<EnvSlot>,
+    ) -> Self {
+        let selection_starts = start_states(plant.as_ref(), config.seed, Stream::Selection, config.eval_episodes);
         Trainer {
+            target_return: registry::target_return(plant.as_ref()),
+            plant,
             encoding: encoding_of(&config),
             policy,
             value,
@@ -253,7 +305,7 @@ impl Trainer {
             best: None,
             averaged_entropy: 0.0,
             stopped_early: false,
-            first_reach_200: None,
+            first_reach_target: None,
             selection_starts,
             cart: CartWorkspace::new(),
             times: PhaseTimes::default(),
@@ -265,19 +317,30 @@ impl Trainer {
     /// (a damaged file, or one written by a build with other network sizes): every size is
     /// checked here, so that nothing further down can panic on it or silently fall back.
     pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, String> {
+        let plant = registry::make(&cp.config.env_name)?;
+        Self::from_checkpoint_with_plant(cp, plant)
+    }
+
+    /// [`Trainer::from_checkpoint`] on the caller's own plant.
+    pub fn from_checkpoint_with_plant(cp: Checkpoint, plant: Box<dyn Plant>) -> Result<Self, String> {
         cp.config.validate()?;
-        let kind = kind_of(&cp.config);
-        let tree = cp.tree.to_tree(kind).map_err(|e| format!("checkpoint tree: {e}"))?;
+        check_plant(&cp.config, plant.as_ref())?;
+        let initial = initial_policy(&cp.config, plant.as_ref())?;
+        let (obs_dim, kind) = (plant.obs_dim(), initial.tree().kind());
+        let tree = cp
+            .tree
+            .to_tree(obs_dim, kind)
+            .map_err(|e| format!("checkpoint tree: {e}"))?;
         cp.tree.check_samples().map_err(|e| format!("checkpoint tree: {e}"))?;
         if let Some(best) = &cp.best {
             best.tree
-                .to_tree(kind)
+                .to_tree(obs_dim, kind)
                 .map_err(|e| format!("checkpoint best tree: {e}"))?;
             best.tree
                 .check_samples()
                 .map_err(|e| format!("checkpoint best tree: {e}"))?;
         }
-        let sizes = value_arch(&cp.config).sizes(OBS);
+        let sizes = value_arch(&cp.config).sizes(obs_dim);
         if cp.value_sizes != sizes {
             return Err(format!(
                 "checkpoint value network: layer sizes {:?}, the config's network has {sizes:?}",
@@ -304,31 +367,19 @@ impl Trainer {
                 cp.config.num_envs
             ));
         }
-        let max_steps = Pendulum::default().max_episode_steps();
-        if let Some((e, slot)) = cp
-            .slots
-            .iter()
-            .enumerate()
-            .find(|(_, s)| s.elapsed > max_steps || !s.state.theta.is_finite() || !s.state.theta_dot.is_finite())
-        {
-            return Err(format!(
-                "checkpoint rollout: environment slot {e} is not a Pendulum-v1 state ({slot:?})"
-            ));
+        let mut scratch = plant.clone_box();
+        for (e, slot) in cp.slots.iter().enumerate() {
+            scratch.restore(&slot.state).map_err(|why| {
+                format!(
+                    "checkpoint rollout: environment slot {e} is not a {} state: {why}",
+                    plant.id()
+                )
+            })?;
         }
-        let policy = match cp.config.algo {
-            Algo::DtpoC => Policy::Continuous {
-                tree,
-                low: -TORQUE,
-                high: TORQUE,
-            },
-            Algo::Dtpo => Policy::Discrete {
-                tree,
-                torques: torques(&cp.config),
-            },
-        };
+        let policy = initial.with_tree(tree);
         let net = Mlp::from_params(&cp.value_sizes, &cp.value_params);
         let value = ValueFunction::from_parts(net, cp.value_adam);
-        let mut t = Self::assemble(cp.config, policy, value, cp.slots);
+        let mut t = Self::assemble(cp.config, plant, policy, value, cp.slots);
         t.iteration = cp.iteration;
         t.timesteps = cp.timesteps;
         t.wall_offset = cp.wall_seconds;
@@ -336,7 +387,7 @@ impl Trainer {
         t.best = cp.best;
         t.averaged_entropy = cp.averaged_entropy;
         t.stopped_early = cp.stopped_early;
-        t.first_reach_200 = cp.first_reach_200;
+        t.first_reach_target = cp.first_reach_target;
         Ok(t)
     }
 
@@ -355,7 +406,7 @@ impl Trainer {
             value_adam: self.value.adam().clone(),
             averaged_entropy: self.averaged_entropy,
             stopped_early: self.stopped_early,
-            first_reach_200: self.first_reach_200,
+            first_reach_target: self.first_reach_target,
         }
     }
 
@@ -384,9 +435,19 @@ impl Trainer {
         self.best.as_ref()
     }
 
-    /// When the evaluation first reached −200.
-    pub fn first_reach_200(&self) -> Option<(u64, f64)> {
-        self.first_reach_200
+    /// When the evaluation first reached the plant's target return.
+    pub fn first_reach_target(&self) -> Option<(u64, f64)> {
+        self.first_reach_target
+    }
+
+    /// The return the first reach is measured at (see [`registry::target_return`]).
+    pub fn target_return(&self) -> Option<f64> {
+        self.target_return
+    }
+
+    /// The plant being trained on.
+    pub fn plant(&self) -> &dyn Plant {
+        self.plant.as_ref()
     }
 
     /// True when all iterations ran or the early stop fired.
@@ -417,7 +478,7 @@ impl Trainer {
                 // Valid by construction: stored from a fitted tree, or checked by `from_checkpoint`.
                 let tree = b
                     .tree
-                    .to_tree(kind_of(&self.config))
+                    .to_tree(self.plant.obs_dim(), self.policy.tree().kind())
                     .expect("the best tree was validated");
                 (self.policy.with_tree(tree), b.tree.samples.clone())
             }
@@ -432,11 +493,28 @@ impl Trainer {
         if batch.truncations.is_empty() {
             return out;
         }
-        let obs: Vec<f32> = batch.truncations.iter().flat_map(|(_, o)| *o).collect();
+        let obs: Vec<f32> = batch.truncations.iter().flat_map(|(_, o)| o.iter().copied()).collect();
         let mut v = vec![0.0f32; batch.truncations.len()];
         self.value.predict(&obs, &mut v);
         for ((i, _), v) in batch.truncations.iter().zip(v) {
             out[*i] = f64::from(v);
+        }
+        out
+    }
+
+    /// Per environment: V(observation after its last step) when that step did not end the
+    /// episode (the batch cut it), else 0 (the done already cuts the bootstrap). A plant whose
+    /// batches always end on a done never calls the critic here.
+    fn batch_end_values(&self, batch: &rollout::Batch, n_envs: usize) -> Vec<f64> {
+        let mut out = vec![0.0; n_envs];
+        if batch.unfinished.is_empty() {
+            return out;
+        }
+        let obs: Vec<f32> = batch.unfinished.iter().flat_map(|(_, o)| o.iter().copied()).collect();
+        let mut v = vec![0.0f32; batch.unfinished.len()];
+        self.value.predict(&obs, &mut v);
+        for ((e, _), v) in batch.unfinished.iter().zip(v) {
+            out[*e] = f64::from(v);
         }
         out
     }
@@ -453,7 +531,14 @@ impl Trainer {
         // 1. Rollout.
         let clock = Instant::now();
         let mut rng = stream(cfg.seed, Stream::Rollout, t as u64);
-        let batch = rollout::collect(&mut self.slots, &self.policy, self.encoding, n_steps, &mut rng);
+        let batch = rollout::collect(
+            self.plant.as_ref(),
+            &mut self.slots,
+            &self.policy,
+            self.encoding,
+            n_steps,
+            &mut rng,
+        );
         self.timesteps += batch.len() as u64;
         self.times.rollout += clock.elapsed().as_secs_f64();
 
@@ -463,7 +548,14 @@ impl Trainer {
         let mut v_old = vec![0.0f32; n];
         self.value.predict(&batch.obs, &mut v_old);
         let v_old64: Vec<f64> = v_old.iter().map(|v| f64::from(*v)).collect();
-        let bootstrap = vec![0.0; cfg.num_envs];
+        // The reference bootstraps the batch end with 0, right only when every batch ends on a
+        // done (Pendulum's 10 000 steps are 50 whole episodes); the improved mode bootstraps an
+        // episode the batch cut with V of its next observation, as it does at a time limit.
+        let bootstrap = if cfg.bootstrap_truncation {
+            self.batch_end_values(&batch, cfg.num_envs)
+        } else {
+            vec![0.0; cfg.num_envs]
+        };
         let scaled: Vec<f64>;
         let rewards = if cfg.reward_scale == 1.0 {
             &batch.rewards
@@ -489,7 +581,7 @@ impl Trainer {
         }
 
         // Old outputs of the current tree (needed for the entropy statistic before the value update).
-        let k = kind_of(&cfg).stride();
+        let k = self.policy.tree().kind().stride();
         let leaf_ids: Vec<usize> = (0..n)
             .map(|i| self.policy.tree().leaf_id(batch.obs_row(i)).unwrap_or(0))
             .collect();
@@ -561,8 +653,8 @@ impl Trainer {
                     timesteps: self.timesteps,
                 });
             }
-            if ret >= -200.0 && self.first_reach_200.is_none() {
-                self.first_reach_200 = Some((self.timesteps, self.wall_seconds()));
+            if self.target_return.is_some_and(|target| ret >= target) && self.first_reach_target.is_none() {
+                self.first_reach_target = Some((self.timesteps, self.wall_seconds()));
             }
             self.times.eval += clock.elapsed().as_secs_f64();
         }
@@ -578,15 +670,22 @@ impl Trainer {
         match cfg.selection {
             Selection::Fresh => {
                 let mut rng = stream(cfg.seed, Stream::Eval, t as u64);
-                let starts: Vec<PendulumState> = (0..cfg.eval_episodes)
-                    .map(|_| rollout::draw_start_state(&mut rng))
+                let mut scratch = self.plant.clone_box();
+                let starts: Vec<PlantState> = (0..cfg.eval_episodes)
+                    .map(|_| rollout::draw_start_state(scratch.as_mut(), &mut rng))
                     .collect();
-                let e = rollout::evaluate(&self.policy, self.encoding, &starts, cfg.gamma);
+                let e = rollout::evaluate(self.plant.as_ref(), &self.policy, self.encoding, &starts, cfg.gamma);
                 let s = e.mean_discounted();
                 (e, s)
             }
             Selection::Fixed => {
-                let e = rollout::evaluate(&self.policy, self.encoding, &self.selection_starts, cfg.gamma);
+                let e = rollout::evaluate(
+                    self.plant.as_ref(),
+                    &self.policy,
+                    self.encoding,
+                    &self.selection_starts,
+                    cfg.gamma,
+                );
                 let s = e.mean_return();
                 (e, s)
             }
@@ -595,16 +694,27 @@ impl Trainer {
 
     fn update_tree(&mut self, batch: &rollout::Batch, adv: &[f64], z_old: &[f64], t: usize, m: &mut IterationMetrics) {
         let cfg = self.config.clone();
-        let kind = kind_of(&cfg);
+        let kind = self.policy.tree().kind();
         let k = kind.stride();
         let n = batch.len();
+        let obs_dim = batch.obs_dim;
         let discrete = cfg.algo == Algo::Dtpo;
+        // Per-dimension action bounds of DTPO-c (the leaf means and the μ targets are clipped to them).
+        let (low, high): (Vec<f32>, Vec<f32>) = match &self.policy {
+            Policy::Continuous { low, high, .. } => (low.clone(), high.clone()),
+            Policy::Discrete { .. } => (Vec::new(), Vec::new()),
+        };
+        let (low64, high64): (Vec<f64>, Vec<f64>) = (
+            low.iter().map(|v| f64::from(*v)).collect(),
+            high.iter().map(|v| f64::from(*v)).collect(),
+        );
+        let dim = low.len();
         // Old-policy quantities, fixed for all candidates of this iteration.
         let prev_logp: Vec<f64> = if discrete {
             Vec::new()
         } else {
             (0..n)
-                .map(|i| surrogate::gaussian_logp(f64::from(batch.actions[i]), z_old[2 * i], z_old[2 * i + 1]))
+                .map(|i| surrogate::diag_gaussian_logp(batch.action_row(i), &z_old[k * i..k * (i + 1)]))
                 .collect()
         };
         let prev_proba: Vec<f64> = if discrete {
@@ -646,18 +756,24 @@ impl Trainer {
             if discrete {
                 return surrogate::discrete_leaf(v);
             }
-            let mut mean = (v[0] as f32).clamp(-TORQUE, TORQUE);
-            if let Some(fp) = encoding {
-                mean = fp.dequantize(fp.quantize(mean)).clamp(-TORQUE, TORQUE);
-            }
-            let std = match sigma_mode {
-                SigmaMode::Schedule => sigma,
-                SigmaMode::Learned { min_std } => {
-                    let ls = v[1].clamp(min_std.ln(), 2.0);
-                    (ls.exp() as f32).max(f32::MIN_POSITIVE)
+            let mut out = Vec::with_capacity(2 * dim);
+            for j in 0..dim {
+                let mut mean = (v[j] as f32).clamp(low[j], high[j]);
+                if let Some(fp) = encoding {
+                    mean = fp.dequantize(fp.quantize(mean)).clamp(low[j], high[j]);
                 }
-            };
-            vec![mean, std]
+                out.push(mean);
+            }
+            for j in 0..dim {
+                out.push(match sigma_mode {
+                    SigmaMode::Schedule => sigma,
+                    SigmaMode::Learned { min_std } => {
+                        let ls = v[dim + j].clamp(min_std.ln(), 2.0);
+                        (ls.exp() as f32).max(f32::MIN_POSITIVE)
+                    }
+                });
+            }
+            out
         };
         let mut z = z_old.to_vec();
         let mut grad = vec![0.0; z.len()];
@@ -671,7 +787,7 @@ impl Trainer {
             let targets = if discrete {
                 surrogate::discrete_targets(&z, &grad, eta, k)
             } else {
-                surrogate::continuous_targets(&z, &grad, eta, -f64::from(TORQUE), f64::from(TORQUE))
+                surrogate::continuous_targets(&z, &grad, eta, &low64, &high64)
             };
             if pass == 0 && cfg.refine {
                 // Keep the structure, move the leaves: each leaf's value is the mean target of
@@ -684,10 +800,10 @@ impl Trainer {
                     }
                 }
             }
-            let Ok(reg) = self.cart.fit(&batch.obs, OBS, &targets, k, &params) else {
+            let Ok(reg) = self.cart.fit(&batch.obs, obs_dim, &targets, k, &params) else {
                 break;
             };
-            let Ok((candidate, samples)) = to_tree(&reg, OBS, kind, leaf) else {
+            let Ok((candidate, samples)) = to_tree(&reg, obs_dim, kind, leaf) else {
                 break;
             };
             let ids: Vec<usize> = (0..n)
@@ -715,9 +831,10 @@ impl Trainer {
     pub fn final_evaluation(&self, episodes: usize) -> Evaluation {
         let (policy, _) = self.best_policy();
         rollout::evaluate(
+            self.plant.as_ref(),
             &policy,
             self.encoding,
-            &final_start_states(self.config.seed, episodes),
+            &final_start_states(self.plant.as_ref(), self.config.seed, episodes),
             self.config.gamma,
         )
     }
@@ -763,7 +880,11 @@ fn outputs(tree: &OwnedTree, leaf_ids: &[usize]) -> Vec<f64> {
     let mut rows: Vec<Vec<f64>> = Vec::with_capacity(tree.n_leaves());
     for id in 0..tree.n_leaves() {
         rows.push(match tree.leaf_by_id(id) {
-            Some(Leaf::Continuous { mean, std }) => vec![f64::from(mean[0]), f64::from(std[0]).ln()],
+            Some(Leaf::Continuous { mean, std }) => mean
+                .iter()
+                .map(|m| f64::from(*m))
+                .chain(std.iter().map(|s| f64::from(*s).ln()))
+                .collect(),
             Some(Leaf::Discrete { probs, .. }) => probs.iter().map(|p| f64::from(*p).ln()).collect(),
             None => vec![0.0; stride],
         });
@@ -824,7 +945,7 @@ mod tests {
                 postcard::to_stdvec(&{
                     let mut cp = t.checkpoint();
                     cp.wall_seconds = 0.0;
-                    cp.first_reach_200 = None;
+                    cp.first_reach_target = None;
                     cp
                 })
                 .unwrap()

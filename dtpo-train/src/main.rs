@@ -568,7 +568,8 @@ fn train(args: TrainArgs) -> Result<()> {
             "iterations": summary.iterations,
             "timesteps": summary.timesteps,
             "wall_seconds": summary.wall_seconds,
-            "first_reach_minus_200": summary.first_reach_200.map(|(t, s)| serde_json::json!({"timesteps": t, "wall_seconds": s})),
+            "first_reach_target": summary.first_reach_target.map(|(t, s)| serde_json::json!({"timesteps": t, "wall_seconds": s})),
+            "target_return": summary.target_return,
         })
     );
     Ok(())

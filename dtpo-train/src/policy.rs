@@ -6,59 +6,65 @@ use dtpo_core::gaussian;
 use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
 use rand_core::Rng;
 
-/// A tree policy for Pendulum.
+/// A tree policy.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Policy {
-    /// DTPO-c: Gaussian leaves over the torque, clipped to `[low, high]` when sampled.
+    /// DTPO-c: a diagonal Gaussian per leaf, one (μ, σ) per action dimension, each sample
+    /// clipped to `[low, high]` of its dimension.
     Continuous {
-        /// The tree (leaf table: mean, std).
+        /// The tree (leaf table: means, then stds).
         tree: OwnedTree,
-        /// Torque bounds.
-        low: f32,
-        /// Torque bounds.
-        high: f32,
+        /// Lower action bounds, one per dimension.
+        low: Vec<f32>,
+        /// Upper action bounds.
+        high: Vec<f32>,
     },
-    /// DTPO: categorical leaves over a torque table.
+    /// DTPO: categorical leaves over a table of commands (for a discretized plant, e.g. K
+    /// torques; for a natively discrete plant, `[i as f32]` for action `i`).
     Discrete {
         /// The tree (leaf table: probabilities).
         tree: OwnedTree,
-        /// Torque of each action.
-        torques: Vec<f32>,
+        /// The values sent to the plant for each action, all of the plant's action size.
+        commands: Vec<Vec<f32>>,
     },
 }
 
 /// What the tree sees: the observation itself, or its fixed-point quantization read back as `f32`.
-pub fn tree_input(obs: [f32; 3], encoding: Option<FixedPoint>) -> [f32; 3] {
-    match encoding {
-        None => obs,
-        Some(fp) => obs.map(|x| fp.dequantize(fp.quantize(x))),
+pub fn tree_input(obs: &mut [f32], encoding: Option<FixedPoint>) {
+    if let Some(fp) = encoding {
+        for x in obs {
+            *x = fp.dequantize(fp.quantize(*x));
+        }
     }
 }
 
 impl Policy {
-    /// The reference's initial tree: one leaf with μ = 0, σ = 1 (DTPO-c) or uniform probabilities.
-    pub fn initial_continuous(low: f32, high: f32) -> Self {
+    /// The reference's initial tree: one leaf with μ = 0 and σ = 1 in every dimension.
+    pub fn initial_continuous(obs_dim: usize, low: Vec<f32>, high: Vec<f32>) -> Self {
+        let dim = low.len();
+        let mut params = vec![0.0; dim];
+        params.extend(std::iter::repeat_n(1.0, dim));
         let tree = OwnedTree::new(
-            3,
-            ActionKind::Continuous { dim: 1 },
+            obs_dim,
+            ActionKind::Continuous { dim: dim as u32 },
             vec![Node::Leaf { leaf: 0 }],
-            vec![0.0, 1.0],
+            params,
         )
         .expect("a single leaf is a valid tree");
         Policy::Continuous { tree, low, high }
     }
 
-    /// One leaf with uniform probabilities over `torques`.
-    pub fn initial_discrete(torques: Vec<f32>) -> Self {
-        let k = torques.len();
+    /// One leaf with uniform probabilities over `commands`.
+    pub fn initial_discrete(obs_dim: usize, commands: Vec<Vec<f32>>) -> Self {
+        let k = commands.len();
         let tree = OwnedTree::new(
-            3,
+            obs_dim,
             ActionKind::Discrete { n_actions: k as u32 },
             vec![Node::Leaf { leaf: 0 }],
             vec![1.0 / k as f32; k],
         )
         .expect("a single uniform leaf is a valid tree");
-        Policy::Discrete { tree, torques }
+        Policy::Discrete { tree, commands }
     }
 
     /// The tree.
@@ -68,46 +74,64 @@ impl Policy {
         }
     }
 
+    /// Values per action sent to the plant.
+    pub fn action_dim(&self) -> usize {
+        match self {
+            Policy::Continuous { low, .. } => low.len(),
+            Policy::Discrete { commands, .. } => commands.first().map_or(1, Vec::len),
+        }
+    }
+
+    /// Values per sample a rollout batch stores: the clipped action vector (DTPO-c) or the index.
+    pub fn stored_dim(&self) -> usize {
+        match self {
+            Policy::Continuous { low, .. } => low.len(),
+            Policy::Discrete { .. } => 1,
+        }
+    }
+
     /// The same action space with another tree.
     pub fn with_tree(&self, tree: OwnedTree) -> Self {
         match self {
             Policy::Continuous { low, high, .. } => Policy::Continuous {
                 tree,
-                low: *low,
-                high: *high,
+                low: low.clone(),
+                high: high.clone(),
             },
-            Policy::Discrete { torques, .. } => Policy::Discrete {
+            Policy::Discrete { commands, .. } => Policy::Discrete {
                 tree,
-                torques: torques.clone(),
+                commands: commands.clone(),
             },
         }
     }
 
-    /// Samples an action: returns what is stored in the batch (the clipped torque, or the action
-    /// index as `f32`) and the torque to apply.
-    pub fn sample(&self, x: &[f32; 3], rng: &mut TrainRng) -> (f32, f32) {
+    /// Samples an action for the tree input `x`: writes what the batch stores (the clipped
+    /// action, or the action index as `f32`) into `stored` and what the plant gets into `action`.
+    pub fn sample(&self, x: &[f32], rng: &mut TrainRng, stored: &mut [f32], action: &mut [f32]) {
         match (self, self.tree().leaf(x)) {
             (Policy::Continuous { low, high, .. }, Ok(Leaf::Continuous { mean, std })) => {
-                let mut a = [0.0f32];
-                gaussian::sample_clipped(mean, std, &[*low], &[*high], rng, &mut a);
-                (a[0], a[0])
+                gaussian::sample_clipped(mean, std, low, high, rng, action);
+                stored.copy_from_slice(action);
             }
-            (Policy::Discrete { torques, .. }, Ok(Leaf::Discrete { probs, .. })) => {
+            (Policy::Discrete { commands, .. }, Ok(Leaf::Discrete { probs, .. })) => {
                 let i = sample_categorical(probs, rng);
-                (i as f32, torques.get(i).copied().unwrap_or(0.0))
+                stored[0] = i as f32;
+                action.copy_from_slice(&commands[i.min(commands.len() - 1)]);
             }
-            _ => (0.0, 0.0),
+            // A tree of another kind cannot be built into a policy; a lookup cannot fail on an
+            // observation of the tree's own width.
+            _ => unreachable!("the policy's tree matches its action space"),
         }
     }
 
-    /// The deterministic torque: the leaf mean, or the argmax action's torque.
-    pub fn deterministic_torque(&self, x: &[f32; 3]) -> f32 {
+    /// The deterministic action: the leaf means, or the argmax action's command.
+    pub fn deterministic_action(&self, x: &[f32], action: &mut [f32]) {
         match (self, self.tree().leaf(x)) {
-            (Policy::Continuous { .. }, Ok(Leaf::Continuous { mean, .. })) => mean.first().copied().unwrap_or(0.0),
-            (Policy::Discrete { torques, .. }, Ok(Leaf::Discrete { action, .. })) => {
-                torques.get(action).copied().unwrap_or(0.0)
+            (Policy::Continuous { .. }, Ok(Leaf::Continuous { mean, .. })) => action.copy_from_slice(mean),
+            (Policy::Discrete { commands, .. }, Ok(Leaf::Discrete { action: i, .. })) => {
+                action.copy_from_slice(&commands[i.min(commands.len() - 1)]);
             }
-            _ => 0.0,
+            _ => unreachable!("the policy's tree matches its action space"),
         }
     }
 }

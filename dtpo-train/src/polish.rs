@@ -4,6 +4,7 @@
 //! evaluation's start states, which the search never sees.
 
 use crate::dtpo::{final_start_states, start_states};
+use crate::plant::Plant;
 use crate::policy::Policy;
 use crate::rng::Stream;
 use crate::rollout::evaluate;
@@ -39,6 +40,7 @@ pub struct PolishReport {
 /// Coordinate search on the leaf means: for every leaf, try moving its mean by each step (largest
 /// first) and keep a move when the mean return on `episodes` search start states improves.
 pub fn polish(
+    plant: &dyn Plant,
     policy: &Policy,
     encoding: Option<FixedPoint>,
     seed: u64,
@@ -49,12 +51,15 @@ pub fn polish(
     let Policy::Continuous { tree, low, high } = policy else {
         return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
     };
-    if tree.kind() != (ActionKind::Continuous { dim: 1 }) {
-        return Err("polishing supports one action dimension".into());
-    }
-    let search = start_states(seed, Stream::Selection, episodes);
-    let finals = final_start_states(seed, final_episodes);
-    let score = |p: &Policy| evaluate(p, encoding, &search, 0.99).mean_return();
+    let ActionKind::Continuous { dim } = tree.kind() else {
+        return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
+    };
+    let dim = dim as usize;
+    let search = start_states(plant, seed, Stream::Selection, episodes);
+    let finals = final_start_states(plant, seed, final_episodes);
+    let score = |p: &Policy| evaluate(plant, p, encoding, &search, 0.99).mean_return();
+    // The steps were tuned on Pendulum's [−2, 2]; other ranges scale them (by exactly 1 there).
+    let scale: Vec<f32> = low.iter().zip(high).map(|(l, h)| (h - l) / 4.0).collect();
     let mut params = tree.params().to_vec();
     let build = |params: &[f32]| -> Result<Policy, String> {
         let t = OwnedTree::new(tree.obs_dim(), tree.kind(), tree.nodes().to_vec(), params.to_vec())
@@ -66,18 +71,19 @@ pub fn polish(
     let (mut moves, mut evaluations) = (0, 1);
     for _ in 0..rounds {
         let mut improved = false;
-        for leaf in 0..tree.n_leaves() {
+        for (leaf, j) in (0..tree.n_leaves()).flat_map(|leaf| (0..dim).map(move |j| (leaf, j))) {
+            let at = 2 * dim * leaf + j;
             for step in [0.5f32, 0.25, 0.1, 0.05, 0.02] {
                 for sign in [1.0f32, -1.0] {
-                    let old = params[2 * leaf];
-                    let mut new = (old + sign * step).clamp(*low, *high);
+                    let old = params[at];
+                    let mut new = (old + sign * step * scale[j]).clamp(low[j], high[j]);
                     if let Some(fp) = encoding {
-                        new = fp.dequantize(fp.quantize(new)).clamp(*low, *high);
+                        new = fp.dequantize(fp.quantize(new)).clamp(low[j], high[j]);
                     }
                     if new == old {
                         continue;
                     }
-                    params[2 * leaf] = new;
+                    params[at] = new;
                     let candidate = build(&params)?;
                     let s = score(&candidate);
                     evaluations += 1;
@@ -86,7 +92,7 @@ pub fn polish(
                         moves += 1;
                         improved = true;
                     } else {
-                        params[2 * leaf] = old;
+                        params[at] = old;
                     }
                 }
             }
@@ -96,8 +102,8 @@ pub fn polish(
         }
     }
     let polished = build(&params)?;
-    let before = evaluate(policy, encoding, &finals, 0.99);
-    let after = evaluate(&polished, encoding, &finals, 0.99);
+    let before = evaluate(plant, policy, encoding, &finals, 0.99);
+    let after = evaluate(plant, &polished, encoding, &finals, 0.99);
     Ok((
         polished,
         PolishReport {

@@ -762,8 +762,8 @@ impl<'a> Report<'a> {
         };
         self.line("## Figure 7: the best final tree");
         self.line("");
-        let (policy, _, doc) = match read_policy(&run.tree_path()) {
-            Ok(x) => x,
+        let (policy, doc) = match read_policy(&run.tree_path()) {
+            Ok(loaded) => (loaded.policy, loaded.doc),
             Err(e) => {
                 self.line(format!(
                     "The best run's tree could not be read: {}",

@@ -1,21 +1,17 @@
-//! Stochastic rollouts that carry episodes across iterations, and deterministic evaluation.
+//! Stochastic rollouts that carry episodes across iterations, and deterministic evaluation, on
+//! any [`Plant`].
 
+use crate::plant::{Plant, PlantState};
 use crate::policy::{Policy, tree_input};
 use crate::rng::TrainRng;
-use dtpo_core::env::{Env, Pendulum, PendulumState};
 use dtpo_core::fixed::FixedPoint;
 use serde::{Deserialize, Serialize};
 
-/// Observation dimensions of Pendulum.
-pub const OBS: usize = 3;
-
 /// One environment of the rollout, as a checkpoint stores it.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EnvSlot {
-    /// Simulator state.
-    pub state: PendulumState,
-    /// Steps into the current episode.
-    pub elapsed: u32,
+    /// The plant's state and the steps into the current episode.
+    pub state: PlantState,
     /// Undiscounted return so far in the current episode.
     pub episode_return: f64,
 }
@@ -23,9 +19,13 @@ pub struct EnvSlot {
 /// A batch of `n_steps × n_envs` transitions, `t`-major (`index = t·n_envs + e`).
 #[derive(Clone, Debug, Default)]
 pub struct Batch {
-    /// What the tree saw (quantized when the encoding is fixed), `N × OBS`.
+    /// Observation width.
+    pub obs_dim: usize,
+    /// What the tree saw (quantized when the encoding is fixed), `N × obs_dim`.
     pub obs: Vec<f32>,
-    /// DTPO-c: the clipped sampled torque; DTPO: the action index (as `f32`).
+    /// Values per stored action: the action dimension (DTPO-c) or 1 (DTPO).
+    pub action_dim: usize,
+    /// DTPO-c: the clipped sampled action; DTPO: the action index (as `f32`); `N × action_dim`.
     pub actions: Vec<f32>,
     /// Rewards.
     pub rewards: Vec<f64>,
@@ -33,9 +33,13 @@ pub struct Batch {
     pub dones: Vec<bool>,
     /// Undiscounted returns of the episodes that ended in this batch.
     pub episode_returns: Vec<f64>,
-    /// For every time-limit done, in order: its batch index and the episode's final observation
-    /// (what the tree would have seen next, before the reset), for bootstrapping at truncation.
-    pub truncations: Vec<(usize, [f32; OBS])>,
+    /// For every time-limit done that is not also a termination, in order: its batch index and
+    /// the episode's final observation (what the tree would have seen next, before the reset),
+    /// for bootstrapping at truncation.
+    pub truncations: Vec<(usize, Vec<f32>)>,
+    /// Per environment whose last step did not end its episode: its index and the observation
+    /// after that step, to bootstrap the advantage at the batch end.
+    pub unfinished: Vec<(usize, Vec<f32>)>,
 }
 
 impl Batch {
@@ -51,23 +55,28 @@ impl Batch {
 
     /// Observation row `i`.
     pub fn obs_row(&self, i: usize) -> &[f32] {
-        &self.obs[i * OBS..(i + 1) * OBS]
+        &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+
+    /// Stored action row `i`.
+    pub fn action_row(&self, i: usize) -> &[f32] {
+        &self.actions[i * self.action_dim..(i + 1) * self.action_dim]
     }
 }
 
-/// Draws a start state the way `Pendulum::reset` does.
-pub fn draw_start_state(rng: &mut TrainRng) -> PendulumState {
-    let mut env = Pendulum::default();
-    env.reset(rng);
-    env.state()
+/// Draws a start state from the plant's reset distribution.
+pub fn draw_start_state(plant: &mut dyn Plant, rng: &mut TrainRng) -> PlantState {
+    let mut obs = vec![0.0; plant.obs_dim()];
+    plant.reset(rng, &mut obs);
+    plant.save()
 }
 
 /// Fresh environments, reset from `rng`.
-pub fn new_slots(n_envs: usize, rng: &mut TrainRng) -> Vec<EnvSlot> {
+pub fn new_slots(plant: &dyn Plant, n_envs: usize, rng: &mut TrainRng) -> Vec<EnvSlot> {
+    let mut scratch = plant.clone_box();
     (0..n_envs)
         .map(|_| EnvSlot {
-            state: draw_start_state(rng),
-            elapsed: 0,
+            state: draw_start_state(scratch.as_mut(), rng),
             episode_return: 0.0,
         })
         .collect()
@@ -76,6 +85,7 @@ pub fn new_slots(n_envs: usize, rng: &mut TrainRng) -> Vec<EnvSlot> {
 /// Runs `n_steps` steps in every environment with the stochastic policy, resetting finished
 /// episodes from `rng` (so episodes continue across iterations).
 pub fn collect(
+    plant: &dyn Plant,
     slots: &mut [EnvSlot],
     policy: &Policy,
     encoding: Option<FixedPoint>,
@@ -84,46 +94,56 @@ pub fn collect(
 ) -> Batch {
     let n_envs = slots.len();
     let n = n_steps * n_envs;
+    let (obs_dim, stored_dim) = (plant.obs_dim(), policy.stored_dim());
     let mut batch = Batch {
-        obs: Vec::with_capacity(n * OBS),
-        actions: Vec::with_capacity(n),
+        obs_dim,
+        obs: Vec::with_capacity(n * obs_dim),
+        action_dim: stored_dim,
+        actions: Vec::with_capacity(n * stored_dim),
         rewards: Vec::with_capacity(n),
         dones: Vec::with_capacity(n),
-        episode_returns: Vec::new(),
-        truncations: Vec::new(),
+        ..Batch::default()
     };
-    let mut envs: Vec<Pendulum> = slots
+    let mut envs: Vec<Box<dyn Plant>> = slots
         .iter()
         .map(|s| {
-            let mut env = Pendulum::default();
-            env.restore(s.state, s.elapsed);
+            let mut env = plant.clone_box();
+            env.restore(&s.state).expect("slots are validated when loaded");
             env
         })
         .collect();
-    for _ in 0..n_steps {
-        for (env, slot) in envs.iter_mut().zip(slots.iter_mut()) {
-            let x = tree_input(env.observation(), encoding);
-            let (action, torque) = policy.sample(&x, rng);
-            let step = env.step(&[torque]);
+    let mut x = vec![0.0f32; obs_dim];
+    let mut stored = vec![0.0f32; stored_dim];
+    let mut action = vec![0.0f32; policy.action_dim()];
+    let mut next = vec![0.0f32; obs_dim];
+    for t in 0..n_steps {
+        for (e, (env, slot)) in envs.iter_mut().zip(slots.iter_mut()).enumerate() {
+            env.observation(&mut x);
+            tree_input(&mut x, encoding);
+            policy.sample(&x, rng, &mut stored, &mut action);
+            let step = env.step(&action, &mut next);
             batch.obs.extend_from_slice(&x);
-            batch.actions.push(action);
+            batch.actions.extend_from_slice(&stored);
             batch.rewards.push(step.reward);
             batch.dones.push(step.done());
             slot.episode_return += step.reward;
             if step.done() {
                 if step.truncated && !step.terminated {
                     let last = batch.rewards.len() - 1;
-                    batch.truncations.push((last, tree_input(env.observation(), encoding)));
+                    tree_input(&mut next, encoding);
+                    batch.truncations.push((last, next.clone()));
                 }
                 batch.episode_returns.push(slot.episode_return);
                 slot.episode_return = 0.0;
-                env.reset(rng);
+                env.reset(rng, &mut next);
+            } else if t + 1 == n_steps {
+                tree_input(&mut next, encoding);
+                batch.unfinished.push((e, next.clone()));
             }
         }
     }
     for (env, slot) in envs.iter().zip(slots.iter_mut()) {
-        slot.state = env.state();
-        slot.elapsed = env.elapsed_steps();
+        slot.state = env.save();
     }
     batch
 }
@@ -173,32 +193,53 @@ pub fn sem(x: &[f64]) -> f64 {
     (var / x.len() as f64).sqrt()
 }
 
-/// Flies the deterministic policy (leaf mean, or argmax action) for one full episode from each
+/// Flies the deterministic policy (leaf means, or argmax action) for one full episode from each
 /// start state. This is the one evaluation of the project: training's selection and final report,
 /// `dtpo-train eval`, and the firmware loop test all compute returns this way.
-pub fn evaluate(policy: &Policy, encoding: Option<FixedPoint>, starts: &[PendulumState], gamma: f64) -> Evaluation {
-    evaluate_with(starts, gamma, |obs| {
-        policy.deterministic_torque(&tree_input(obs, encoding))
+pub fn evaluate(
+    plant: &dyn Plant,
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    starts: &[PlantState],
+    gamma: f64,
+) -> Evaluation {
+    let mut x = vec![0.0f32; plant.obs_dim()];
+    evaluate_with(plant, starts, gamma, |obs, action| {
+        x.copy_from_slice(obs);
+        tree_input(&mut x, encoding);
+        policy.deterministic_action(&x, action);
     })
 }
 
-/// The evaluation protocol for any deterministic controller: one full Pendulum episode from each
-/// start state with the torque `act(obs)` (the neural baselines use this too).
-pub fn evaluate_with(starts: &[PendulumState], gamma: f64, mut act: impl FnMut([f32; OBS]) -> f32) -> Evaluation {
+/// The evaluation protocol for any deterministic controller: one full episode from each start
+/// state, the controller writing `act(obs, action)` (the neural baselines use this too).
+///
+/// # Panics
+/// If a start state is not one of `plant`'s (start states come from the plant's own
+/// [`Plant::save`] or are checked by [`Plant::state_from_json`]).
+pub fn evaluate_with(
+    plant: &dyn Plant,
+    starts: &[PlantState],
+    gamma: f64,
+    mut act: impl FnMut(&[f32], &mut [f32]),
+) -> Evaluation {
     let mut out = Evaluation {
         returns: Vec::with_capacity(starts.len()),
         discounted: Vec::with_capacity(starts.len()),
     };
-    let mut env = Pendulum::default();
+    let mut env = plant.clone_box();
+    let mut obs = vec![0.0f32; plant.obs_dim()];
+    let mut action = vec![0.0f32; plant.actions().dim()];
     for start in starts {
-        let mut obs = env.reset_to(*start);
+        env.restore(start).expect("a start state of this plant");
+        env.observation(&mut obs);
         let (mut ret, mut disc, mut g) = (0.0, 0.0, 1.0);
         loop {
-            let step = env.step(&[act(obs)]);
+            act(&obs, &mut action);
+            let step = env.step(&action, &mut obs);
             ret += step.reward;
             disc += g * step.reward;
             g *= gamma;
-            obs = step.obs;
             if step.done() {
                 break;
             }
@@ -212,15 +253,18 @@ pub fn evaluate_with(starts: &[PendulumState], gamma: f64, mut act: impl FnMut([
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::EnvPlant;
     use crate::rng::{Stream, stream};
+    use dtpo_core::env::Pendulum;
 
     #[test]
     fn time_limits_record_the_final_observation_before_the_reset() {
+        let plant = EnvPlant::new(Pendulum::default());
         let mut rng = stream(7, Stream::Rollout, 0);
-        let mut slots = new_slots(2, &mut rng);
-        slots[1].elapsed = 150; // the second env is 50 steps from its time limit
-        let policy = Policy::initial_continuous(-2.0, 2.0);
-        let batch = collect(&mut slots, &policy, None, 250, &mut rng);
+        let mut slots = new_slots(&plant, 2, &mut rng);
+        slots[1].state.elapsed = 150; // the second env is 50 steps from its time limit
+        let policy = Policy::initial_continuous(3, vec![-2.0], vec![2.0]);
+        let batch = collect(&plant, &mut slots, &policy, None, 250, &mut rng);
         // Interleaved index t·2 + e: env 1 ends at t = 49 and 249, env 0 at t = 199.
         let ends: Vec<usize> = batch.truncations.iter().map(|(i, _)| *i).collect();
         assert_eq!(ends, vec![49 * 2 + 1, 199 * 2, 249 * 2 + 1]);
@@ -232,5 +276,9 @@ mod tests {
             assert_ne!(next, &final_obs[..], "row {i}");
             assert!(final_obs.iter().all(|x| x.is_finite()));
         }
+        // Env 0 is 50 steps into a new episode at the batch end; env 1 has just finished one.
+        assert_eq!(batch.unfinished.len(), 1);
+        assert_eq!(batch.unfinished[0].0, 0);
+        assert_eq!(slots[0].state.elapsed, 50);
     }
 }

@@ -97,7 +97,7 @@ pub fn run_to_end(
 ) -> Result<serde_json::Value> {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
-    let selection = start_states(seed, Stream::Selection, EVAL_EPISODES);
+    let selection = start_states(trainer.plant().as_ref(), seed, Stream::Selection, EVAL_EPISODES);
     let mut metrics = OpenOptions::new().append(true).open(dir.join("metrics.csv"))?;
     let mut episodes = OpenOptions::new().append(true).open(dir.join("episodes.csv"))?;
     let mut first_reach: Option<(u64, f64)> = None;
@@ -155,7 +155,10 @@ pub fn run_to_end(
         })
         .collect();
     let ma = first_moving_average_at_least(&eps, 20, -200.0);
-    let final_eval = trainer.evaluate(&final_start_states(seed, evaluation_rollouts), gamma);
+    let final_eval = trainer.evaluate(
+        &final_start_states(trainer.plant().as_ref(), seed, evaluation_rollouts),
+        gamma,
+    );
     let summary = json!({
         "algo": match trainer.config().variant { crate::rpo::Variant::Rpo => "rpo", crate::rpo::Variant::Ppo => "ppo" },
         "seed": seed,

@@ -82,8 +82,20 @@ pub struct RunSummary {
     pub timesteps: u64,
     /// Wall seconds.
     pub wall_seconds: f64,
-    /// First reach of −200 (timesteps, seconds).
-    pub first_reach_200: Option<(u64, f64)>,
+    /// First in-training evaluation at or above the plant's target return (timesteps, seconds).
+    pub first_reach_target: Option<(u64, f64)>,
+    /// That target (−200 for Pendulum-v1, gymnasium's solve threshold elsewhere).
+    pub target_return: Option<f64>,
+}
+
+/// The key a first reach is recorded under: Pendulum's −200 keeps the name the paper's tables
+/// and earlier runs use.
+fn first_reach_key(target: Option<f64>) -> &'static str {
+    if target == Some(-200.0) {
+        "first_reach_minus_200"
+    } else {
+        "first_reach_target"
+    }
 }
 
 fn training_metadata(trainer: &Trainer, final_eval: Option<(usize, f64, f64)>) -> Map<String, Value> {
@@ -109,10 +121,10 @@ fn training_metadata(trainer: &Trainer, final_eval: Option<(usize, f64, f64)>) -
         m.insert("best_selection_score".into(), json!(b.score));
         m.insert("best_selection_return".into(), json!(b.eval_return));
     }
-    if let Some((ts, secs)) = trainer.first_reach_200() {
+    if let Some((ts, secs)) = trainer.first_reach_target() {
         m.insert(
-            "first_reach_minus_200".into(),
-            json!({"timesteps": ts, "wall_seconds": secs}),
+            first_reach_key(trainer.target_return()).into(),
+            json!({"timesteps": ts, "wall_seconds": secs, "target_return": trainer.target_return()}),
         );
     }
     match final_eval {
@@ -147,7 +159,7 @@ fn save_policy_tree(
     samples: &[u64],
     training: Map<String, Value>,
 ) -> Result<()> {
-    let doc = document(policy, trainer.encoding(), samples, training);
+    let doc = document(trainer.plant(), policy, trainer.encoding(), samples, training);
     write_atomic(&dir.join(TREE), doc.to_json().as_bytes()).with_context(|| format!("{}", dir.join(TREE).display()))
 }
 
@@ -263,6 +275,7 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
     let (best, samples) = trainer.best_policy();
     if cfg.polish_episodes > 0 && matches!(best, crate::policy::Policy::Continuous { .. }) {
         let (polished, report) = crate::polish::polish(
+            trainer.plant(),
             &best,
             trainer.encoding(),
             cfg.seed,
@@ -272,9 +285,10 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
         )
         .map_err(anyhow::Error::msg)?;
         eval = crate::rollout::evaluate(
+            trainer.plant(),
             &polished,
             trainer.encoding(),
-            &crate::dtpo::final_start_states(cfg.seed, episodes),
+            &crate::dtpo::final_start_states(trainer.plant(), cfg.seed, episodes),
             cfg.gamma,
         );
         (mean, sem) = (eval.mean_return(), eval.sem_return());
@@ -303,9 +317,15 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
         "iterations": trainer.iteration(),
         "timesteps": trainer.timesteps(),
         "wall_seconds": trainer.wall_seconds(),
-        "first_reach_minus_200": trainer.first_reach_200().map(|(t, s)| json!({"timesteps": t, "wall_seconds": s})),
+        "env": cfg.env_name,
+        (first_reach_key(trainer.target_return())): trainer
+            .first_reach_target()
+            .map(|(t, s)| json!({"timesteps": t, "wall_seconds": s, "target_return": trainer.target_return()})),
         "leaves": trainer.best_policy().0.tree().n_leaves(),
-        "num_discrete_actions": (cfg.algo == crate::config::Algo::Dtpo).then(|| crate::dtpo::torques(cfg).len()),
+        "num_discrete_actions": match trainer.policy() {
+            crate::policy::Policy::Discrete { commands, .. } => Some(commands.len()),
+            crate::policy::Policy::Continuous { .. } => None,
+        },
     });
     write_atomic(
         &dir.join(SUMMARY),
@@ -319,7 +339,8 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
         iterations: trainer.iteration(),
         timesteps: trainer.timesteps(),
         wall_seconds: trainer.wall_seconds(),
-        first_reach_200: trainer.first_reach_200(),
+        first_reach_target: trainer.first_reach_target(),
+        target_return: trainer.target_return(),
     })
 }
 

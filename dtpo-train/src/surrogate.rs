@@ -12,6 +12,18 @@ pub fn gaussian_logp(a: f64, mu: f64, log_std: f64) -> f64 {
     -0.5 * (z * z + 2.0 * log_std + LOG_2PI)
 }
 
+/// Log-density of the action row `a` under the diagonal Gaussian of one output row
+/// `[μ_0…μ_{d−1}, log σ_0…log σ_{d−1}]`: the sum of the per-dimension densities (for d = 1,
+/// exactly [`gaussian_logp`]).
+pub fn diag_gaussian_logp(a: &[f32], row: &[f64]) -> f64 {
+    let d = a.len();
+    let mut lp = gaussian_logp(f64::from(a[0]), row[0], row[d]);
+    for j in 1..d {
+        lp += gaussian_logp(f64::from(a[j]), row[j], row[d + j]);
+    }
+    lp
+}
+
 /// `min(r·A, clip(r, 1 − ε, 1 + ε)·A)` and whether the unclipped branch carries the gradient.
 ///
 /// Inside the clip range both branches are equal and have the same slope (JAX splits the tie
@@ -24,7 +36,8 @@ fn clipped_term(r: f64, adv: f64, eps: f64) -> (f64, bool) {
     (u.min(c), inside || u < c)
 }
 
-/// DTPO-c surrogate over rows `z[i] = [μ_i, log σ_i]` of the stored (clipped) actions. Writes
+/// DTPO-c surrogate over rows `z[i] = [μ_i…, log σ_i…]` (one μ and one log σ per action
+/// dimension; `d = actions.len() / adv.len()` dimensions) of the stored (clipped) actions. Writes
 /// `∂L/∂z` into `grad` when given (same layout).
 pub fn continuous_surrogate(
     z: &[f64],
@@ -34,24 +47,29 @@ pub fn continuous_surrogate(
     eps: f64,
     mut grad: Option<&mut [f64]>,
 ) -> f64 {
+    let d = actions.len() / adv.len().max(1);
     let mut total = 0.0;
-    for i in 0..actions.len() {
-        let (mu, log_std) = (z[2 * i], z[2 * i + 1]);
-        let a = f64::from(actions[i]);
-        let r = (gaussian_logp(a, mu, log_std) - prev_logp[i]).exp();
+    for i in 0..adv.len() {
+        let row = &z[2 * d * i..2 * d * (i + 1)];
+        let a = &actions[d * i..d * (i + 1)];
+        let r = (diag_gaussian_logp(a, row) - prev_logp[i]).exp();
         let (term, active) = clipped_term(r, adv[i], eps);
         total += term;
         if let Some(g) = grad.as_deref_mut() {
-            let (g_mu, g_ls) = if active {
-                let var = (2.0 * log_std).exp();
-                let d = a - mu;
-                let s = adv[i] * r;
-                (s * d / var, s * (d * d / var - 1.0))
-            } else {
-                (0.0, 0.0)
-            };
-            g[2 * i] = g_mu;
-            g[2 * i + 1] = g_ls;
+            let g = &mut g[2 * d * i..2 * d * (i + 1)];
+            for j in 0..d {
+                let (mu, log_std) = (row[j], row[d + j]);
+                let (g_mu, g_ls) = if active {
+                    let var = (2.0 * log_std).exp();
+                    let diff = f64::from(a[j]) - mu;
+                    let s = adv[i] * r;
+                    (s * diff / var, s * (diff * diff / var - 1.0))
+                } else {
+                    (0.0, 0.0)
+                };
+                g[j] = g_mu;
+                g[d + j] = g_ls;
+            }
         }
     }
     total
@@ -144,16 +162,20 @@ fn finite_or_zero(x: f64) -> f64 {
     if x.is_finite() { x } else { 0.0 }
 }
 
-/// DTPO-c targets: `nan_to_num(Z + η·G)`, μ clipped to `[low, high]`, log σ to `[−5, 2]`.
-pub fn continuous_targets(z: &[f64], grad: &[f64], eta: f64, low: f64, high: f64) -> Vec<f64> {
-    z.chunks_exact(2)
-        .zip(grad.chunks_exact(2))
-        .flat_map(|(zr, gr)| {
-            let mu = finite_or_zero(zr[0] + eta * gr[0]).clamp(low, high);
-            let ls = finite_or_zero(zr[1] + eta * gr[1]).clamp(-5.0, 2.0);
-            [mu, ls]
-        })
-        .collect()
+/// DTPO-c targets: `nan_to_num(Z + η·G)`, each μ clipped to its dimension's `[low, high]`,
+/// each log σ to `[−5, 2]` (rows as in [`continuous_surrogate`], `d = low.len()`).
+pub fn continuous_targets(z: &[f64], grad: &[f64], eta: f64, low: &[f64], high: &[f64]) -> Vec<f64> {
+    let d = low.len();
+    let mut out = Vec::with_capacity(z.len());
+    for (zr, gr) in z.chunks_exact(2 * d).zip(grad.chunks_exact(2 * d)) {
+        for j in 0..d {
+            out.push(finite_or_zero(zr[j] + eta * gr[j]).clamp(low[j], high[j]));
+        }
+        for j in d..2 * d {
+            out.push(finite_or_zero(zr[j] + eta * gr[j]).clamp(-5.0, 2.0));
+        }
+    }
+    out
 }
 
 /// DTPO targets: the probability rows `softmax(Z + η·G)`.
@@ -249,6 +271,41 @@ mod tests {
         assert!((g[0] - adv[0] * d).abs() < 1e-12 && (g[1] - adv[0] * (d * d - 1.0)).abs() < 1e-12);
     }
 
+    /// The same for a two-dimensional action: rows `[μ0, μ1, log σ0, log σ1]`; the ratio uses
+    /// the joint density, so each dimension's gradient carries the other's likelihood.
+    #[test]
+    fn two_dimensional_gradient_matches_finite_differences() {
+        let actions = [0.3f32, -0.4, -1.2, 0.9, 2.0, 0.0];
+        let z = [0.1, -0.3, -0.2, 0.1, -1.0, 1.0, -0.5, 0.2, 1.5, 0.2, 0.3, -0.4];
+        let z_old = [0.0, -0.2, 0.0, 0.0, -1.1, 0.8, -0.4, 0.1, 1.0, 0.1, 0.3, -0.2];
+        let prev: Vec<f64> = (0..3)
+            .map(|i| diag_gaussian_logp(&actions[2 * i..2 * i + 2], &z_old[4 * i..4 * i + 4]))
+            .collect();
+        let adv = [1.0, -0.7, 0.4];
+        let mut g = [0.0; 12];
+        continuous_surrogate(&z, &actions, &prev, &adv, 0.2, Some(&mut g));
+        for j in 0..12 {
+            let h = 1e-6;
+            let (mut zp, mut zm) = (z, z);
+            zp[j] += h;
+            zm[j] -= h;
+            let fd = (continuous_surrogate(&zp, &actions, &prev, &adv, 0.2, None)
+                - continuous_surrogate(&zm, &actions, &prev, &adv, 0.2, None))
+                / (2.0 * h);
+            assert!(
+                (fd - g[j]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "column {j}: fd {fd} vs {}",
+                g[j]
+            );
+        }
+        // per-dimension bounds in the targets
+        let t = continuous_targets(&z, &g, 100.0, &[-1.0, -0.5], &[1.0, 0.5]);
+        for row in t.chunks_exact(4) {
+            assert!((-1.0..=1.0).contains(&row[0]) && (-0.5..=0.5).contains(&row[1]));
+            assert!((-5.0..=2.0).contains(&row[2]) && (-5.0..=2.0).contains(&row[3]));
+        }
+    }
+
     #[test]
     fn discrete_gradient_matches_finite_differences() {
         let k = 3;
@@ -301,7 +358,13 @@ mod tests {
 
     #[test]
     fn targets_are_clipped_and_nan_free() {
-        let t = continuous_targets(&[1.9, 1.9, 0.0, 0.0], &[1.0, 1.0, f64::NAN, -10.0], 1.0, -2.0, 2.0);
+        let t = continuous_targets(
+            &[1.9, 1.9, 0.0, 0.0],
+            &[1.0, 1.0, f64::NAN, -10.0],
+            1.0,
+            &[-2.0],
+            &[2.0],
+        );
         assert_eq!(t, [2.0, 2.0, 0.0, -5.0]);
         let p = discrete_targets(&[0.0, 0.0], &[1.0, -1.0], 1.0, 2);
         assert!((p[0] + p[1] - 1.0).abs() < 1e-12 && p[0] > p[1]);

@@ -121,7 +121,7 @@ fn resume_refuses_checkpoints_whose_parts_do_not_fit_the_config() {
     refused_after(&dir, |cp| cp.slots.clear(), &["checkpoint.bin", "0 environment slots"]);
     refused_after(
         &dir,
-        |cp| cp.slots[0].elapsed = 201,
+        |cp| cp.slots[0].state.elapsed = 201,
         &["checkpoint.bin", "environment slot 0"],
     );
     refused_after(

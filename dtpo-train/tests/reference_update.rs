@@ -194,7 +194,7 @@ fn check_tree_update(case: &Case) -> usize {
         (norm / want_norm - 1.0).abs() < 1e-5,
         "gradient norm {norm} vs {want_norm}"
     );
-    let targets = continuous_targets(&z_old, &grad, 1.0, -2.0, 2.0);
+    let targets = continuous_targets(&z_old, &grad, 1.0, &[-2.0], &[2.0]);
     let d = max_rel_diff(&targets, &f32s_wide(case.expected("targets")));
     assert!(d < 1e-5, "targets differ from the reference by {d:e}");
 

@@ -4,9 +4,11 @@
 //! uses 1 000).
 
 use crate::util::{fixture_path, workspace_root};
-use dtpo_train::artifacts::read_policy;
+use dtpo_core::env::{Pendulum, PendulumState};
+use dtpo_train::artifacts::{LoadedTree, read_policy};
 use dtpo_train::dtpo::final_start_states;
 use dtpo_train::hil::{Noise, fly};
+use dtpo_train::plant::{EnvPlant, PlantState};
 use dtpo_train::rollout::evaluate;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -179,15 +181,25 @@ firmware_test! {
     }
 }
 
+/// The rig flies Pendulum states.
+fn pendulum(starts: &[PlantState]) -> Vec<PendulumState> {
+    starts.iter().map(|s| s.decode().unwrap()).collect()
+}
+
 /// Flies `build`'s tree through its firmware and checks every return against `eval`.
 fn check_flight(build: Build) {
-    let (policy, encoding, doc) = read_policy(&build.tree()).unwrap();
+    let LoadedTree {
+        policy,
+        encoding,
+        plant,
+        doc,
+    } = read_policy(&build.tree()).unwrap();
     // The start states of the tree's recorded final evaluation (its first `episodes()` of them);
     // a tree made elsewhere records none, and flies on seed 1's.
     let recorded = doc.training.get("final_evaluation").cloned().unwrap_or_default();
-    let starts = final_start_states(recorded["seed"].as_u64().unwrap_or(1), episodes());
-    let expected = evaluate(&policy, encoding, &starts, 0.99);
-    let report = fly(&firmware(build), &starts, None).unwrap();
+    let starts = final_start_states(plant.as_ref(), recorded["seed"].as_u64().unwrap_or(1), episodes());
+    let expected = evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
+    let report = fly(&firmware(build), &pendulum(&starts), None).unwrap();
     assert_eq!(report.returns.len(), starts.len());
     for (i, (a, b)) in expected.returns.iter().zip(&report.returns).enumerate() {
         assert_eq!(
@@ -230,19 +242,25 @@ firmware_test! {
 /// The mean recorded in tree.json is what `eval` computes from the same start states.
 #[test]
 fn recorded_final_return_is_reproduced_by_eval() {
-    let (policy, encoding, doc) = read_policy(&tree_path()).unwrap();
+    let LoadedTree {
+        policy,
+        encoding,
+        plant,
+        doc,
+    } = read_policy(&tree_path()).unwrap();
     let recorded = &doc.training["final_evaluation"];
     let n = recorded["episodes"].as_u64().unwrap() as usize;
     let seed = recorded["seed"].as_u64().unwrap();
-    let eval = evaluate(&policy, encoding, &final_start_states(seed, n), 0.99);
+    let starts = final_start_states(plant.as_ref(), seed, n);
+    let eval = evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
     assert_eq!(eval.mean_return(), recorded["mean_return"].as_f64().unwrap());
 }
 
 firmware_test! {
     fn corrupted_frames_get_the_safe_action_and_control_resumes() {
         for build in [Build::CheckedInF32, Build::CheckedInFixed] {
-            let starts = final_start_states(3, 5);
-            let report = fly(&firmware(build), &starts, Some(Noise { rate: 0.1, seed: 11 })).unwrap();
+            let starts = final_start_states(&EnvPlant::new(Pendulum::default()), 3, 5);
+            let report = fly(&firmware(build), &pendulum(&starts), Some(Noise { rate: 0.1, seed: 11 })).unwrap();
             assert!(
                 report.corrupted > 50,
                 "too little noise to mean anything: {}",

@@ -402,7 +402,7 @@ fn without_dtpo_c_the_best_discrete_tree_is_drawn() {
         md.contains("among the tree runs: DTPO K = 4 + 0 seed 1: final return -300.00"),
         "{md}"
     );
-    assert!(md.contains("torque = 0.000  (action 4, p = 0.60"), "{md}");
+    assert!(md.contains("action = 0.000  (action 4, p = 0.60"), "{md}");
     assert!(md.contains("| `dtpo-k4-zero` | dtpo (5 actions) |"), "{md}");
     assert_png(&tmp.path().join("plots/fig7-tree.png"));
     assert_png(&tmp.path().join("plots/fig3-discretization.png"));

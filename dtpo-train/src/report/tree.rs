@@ -73,8 +73,8 @@ fn leaf_lines(doc: &TreeDocument, policy: &Policy, node: usize, leaf: u32) -> (V
             lines.push(format!("τ = {torque:.3}"));
             lines.push(format!("σ = {:.3}", std.first().copied().unwrap_or(0.0)));
         }
-        (Some(Leaf::Discrete { action, probs }), Policy::Discrete { torques, .. }) => {
-            torque = f64::from(torques.get(action).copied().unwrap_or(0.0));
+        (Some(Leaf::Discrete { action, probs }), Policy::Discrete { commands, .. }) => {
+            torque = f64::from(commands.get(action).and_then(|c| c.first()).copied().unwrap_or(0.0));
             lines.push(format!("τ = {torque:.3}"));
             lines.push(format!("p = {:.2}", probs.get(action).copied().unwrap_or(0.0)));
         }
@@ -93,8 +93,14 @@ impl TreeFigure {
             return Err(anyhow!("the tree has no nodes"));
         }
         let high = match policy {
-            Policy::Continuous { low, high, .. } => f64::from(high.abs().max(low.abs())),
-            Policy::Discrete { torques, .. } => torques.iter().map(|t| f64::from(t.abs())).fold(1e-9, f64::max),
+            Policy::Continuous { low, high, .. } => {
+                low.iter().chain(high).map(|t| f64::from(t.abs())).fold(1e-9, f64::max)
+            }
+            Policy::Discrete { commands, .. } => commands
+                .iter()
+                .flatten()
+                .map(|t| f64::from(t.abs()))
+                .fold(1e-9, f64::max),
         };
         let feature = |f: u32| {
             doc.features

@@ -77,7 +77,10 @@ pub fn run_experiment(
     let train_seconds = trainer.wall_seconds();
     let clock = std::time::Instant::now();
     let cfg = trainer.config();
-    let eval = trainer.evaluate(&final_start_states(cfg.seed, eval_episodes), cfg.gamma);
+    let eval = trainer.evaluate(
+        &final_start_states(trainer.plant().as_ref(), cfg.seed, eval_episodes),
+        cfg.gamma,
+    );
     let eval_seconds = clock.elapsed().as_secs_f64();
     let tail = episodes.len().saturating_sub(MOVING_AVERAGE_WINDOW);
     let final_moving_average = (episodes.len() >= MOVING_AVERAGE_WINDOW)

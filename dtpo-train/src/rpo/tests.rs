@@ -491,7 +491,7 @@ fn evaluation_is_deterministic_and_leaves_the_statistics_alone() {
     let mut t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
     t.step();
     let before = t.obs_normalizer().clone();
-    let starts = crate::dtpo::final_start_states(1, 5);
+    let starts = crate::dtpo::final_start_states(t.plant().as_ref(), 1, 5);
     let a = t.evaluate(&starts, 0.99);
     let b = t.evaluate(&starts, 0.99);
     assert_eq!(a, b);
@@ -500,7 +500,7 @@ fn evaluation_is_deterministic_and_leaves_the_statistics_alone() {
     assert!(a.returns.iter().zip(&a.discounted).all(|(r, d)| *r <= 0.0 && *r <= *d));
     // The same episode flown by hand.
     let mut env = Pendulum::default();
-    let mut obs = env.reset_to(starts[2]);
+    let mut obs = env.reset_to(starts[2].decode().unwrap());
     let mut scratch = crate::mlp::MlpScratch::new();
     let mut ret = 0.0;
     for _ in 0..200 {

@@ -16,9 +16,10 @@ use std::time::Instant;
 use crate::gae;
 use crate::mlp::init::shuffle;
 use crate::mlp::{MlpScratch, explained_variance};
+use crate::plant::{EnvPlant, Plant, PlantState};
 use crate::rng::{Stream, stream};
 use crate::rollout::Evaluation;
-use dtpo_core::env::PendulumState;
+use dtpo_core::env::Pendulum;
 use dtpo_core::gaussian::standard_normal;
 use serde::{Deserialize, Serialize};
 
@@ -248,9 +249,18 @@ impl RpoTrainer {
 
     /// Flies the deterministic policy for one full episode from each start state with
     /// dtpo-core's Pendulum, the protocol of `rollout::evaluate`. The statistics stay frozen.
-    pub fn evaluate(&self, starts: &[PendulumState], gamma: f64) -> Evaluation {
+    pub fn evaluate(&self, starts: &[PlantState], gamma: f64) -> Evaluation {
         let mut scratch = MlpScratch::new();
-        crate::rollout::evaluate_with(starts, gamma, |obs| self.deterministic_torque(obs, &mut scratch))
+        let plant = EnvPlant::new(Pendulum::default());
+        crate::rollout::evaluate_with(&plant, starts, gamma, |obs, action| {
+            let obs: [f32; OBS_DIM] = obs.try_into().expect("Pendulum observations");
+            action[0] = self.deterministic_torque(obs, &mut scratch);
+        })
+    }
+
+    /// The plant it trains on, as the shared evaluation protocol drives it.
+    pub fn plant(&self) -> Box<dyn Plant> {
+        EnvPlant::boxed(Pendulum::default())
     }
 
     /// Runs one iteration. Returns `None` when the run is finished (nothing was done).

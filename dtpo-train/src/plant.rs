@@ -1,0 +1,305 @@
+//! The trainer's view of a plant: any [`dtpo_core::env::Env`] behind one object-safe trait, so
+//! that rollouts, evaluation, checkpoints and the command-line tools are written once for every
+//! plant, whatever its observation and action sizes.
+//!
+//! The cost is one virtual call per environment step, which is small beside the tree lookup and
+//! the Gaussian draw of the same step; the plant's own arithmetic is the monomorphized `Env`
+//! code, so a plant steps bit for bit as it does on its own.
+
+use crate::rng::TrainRng;
+use dtpo_core::env::{ActionSpace, Env};
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+/// What a plant's actions are, with sizes known at run time.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Actions {
+    /// Real actions, one per dimension, in `[low, high]` (the plant clips what is outside).
+    Box {
+        /// Lower bounds.
+        low: Vec<f32>,
+        /// Upper bounds.
+        high: Vec<f32>,
+    },
+    /// Action indices `0..n`, each sent to the plant as `[i as f32]`.
+    Discrete(u32),
+}
+
+impl Actions {
+    /// Values per action sent to the plant.
+    pub fn dim(&self) -> usize {
+        match self {
+            Actions::Box { low, .. } => low.len(),
+            Actions::Discrete(_) => 1,
+        }
+    }
+
+    /// How `dtpo-train envs` prints the space (gymnasium's notation).
+    pub fn describe(&self) -> String {
+        match self {
+            Actions::Box { low, high } => format!("Box({low:?}, {high:?})"),
+            Actions::Discrete(n) => format!("Discrete({n})"),
+        }
+    }
+}
+
+impl<const ACT: usize> From<ActionSpace<ACT>> for Actions {
+    fn from(space: ActionSpace<ACT>) -> Self {
+        match space {
+            ActionSpace::Box { low, high } => Actions::Box {
+                low: low.to_vec(),
+                high: high.to_vec(),
+            },
+            ActionSpace::Discrete(n) => Actions::Discrete(n),
+        }
+    }
+}
+
+/// A plant's whole state, as checkpoints and fixed start states keep it: the plant's own state
+/// type in postcard (exact: floats are stored as their bits), and the steps into the episode.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlantState {
+    /// `Env::State`, postcard-encoded.
+    pub state: Vec<u8>,
+    /// Steps taken in the current episode.
+    pub elapsed: u32,
+}
+
+impl PlantState {
+    /// Encodes a plant's state.
+    pub fn encode<S: Serialize>(state: &S, elapsed: u32) -> Self {
+        PlantState {
+            state: postcard::to_stdvec(state).expect("a plant state is plain data"),
+            elapsed,
+        }
+    }
+
+    /// Decodes it as the plant's state type.
+    pub fn decode<S: DeserializeOwned>(&self) -> Result<S, String> {
+        postcard::from_bytes(&self.state).map_err(|e| format!("not a state of this plant ({e})"))
+    }
+}
+
+/// What one step did (the observation goes into the caller's buffer).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transition {
+    /// Reward of the step.
+    pub reward: f64,
+    /// A terminal state was reached (no bootstrap).
+    pub terminated: bool,
+    /// The time limit was hit.
+    pub truncated: bool,
+}
+
+impl Transition {
+    /// The episode is over.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A plant the trainer can drive. Implemented for every `Env` by [`EnvPlant`]; a plant that is
+/// not an `Env` (a simulator in another process) implements it directly.
+pub trait Plant: std::fmt::Debug + Send {
+    /// The gymnasium id, or the user's name, as tree.json `env`.
+    fn id(&self) -> String;
+    /// One name per observation dimension (tree.json `features`).
+    fn features(&self) -> Vec<String>;
+    /// Observation dimensions.
+    fn obs_dim(&self) -> usize;
+    /// The action space.
+    fn actions(&self) -> Actions;
+    /// Lower and upper observation bounds (infinite where the plant declares none).
+    fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>);
+    /// Steps per episode before truncation.
+    fn max_episode_steps(&self) -> u32;
+    /// gymnasium's solve threshold, if it declares one.
+    fn reward_threshold(&self) -> Option<f64>;
+    /// Starts an episode from the plant's reset distribution; writes the first observation.
+    fn reset(&mut self, rng: &mut TrainRng, obs: &mut [f32]);
+    /// The whole state, for a checkpoint or a start state.
+    fn save(&self) -> PlantState;
+    /// Puts back what [`Plant::save`] returned.
+    fn restore(&mut self, state: &PlantState) -> Result<(), String>;
+    /// Writes the observation of the current state.
+    fn observation(&self, obs: &mut [f32]);
+    /// Applies `action` (`actions().dim()` values) and writes the next observation.
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition;
+    /// A start state (elapsed 0) from JSON: the plant's state type as serde reads it, e.g.
+    /// `[θ, θ̇]` or `{"theta": …, "theta_dot": …}` for Pendulum.
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String>;
+    /// A copy of this plant (same parameters and state).
+    fn clone_box(&self) -> Box<dyn Plant>;
+}
+
+impl Clone for Box<dyn Plant> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}
+
+/// Any [`Env`] as a [`Plant`].
+#[derive(Clone, Debug)]
+pub struct EnvPlant<E, const OBS: usize, const ACT: usize> {
+    env: E,
+}
+
+impl<E, const OBS: usize, const ACT: usize> EnvPlant<E, OBS, ACT>
+where
+    E: Env<OBS, ACT> + Clone + std::fmt::Debug + Send + 'static,
+{
+    /// Wraps `env`.
+    pub fn new(env: E) -> Self {
+        EnvPlant { env }
+    }
+
+    /// Wraps `env`, boxed.
+    pub fn boxed(env: E) -> Box<dyn Plant> {
+        Box::new(Self::new(env))
+    }
+
+    /// The plant inside.
+    pub fn env(&self) -> &E {
+        &self.env
+    }
+}
+
+impl<E, const OBS: usize, const ACT: usize> Plant for EnvPlant<E, OBS, ACT>
+where
+    E: Env<OBS, ACT> + Clone + std::fmt::Debug + Send + 'static,
+{
+    fn id(&self) -> String {
+        E::ID.to_owned()
+    }
+
+    fn features(&self) -> Vec<String> {
+        E::FEATURES.iter().map(|f| (*f).to_owned()).collect()
+    }
+
+    fn obs_dim(&self) -> usize {
+        OBS
+    }
+
+    fn actions(&self) -> Actions {
+        self.env.action_space().into()
+    }
+
+    fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        let (lo, hi) = self.env.observation_bounds();
+        (lo.to_vec(), hi.to_vec())
+    }
+
+    fn max_episode_steps(&self) -> u32 {
+        self.env.max_episode_steps()
+    }
+
+    fn reward_threshold(&self) -> Option<f64> {
+        E::REWARD_THRESHOLD
+    }
+
+    fn reset(&mut self, rng: &mut TrainRng, obs: &mut [f32]) {
+        obs.copy_from_slice(&self.env.reset(rng));
+    }
+
+    fn save(&self) -> PlantState {
+        PlantState::encode(&self.env.state(), self.env.elapsed_steps())
+    }
+
+    fn restore(&mut self, state: &PlantState) -> Result<(), String> {
+        if state.elapsed > self.env.max_episode_steps() {
+            return Err(format!(
+                "{} steps into an episode of at most {}",
+                state.elapsed,
+                self.env.max_episode_steps()
+            ));
+        }
+        self.env.restore(state.decode()?, state.elapsed);
+        Ok(())
+    }
+
+    fn observation(&self, obs: &mut [f32]) {
+        obs.copy_from_slice(&self.env.observation());
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition {
+        let action: &[f32; ACT] = action
+            .try_into()
+            .expect("the trainer sends actions of the plant's size");
+        let step = self.env.step(action);
+        obs.copy_from_slice(&step.obs);
+        Transition {
+            reward: step.reward,
+            terminated: step.terminated,
+            truncated: step.truncated,
+        }
+    }
+
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String> {
+        let state: E::State = serde_json::from_value(value.clone()).map_err(|e| e.to_string())?;
+        Ok(PlantState::encode(&state, 0))
+    }
+
+    fn clone_box(&self) -> Box<dyn Plant> {
+        Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Stream, stream};
+    use dtpo_core::env::{Pendulum, PendulumState};
+
+    #[test]
+    fn a_wrapped_env_steps_exactly_as_the_env() {
+        let mut plant = EnvPlant::new(Pendulum::default());
+        let mut env = Pendulum::default();
+        let mut obs = [0.0f32; 3];
+        plant.reset(&mut stream(3, Stream::Rollout, 0), &mut obs);
+        assert_eq!(obs, env.reset(&mut stream(3, Stream::Rollout, 0)));
+        for t in 0..200 {
+            let a = [(t as f32 * 0.37).sin() * 3.0];
+            let tr = plant.step(&a, &mut obs);
+            let s = env.step(&a);
+            assert_eq!(
+                (obs, tr.reward, tr.terminated, tr.truncated),
+                (s.obs, s.reward, s.terminated, s.truncated)
+            );
+        }
+    }
+
+    #[test]
+    fn saved_states_restore_exactly_and_bad_ones_are_refused() {
+        let mut plant = EnvPlant::new(Pendulum::default());
+        let mut obs = [0.0f32; 3];
+        plant.reset(&mut stream(1, Stream::Rollout, 0), &mut obs);
+        for _ in 0..17 {
+            plant.step(&[0.5], &mut obs);
+        }
+        let saved = plant.save();
+        assert_eq!(saved.elapsed, 17);
+        let mut other = EnvPlant::new(Pendulum::default());
+        other.restore(&saved).unwrap();
+        assert_eq!(other.env().state(), plant.env().state());
+        let mut too_long = saved.clone();
+        too_long.elapsed = 201;
+        assert!(other.restore(&too_long).unwrap_err().contains("at most 200"));
+        let truncated = PlantState {
+            state: saved.state[..3].to_vec(),
+            elapsed: 0,
+        };
+        assert!(other.restore(&truncated).is_err());
+    }
+
+    #[test]
+    fn start_states_read_from_json_as_pairs_or_objects() {
+        let plant = EnvPlant::new(Pendulum::default());
+        let pair = plant.state_from_json(&serde_json::json!([1.5, -0.25])).unwrap();
+        let object = plant
+            .state_from_json(&serde_json::json!({"theta": 1.5, "theta_dot": -0.25}))
+            .unwrap();
+        assert_eq!(pair, object);
+        let s: PendulumState = pair.decode().unwrap();
+        assert_eq!((s.theta, s.theta_dot), (1.5, -0.25));
+        assert!(plant.state_from_json(&serde_json::json!([1.5])).is_err());
+    }
+}

@@ -1,0 +1,73 @@
+//! The named plants of the command line (`--env`, `dtpo-train envs`), and what the tools need to
+//! know of each beyond its `Env`: the return that counts as reaching the goal.
+
+use crate::plant::{EnvPlant, Plant};
+use dtpo_core::env::Pendulum;
+
+/// A plant the command line knows by name.
+#[derive(Clone, Copy, Debug)]
+pub struct Registered {
+    /// The id, as `--env` and tree.json `env` spell it.
+    pub id: &'static str,
+    /// A fresh plant.
+    pub make: fn() -> Box<dyn Plant>,
+    /// The return the "first reach" columns measure: gymnasium's solve threshold, or for
+    /// Pendulum-v1 (which has none) the paper's −200.
+    pub target_return: f64,
+    /// One line for `dtpo-train envs`.
+    pub summary: &'static str,
+}
+
+const PLANTS: &[Registered] = &[Registered {
+    id: "Pendulum-v1",
+    make: || EnvPlant::boxed(Pendulum::default()),
+    target_return: -200.0,
+    summary: "swing up and balance a pendulum with a bounded torque (gymnasium classic control)",
+}];
+
+/// Every plant the command line knows, in `dtpo-train envs` order.
+pub fn registered() -> &'static [Registered] {
+    PLANTS
+}
+
+/// The plant registered as `id`.
+pub fn lookup(id: &str) -> Result<&'static Registered, String> {
+    PLANTS.iter().find(|p| p.id == id).ok_or_else(|| {
+        let known: Vec<&str> = PLANTS.iter().map(|p| p.id).collect();
+        format!("unknown environment {id:?}; known: {}", known.join(", "))
+    })
+}
+
+/// A fresh plant registered as `id`.
+pub fn make(id: &str) -> Result<Box<dyn Plant>, String> {
+    lookup(id).map(|p| (p.make)())
+}
+
+/// The return that counts as reaching the goal on `plant`: the registry's, else gymnasium's
+/// threshold the plant declares.
+pub fn target_return(plant: &dyn Plant) -> Option<f64> {
+    lookup(&plant.id())
+        .ok()
+        .map(|p| p.target_return)
+        .or_else(|| plant.reward_threshold())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_registered_plant_is_made_under_its_own_id() {
+        for p in registered() {
+            let plant = (p.make)();
+            assert_eq!(plant.id(), p.id);
+            assert_eq!(plant.features().len(), plant.obs_dim());
+            assert_eq!(target_return(plant.as_ref()), Some(p.target_return));
+        }
+        let e = make("CartPole-v0").unwrap_err();
+        assert!(
+            e.contains("unknown environment \"CartPole-v0\"") && e.contains("Pendulum-v1"),
+            "{e}"
+        );
+    }
+}
