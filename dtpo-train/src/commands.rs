@@ -47,6 +47,53 @@ fn pendulum_states(starts: &[PlantState]) -> Result<Vec<PendulumState>> {
     starts.iter().map(|s| s.decode().map_err(anyhow::Error::msg)).collect()
 }
 
+/// `dtpo-train envs`: every registered plant with its spaces, episode length, gymnasium's solve
+/// threshold and the return the first-reach figures measure.
+pub fn envs(as_json: bool) -> String {
+    let rows: Vec<serde_json::Value> = crate::registry::registered()
+        .iter()
+        .map(|r| {
+            let plant = (r.make)();
+            let (lo, hi) = plant.observation_bounds();
+            json!({
+                "id": r.id,
+                "features": plant.features(),
+                "observation_low": lo,
+                "observation_high": hi,
+                "actions": plant.actions().describe(),
+                "algo": r.natural_algo(),
+                "max_episode_steps": plant.max_episode_steps(),
+                "reward_threshold": plant.reward_threshold(),
+                "target_return": r.target_return,
+                "summary": r.summary,
+            })
+        })
+        .collect();
+    if as_json {
+        return format!("{}\n", serde_json::Value::Array(rows));
+    }
+    let mut out = String::from("env | observation | actions | algo | steps | solved at | summary\n");
+    for (r, row) in crate::registry::registered().iter().zip(&rows) {
+        let plant = (r.make)();
+        let threshold = plant
+            .reward_threshold()
+            .map_or_else(|| format!("none (target {})", r.target_return), |t| t.to_string());
+        let _ = writeln!(
+            out,
+            "{} | {} × f32 ({}) | {} | {} | {} | {} | {}",
+            r.id,
+            plant.obs_dim(),
+            plant.features().join(", "),
+            plant.actions().describe(),
+            row["algo"].as_str().unwrap_or("?"),
+            plant.max_episode_steps(),
+            threshold,
+            r.summary
+        );
+    }
+    out
+}
+
 /// The JSON object `dtpo-train eval` prints.
 pub fn eval_json(eval: &Evaluation, per_episode: bool) -> serde_json::Value {
     let min = eval.returns.iter().copied().fold(f64::INFINITY, f64::min);

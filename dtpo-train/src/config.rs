@@ -81,7 +81,7 @@ fn paper_sigma_decay_start() -> f64 {
 /// Every knob of a training run. Names follow the paper's tables.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
-    /// Environment id (only `Pendulum-v1`).
+    /// The plant's id: a registered plant (`dtpo-train envs`) or the caller's own.
     pub env_name: String,
     /// Algorithm.
     pub algo: Algo,
@@ -235,12 +235,21 @@ impl TrainConfig {
         }
     }
 
+    /// `preset` for the registered plant `plant`: the preset's values, then the plant's own
+    /// adjustments (episode lengths, budgets, γ) for `default` and `best`. `paper` stays the
+    /// reference's settings on any plant.
+    pub fn for_plant(plant: &crate::registry::Registered, preset: Preset, algo: Algo) -> Self {
+        let mut c = Self::preset(preset, algo);
+        c.env_name = plant.id.to_owned();
+        if preset != Preset::Paper {
+            (plant.tune)(&mut c, preset);
+        }
+        c
+    }
+
     /// Checks the combination is usable, naming the offending flag.
     pub fn validate(&self) -> Result<(), String> {
         let fail = |m: &str| Err(m.to_owned());
-        if self.env_name != "Pendulum-v1" {
-            return Err(format!("--env-name {}: only Pendulum-v1 is supported", self.env_name));
-        }
         if self.max_leaf_nodes < 2 {
             return fail("--max-leaf-nodes must be at least 2");
         }

@@ -8,7 +8,7 @@ use dtpo_train::{commands, rpo_run, run, sweep};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Train, evaluate and inspect decision-tree policies (DTPO-c and DTPO) on Pendulum-v1.
+/// Train, evaluate and inspect decision-tree policies (DTPO-c and DTPO) on gymnasium-exact plants.
 #[derive(Debug, Parser)]
 #[command(name = "dtpo-train", version, about)]
 struct Cli {
@@ -34,6 +34,15 @@ enum Command {
     Sweep(SweepArgs),
     /// Write DIR/report.md with the paper's tables and plots for a sweep directory.
     Report(ReportArgs),
+    /// List the plants `--env` knows: spaces, episode length, solve threshold.
+    Envs(EnvsArgs),
+}
+
+#[derive(Debug, Args)]
+struct EnvsArgs {
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Every algorithm `train` knows.
@@ -148,12 +157,13 @@ struct TrainArgs {
     /// Continue the run in this directory from its checkpoint (other flags are ignored).
     #[arg(long, conflicts_with = "out")]
     resume: Option<PathBuf>,
-    /// Starting point: `paper` reproduces the reference, `default` fixes its defects.
-    #[arg(long, value_enum, default_value = "default")]
-    preset: Preset,
-    /// Algorithm.
-    #[arg(long, value_enum, default_value = "dtpo-c")]
-    algo: AlgoArg,
+    /// Starting point: `paper` reproduces the reference, `default` fixes its defects, `best`
+    /// adds the measured improvements [default: best, tuned for the plant].
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Algorithm [default: dtpo-c for continuous actions, dtpo for discrete ones].
+    #[arg(long, value_enum)]
+    algo: Option<AlgoArg>,
     /// Environment.
     #[arg(long = "env", alias = "env-name", default_value = "Pendulum-v1")]
     env_name: String,
@@ -305,7 +315,7 @@ struct TrainArgs {
 
 impl TrainArgs {
     fn rpo_config(&self) -> Result<RpoConfig> {
-        let mut c = if self.algo == AlgoArg::Ppo {
+        let mut c = if self.algo == Some(AlgoArg::Ppo) {
             RpoConfig::ppo()
         } else {
             RpoConfig::rpo()
@@ -341,13 +351,14 @@ impl TrainArgs {
     }
 
     fn config(&self) -> Result<TrainConfig> {
-        let algo = if self.algo == AlgoArg::Dtpo {
-            Algo::Dtpo
-        } else {
-            Algo::DtpoC
+        let plant = dtpo_train::registry::lookup(&self.env_name)
+            .map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_name))?;
+        let algo = match self.algo {
+            Some(AlgoArg::Dtpo) => Algo::Dtpo,
+            Some(_) => Algo::DtpoC,
+            None => plant.natural_algo(),
         };
-        let mut c = TrainConfig::preset(self.preset, algo);
-        c.env_name = self.env_name.clone();
+        let mut c = TrainConfig::for_plant(plant, self.preset.unwrap_or(Preset::Best), algo);
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
         }
@@ -465,6 +476,10 @@ fn main() -> ExitCode {
         Command::Sweep(a) => run_sweep(&a),
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
         Command::Report(a) => dtpo_train::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        Command::Envs(a) => {
+            print!("{}", commands::envs(a.json));
+            Ok(())
+        }
         Command::Fly(a) => commands::fly(&commands::FlyRequest {
             firmware: &a.firmware,
             tree: a.tree.as_deref(),
@@ -545,7 +560,7 @@ fn train_rpo(args: &TrainArgs) -> Result<()> {
 
 fn train(args: TrainArgs) -> Result<()> {
     let resuming_rpo = args.resume.as_deref().is_some_and(rpo_run::is_rpo_run);
-    if resuming_rpo || (args.resume.is_none() && matches!(args.algo, AlgoArg::Rpo | AlgoArg::Ppo)) {
+    if resuming_rpo || (args.resume.is_none() && matches!(args.algo, Some(AlgoArg::Rpo | AlgoArg::Ppo))) {
         return train_rpo(&args);
     }
     let (trainer, dir) = match &args.resume {

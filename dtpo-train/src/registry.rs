@@ -1,7 +1,8 @@
 //! The named plants of the command line (`--env`, `dtpo-train envs`), and what the tools need to
 //! know of each beyond its `Env`: the return that counts as reaching the goal.
 
-use crate::plant::{EnvPlant, Plant};
+use crate::config::{Algo, Preset, TrainConfig};
+use crate::plant::{Actions, EnvPlant, Plant};
 use dtpo_core::env::Pendulum;
 
 /// A plant the command line knows by name.
@@ -16,13 +17,29 @@ pub struct Registered {
     pub target_return: f64,
     /// One line for `dtpo-train envs`.
     pub summary: &'static str,
+    /// The plant's adjustments to the `default` and `best` presets (applied after the preset).
+    pub tune: fn(&mut TrainConfig, Preset),
 }
+
+impl Registered {
+    /// The tree algorithm for the plant's actions: DTPO-c on a box, DTPO on discrete actions.
+    pub fn natural_algo(&self) -> Algo {
+        match (self.make)().actions() {
+            Actions::Box { .. } => Algo::DtpoC,
+            Actions::Discrete(_) => Algo::Dtpo,
+        }
+    }
+}
+
+/// The presets as measured on Pendulum-v1 (README, "Beyond the paper").
+fn pendulum_tune(_: &mut TrainConfig, _: Preset) {}
 
 const PLANTS: &[Registered] = &[Registered {
     id: "Pendulum-v1",
     make: || EnvPlant::boxed(Pendulum::default()),
     target_return: -200.0,
-    summary: "swing up and balance a pendulum with a bounded torque (gymnasium classic control)",
+    summary: "swing up and balance a pendulum with a bounded torque",
+    tune: pendulum_tune,
 }];
 
 /// Every plant the command line knows, in `dtpo-train envs` order.
