@@ -1,12 +1,14 @@
 //! dtpo-core's Pendulum against trajectories recorded from gymnasium's own `Pendulum-v1`
-//! (`shared/golden`, see its README).
+//! (`tests/fixtures/gymnasium`, see its README).
 
-use crate::util::{read_json, shared_dir};
+use crate::util::{fixture_path, read_json};
 use dtpo_core::env::{Env, Numerics, Pendulum, PendulumParams, PendulumState};
 use serde_json::Value;
 
 struct Episode {
     index: usize,
+    /// The closed-loop swing-up and balance episodes: the balancing amplifies last-bit differences.
+    balancing: bool,
     initial_state: PendulumState,
     initial_obs: [f32; 3],
     actions: Vec<f32>,
@@ -37,13 +39,14 @@ fn obs(v: &Value) -> [f32; 3] {
 }
 
 fn load(file: &str) -> Vec<Episode> {
-    let doc = read_json(&shared_dir().join("golden").join(file));
+    let doc = read_json(&fixture_path("gymnasium").join(file));
     doc["episodes"]
         .as_array()
         .unwrap()
         .iter()
         .map(|e| Episode {
             index: e["index"].as_u64().unwrap() as usize,
+            balancing: e["kind"] == "energy_pump",
             initial_state: state(&e["initial_state"]),
             initial_obs: obs(&e["initial_obs"]),
             actions: f64s(&e["actions"]).into_iter().map(|a| a as f32).collect(),
@@ -80,7 +83,7 @@ fn state_err(a: PendulumState, b: PendulumState) -> f64 {
 /// From every recorded state and action, one step lands on the recorded next state.
 fn check_one_step(file: &str, numerics: Numerics) {
     let episodes = load(file);
-    assert_eq!(episodes.len(), 20);
+    assert_eq!(episodes.len(), 8);
     let env = pendulum(numerics);
     let (mut worst_state, mut worst_reward, mut steps) = (0.0f64, 0.0f64, 0);
     for ep in &episodes {
@@ -102,7 +105,7 @@ fn check_one_step(file: &str, numerics: Numerics) {
             steps += 1;
         }
     }
-    assert_eq!(steps, 4000);
+    assert_eq!(steps, 1600);
     eprintln!("{file}: one-step worst state error {worst_state:e}, reward error {worst_reward:e}");
 }
 
@@ -111,7 +114,7 @@ fn check_one_step(file: &str, numerics: Numerics) {
 fn check_replay(file: &str, numerics: Numerics, tolerance: f64, cross: bool) {
     let mut worst = 0.0f64;
     for ep in load(file) {
-        let balancing = (10..15).contains(&ep.index);
+        let balancing = ep.balancing;
         if balancing && !cross {
             continue;
         }
@@ -148,28 +151,28 @@ fn check_replay(file: &str, numerics: Numerics, tolerance: f64, cross: bool) {
 }
 
 #[test]
-fn numpy2_one_step_parity_on_all_4000_steps() {
-    check_one_step("pendulum_gymnasium_numpy2.json", Numerics::NumPy2);
+fn numpy2_one_step_parity_on_every_recorded_step() {
+    check_one_step("pendulum_numpy2.json", Numerics::NumPy2);
 }
 
 #[test]
 fn numpy2_replays_within_1e_10() {
-    check_replay("pendulum_gymnasium_numpy2.json", Numerics::NumPy2, 1e-10, false);
+    check_replay("pendulum_numpy2.json", Numerics::NumPy2, 1e-10, false);
 }
 
 #[test]
 fn numpy1_one_step_parity_with_float64_numerics() {
-    check_one_step("pendulum_gymnasium_numpy1.json", Numerics::Float64);
+    check_one_step("pendulum_numpy1.json", Numerics::Float64);
 }
 
 #[test]
 fn numpy1_replays_within_1e_10_with_float64_numerics() {
-    check_replay("pendulum_gymnasium_numpy1.json", Numerics::Float64, 1e-10, false);
+    check_replay("pendulum_numpy1.json", Numerics::Float64, 1e-10, false);
 }
 
 /// The default (NumPy 2) numerics against the NumPy 1 file, to the golden README's tolerance:
-/// 1e-4 on episodes 0–9 and 15–19, and 10–14 up to their recorded divergence step.
+/// 1e-4 on the open-loop episodes, and on the energy-pump ones up to their recorded divergence step.
 #[test]
 fn numpy1_file_with_default_numerics_within_readme_tolerance() {
-    check_replay("pendulum_gymnasium_numpy1.json", Numerics::NumPy2, 1e-4, true);
+    check_replay("pendulum_numpy1.json", Numerics::NumPy2, 1e-4, true);
 }
