@@ -1,10 +1,12 @@
 //! Plants a policy can control: the [`Env`] trait and its implementations.
 
 mod discrete;
+mod numpy;
 mod pendulum;
 
 pub use discrete::{DiscreteActions, Discretized, InvalidAction, MAX_DISCRETE_ACTIONS};
-pub use pendulum::{Numerics, Pendulum, PendulumParams, PendulumState, angle_normalize, pendulum_observation};
+pub use numpy::Numerics;
+pub use pendulum::{Pendulum, PendulumParams, PendulumState, angle_normalize, pendulum_observation};
 
 use rand_core::Rng;
 
@@ -17,7 +19,7 @@ pub struct Step<const OBS: usize> {
     pub reward: f64,
     /// The episode ended in a terminal state (Pendulum never terminates).
     pub terminated: bool,
-    /// The episode hit its time limit.
+    /// The episode hit its time limit (gymnasium's `TimeLimit`: set even on a terminating step).
     pub truncated: bool,
 }
 
@@ -28,37 +30,183 @@ impl<const OBS: usize> Step<OBS> {
     }
 }
 
+/// The actions a plant accepts, as gymnasium's `action_space` declares them.
+///
+/// Every plant is stepped with `&[f32; ACT]`, so one rollout, buffer, wire frame and tree leaf
+/// type serves both kinds. A discrete plant has `ACT = 1` and takes action `i` as `[i as f32]`
+/// (exact for every index an `f32` can count to, 2²⁴); anything else is outside the space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ActionSpace<const ACT: usize> {
+    /// `ACT` real values; [`Env::step`] clips each to `[low, high]` as the plant's gymnasium code
+    /// does (and may use the unclipped value elsewhere, e.g. in a penalty).
+    Box {
+        /// Lower bound per dimension.
+        low: [f32; ACT],
+        /// Upper bound per dimension.
+        high: [f32; ACT],
+    },
+    /// Actions `0, 1, …, n − 1` (gymnasium's `Discrete(n)`), each passed as `[i as f32]`.
+    Discrete(u32),
+}
+
+impl<const ACT: usize> ActionSpace<ACT> {
+    /// The number of actions of a discrete space (`None` for a box).
+    pub fn n(&self) -> Option<u32> {
+        match self {
+            ActionSpace::Discrete(n) => Some(*n),
+            ActionSpace::Box { .. } => None,
+        }
+    }
+
+    /// The index `action` stands for in a discrete space: `Some(i)` exactly when `action` is
+    /// `[i as f32]` with `i < n`.
+    pub fn index(&self, action: &[f32; ACT]) -> Option<usize> {
+        let (ActionSpace::Discrete(n), [a]) = (self, action.as_slice()) else {
+            return None;
+        };
+        let i = *a as u32; // saturating; NaN → 0, caught by the round trip below
+        (i < *n && i as f32 == *a).then_some(i as usize)
+    }
+
+    /// Whether `action` lies in the space (gymnasium's `action_space.contains`): inside the box
+    /// (NaN is not), or a valid index.
+    pub fn contains(&self, action: &[f32; ACT]) -> bool {
+        match self {
+            ActionSpace::Box { low, high } => low.iter().zip(high).zip(action).all(|((l, h), a)| l <= a && a <= h),
+            ActionSpace::Discrete(_) => self.index(action).is_some(),
+        }
+    }
+}
+
 /// A plant with `OBS` observation and `ACT` action dimensions, stepped with `f32` actions.
 ///
 /// The state is separate from the observation so that episodes can start from a given state
-/// (evaluation on fixed start states, golden-trajectory tests, the firmware loop).
+/// (evaluation on fixed start states, golden-trajectory tests, the firmware loop), and
+/// [`state`](Env::state) with [`elapsed_steps`](Env::elapsed_steps) is everything a plant holds:
+/// [`restore`](Env::restore) puts it back exactly, mid-episode (checkpoints).
 pub trait Env<const OBS: usize, const ACT: usize> {
-    /// The full simulator state.
-    type State: Copy + core::fmt::Debug;
+    /// The full simulator state, without the step count.
+    type State: Copy + core::fmt::Debug + PartialEq + serde::Serialize + serde::de::DeserializeOwned;
     /// One name per observation dimension (tree.json `features`).
     const FEATURES: [&'static str; OBS];
     /// The gymnasium id this environment reproduces, for tree.json `env`.
     const ID: &'static str;
+    /// gymnasium's `reward_threshold` for [`ID`](Env::ID): the mean return at which it counts as
+    /// solved (`None`: gymnasium registers none).
+    const REWARD_THRESHOLD: Option<f64>;
 
-    /// Lower and upper observation bounds.
+    /// Lower and upper observation bounds: gymnasium's `observation_space`, infinite where it is.
     fn observation_bounds(&self) -> ([f32; OBS], [f32; OBS]);
-    /// Lower and upper action bounds (actions outside are clipped by [`Env::step`]).
-    fn action_bounds(&self) -> ([f32; ACT], [f32; ACT]);
+    /// The actions [`Env::step`] accepts.
+    fn action_space(&self) -> ActionSpace<ACT>;
+    /// Lower and upper action bounds: the box's, or `0` and `n − 1` for a discrete space.
+    fn action_bounds(&self) -> ([f32; ACT], [f32; ACT]) {
+        match self.action_space() {
+            ActionSpace::Box { low, high } => (low, high),
+            ActionSpace::Discrete(n) => ([0.0; ACT], [n.saturating_sub(1) as f32; ACT]),
+        }
+    }
     /// Steps per episode before truncation.
     fn max_episode_steps(&self) -> u32;
-    /// Starts an episode from a random state drawn with `rng`.
+    /// Starts an episode from a random state drawn with `rng`, from gymnasium's reset
+    /// distribution (with this crate's RNG stream, not NumPy's).
     fn reset<R: Rng + ?Sized>(&mut self, rng: &mut R) -> [f32; OBS];
-    /// Starts an episode from `state`.
-    fn reset_to(&mut self, state: Self::State) -> [f32; OBS];
+    /// Starts an episode from `state`, as gymnasium's `reset` would have left it.
+    fn reset_to(&mut self, state: Self::State) -> [f32; OBS] {
+        self.restore(state, 0);
+        self.observation()
+    }
     /// The current state.
     fn state(&self) -> Self::State;
+    /// Steps taken in the current episode.
+    fn elapsed_steps(&self) -> u32;
+    /// Puts the plant back mid-episode: `state` after `elapsed_steps` steps, as
+    /// [`state`](Env::state) and [`elapsed_steps`](Env::elapsed_steps) saved it.
+    fn restore(&mut self, state: Self::State, elapsed_steps: u32);
     /// The observation of the current state.
     fn observation(&self) -> [f32; OBS];
     /// Applies `action` for one time step.
+    ///
+    /// # Panics
+    /// On a discrete plant, when `action` is not in [`action_space`](Env::action_space) (gymnasium
+    /// asserts the same); check with [`ActionSpace::contains`] first if the action is untrusted.
     fn step(&mut self, action: &[f32; ACT]) -> Step<OBS>;
 }
 
 /// A uniform `f64` in `[0, 1)` from the top 53 bits of one `u64`.
 pub(crate) fn uniform01<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Checks shared by the plants' unit tests.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::Env;
+
+    /// Saving mid-episode and restoring into a fresh plant replays the rest bit for bit, the
+    /// truncation step included.
+    pub(crate) fn assert_restore_round_trip<E, const OBS: usize, const ACT: usize>(
+        mut env: E,
+        fresh: impl Fn() -> E,
+        start: E::State,
+        action: impl Fn(u32) -> [f32; ACT],
+    ) where
+        E: Env<OBS, ACT>,
+    {
+        let limit = env.max_episode_steps();
+        env.reset_to(start);
+        let cut = limit / 3;
+        for t in 0..cut {
+            env.step(&action(t));
+        }
+        let (saved, elapsed, seen) = (env.state(), env.elapsed_steps(), env.observation());
+        assert_eq!(elapsed, cut);
+        let rest = |e: &mut E| -> std::vec::Vec<_> { (cut..limit).map(|t| e.step(&action(t))).collect() };
+        let original = rest(&mut env);
+        let mut restored = fresh();
+        restored.restore(saved, elapsed);
+        assert_eq!((restored.state(), restored.observation()), (saved, seen));
+        let replayed = rest(&mut restored);
+        assert_eq!(original, replayed);
+        assert!(replayed.last().unwrap().truncated);
+        assert_eq!(restored.elapsed_steps(), limit);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn discrete_index_is_an_exact_in_range_integer() {
+        let space = ActionSpace::<1>::Discrete(3);
+        assert_eq!(space.index(&[0.0]), Some(0));
+        assert_eq!(space.index(&[-0.0]), Some(0));
+        assert_eq!(space.index(&[2.0]), Some(2));
+        for bad in [3.0, -1.0, 0.5, 1.0000001, f32::NAN, f32::INFINITY, 1e10] {
+            assert_eq!(space.index(&[bad]), None, "{bad}");
+            assert!(!space.contains(&[bad]));
+        }
+        assert_eq!(space.n(), Some(3));
+        assert_eq!(
+            ActionSpace::Box {
+                low: [-1.0],
+                high: [1.0]
+            }
+            .index(&[0.0]),
+            None
+        );
+    }
+
+    #[test]
+    fn box_contains_is_inclusive_and_rejects_nan() {
+        let space = ActionSpace::Box {
+            low: [-2.0, 0.0],
+            high: [2.0, 1.0],
+        };
+        assert!(space.contains(&[-2.0, 1.0]));
+        assert!(!space.contains(&[2.5, 0.5]));
+        assert!(!space.contains(&[f32::NAN, 0.5]));
+        assert_eq!(space.n(), None);
+    }
 }

@@ -16,20 +16,11 @@
 //! math, as NumPy 1 computed it. Everything else is `f64`. `sin` and `cos` come from `libm`, so every
 //! target computes the same bits; they may differ from glibc's (used by NumPy) in the last bit.
 
-use super::{Env, Step, uniform01};
+use super::numpy::{Numerics, clip};
+use super::{ActionSpace, Env, Step, uniform01};
 use rand_core::Rng;
 
 const PI: f64 = core::f64::consts::PI;
-
-/// How the torque terms are rounded (see the module docs).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Numerics {
-    /// `3·u` and `0.001·u²` in `f32`, as gymnasium on NumPy 2 computes them.
-    #[default]
-    NumPy2,
-    /// All `f64`, as gymnasium on NumPy 1 computes it.
-    Float64,
-}
 
 /// Physical constants and limits; [`PendulumParams::default`] is `Pendulum-v1`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -128,30 +119,10 @@ impl Pendulum {
         &self.params
     }
 
-    /// Steps taken in the current episode.
-    pub fn elapsed_steps(&self) -> u32 {
-        self.elapsed
-    }
-
-    /// Puts the pendulum back mid-episode (`state` after `elapsed_steps` steps), as a checkpoint
-    /// saved it.
-    pub fn restore(&mut self, state: PendulumState, elapsed_steps: u32) {
-        self.state = state;
-        self.elapsed = elapsed_steps;
-    }
-
     /// The reward and next state for `state` under raw action `action`, without touching `self`.
     pub fn transition(&self, state: PendulumState, action: f32) -> (PendulumState, f64) {
         let p = &self.params;
-        let hi = p.max_torque;
-        // np.clip keeps NaN; so does this (no f32::clamp, which panics on inverted bounds).
-        let u = if action < -hi {
-            -hi
-        } else if action > hi {
-            hi
-        } else {
-            action
-        };
+        let u = clip(action, -p.max_torque, p.max_torque);
         let th = state.theta;
         let thdot = state.theta_dot;
         let gravity = 3.0 * p.g / (2.0 * p.l);
@@ -165,13 +136,11 @@ impl Pendulum {
         };
         let an = angle_normalize(th);
         let cost = an * an + 0.1 * (thdot * thdot) + torque_cost;
-        let mut new_thdot = thdot + (gravity * libm::sin(th) + torque_accel) * p.dt;
-        // np.clip(newthdot, -max_speed, max_speed)
-        if new_thdot < -p.max_speed {
-            new_thdot = -p.max_speed;
-        } else if new_thdot > p.max_speed {
-            new_thdot = p.max_speed;
-        }
+        let new_thdot = clip(
+            thdot + (gravity * libm::sin(th) + torque_accel) * p.dt,
+            -p.max_speed,
+            p.max_speed,
+        );
         let new_th = th + new_thdot * p.dt;
         (
             PendulumState {
@@ -187,14 +156,18 @@ impl Env<3, 1> for Pendulum {
     type State = PendulumState;
     const FEATURES: [&'static str; 3] = ["cos_theta", "sin_theta", "theta_dot"];
     const ID: &'static str = "Pendulum-v1";
+    const REWARD_THRESHOLD: Option<f64> = None;
 
     fn observation_bounds(&self) -> ([f32; 3], [f32; 3]) {
         let s = self.params.max_speed as f32;
         ([-1.0, -1.0, -s], [1.0, 1.0, s])
     }
 
-    fn action_bounds(&self) -> ([f32; 1], [f32; 1]) {
-        ([-self.params.max_torque], [self.params.max_torque])
+    fn action_space(&self) -> ActionSpace<1> {
+        ActionSpace::Box {
+            low: [-self.params.max_torque],
+            high: [self.params.max_torque],
+        }
     }
 
     fn max_episode_steps(&self) -> u32 {
@@ -208,14 +181,17 @@ impl Env<3, 1> for Pendulum {
         self.reset_to(PendulumState { theta, theta_dot })
     }
 
-    fn reset_to(&mut self, state: PendulumState) -> [f32; 3] {
-        self.state = state;
-        self.elapsed = 0;
-        self.observation()
-    }
-
     fn state(&self) -> PendulumState {
         self.state
+    }
+
+    fn elapsed_steps(&self) -> u32 {
+        self.elapsed
+    }
+
+    fn restore(&mut self, state: PendulumState, elapsed_steps: u32) {
+        self.state = state;
+        self.elapsed = elapsed_steps;
     }
 
     fn observation(&self) -> [f32; 3] {
@@ -292,6 +268,19 @@ mod tests {
         });
         let s = env.step(&[f32::NAN]);
         assert!(s.reward.is_nan());
+    }
+
+    #[test]
+    fn restore_mid_episode_replays_the_rest_exactly() {
+        crate::env::testing::assert_restore_round_trip(
+            Pendulum::default(),
+            Pendulum::default,
+            PendulumState {
+                theta: 2.5,
+                theta_dot: -0.5,
+            },
+            |t| [if t % 7 < 3 { 2.5 } else { -1.25 }],
+        );
     }
 
     #[test]
