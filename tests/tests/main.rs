@@ -2,6 +2,7 @@
 
 mod util;
 
+mod classic_control_golden;
 mod codegen;
 mod firmware_loop;
 mod pendulum_golden;

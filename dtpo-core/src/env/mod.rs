@@ -1,9 +1,11 @@
 //! Plants a policy can control: the [`Env`] trait and its implementations.
 
+mod cartpole;
 mod discrete;
 mod numpy;
 mod pendulum;
 
+pub use cartpole::{CartPole, CartPoleParams, CartPoleState, cartpole_observation};
 pub use discrete::{DiscreteActions, Discretized, InvalidAction, MAX_DISCRETE_ACTIONS};
 pub use numpy::Numerics;
 pub use pendulum::{Pendulum, PendulumParams, PendulumState, angle_normalize, pendulum_observation};
@@ -136,6 +138,22 @@ pub trait Env<const OBS: usize, const ACT: usize> {
 /// A uniform `f64` in `[0, 1)` from the top 53 bits of one `u64`.
 pub(crate) fn uniform01<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// `low + (high − low)·u`, `u` uniform in `[0, 1)`: NumPy's `uniform(low, high)`.
+pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, low: f64, high: f64) -> f64 {
+    low + (high - low) * uniform01(rng)
+}
+
+/// The action index of a discrete plant's `action`.
+///
+/// # Panics
+/// When `action` is not in `space`, naming the plant.
+pub(crate) fn discrete_index(id: &str, space: ActionSpace<1>, action: &[f32; 1]) -> usize {
+    match space.index(action) {
+        Some(i) => i,
+        None => panic!("{id}: action {} is not in {space:?}", action[0]),
+    }
 }
 
 /// Checks shared by the plants' unit tests.
