@@ -9,7 +9,7 @@
 //! difference between `libm` and glibc grows until the replay parts, at a measured step).
 
 use crate::util::{fixture_path, read_json};
-use dtpo_core::env::{CartPole, CartPoleState, Env};
+use dtpo_core::env::{Acrobot, AcrobotState, CartPole, CartPoleState, Env};
 use serde_json::Value;
 
 /// How a plant's state is written in the files (`[x, ẋ, θ, θ̇]` etc.).
@@ -68,23 +68,38 @@ fn state_err<S>(codec: &StateCodec<S>, a: &S, b: &S) -> f64 {
     a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
+/// How many `f32` steps apart `a` and `b` are (both finite, of one sign).
+fn ulps_apart(a: f32, b: f32) -> u32 {
+    assert_eq!(a.is_sign_negative(), b.is_sign_negative(), "{a} {b}");
+    a.to_bits().abs_diff(b.to_bits())
+}
+
 /// From every recorded state (with its step count) and action, one step lands on the recorded
-/// step; the reset observation of every initial state is the recorded one. Returns the worst
-/// state error.
-fn check_one_step<E, const OBS: usize>(file: &str, make: impl Fn() -> E, codec: &StateCodec<E::State>) -> f64
+/// step; the reset observation of every initial state is the recorded one, to within
+/// `reset_obs_ulps` `f32` steps. Returns the worst state error.
+fn check_one_step<E, const OBS: usize>(
+    file: &str,
+    make: impl Fn() -> E,
+    codec: &StateCodec<E::State>,
+    reset_obs_ulps: u32,
+) -> f64
 where
     E: Env<OBS, 1>,
 {
     let episodes = load(file, codec);
-    let (mut worst, mut steps) = (0.0f64, 0);
+    let (mut worst, mut steps, mut reset_off) = (0.0f64, 0, 0);
     for ep in &episodes {
         let mut env = make();
-        assert_eq!(
-            env.reset_to(ep.initial_state),
-            ep.initial_obs.as_slice(),
-            "{file} ep {} reset",
-            ep.index
-        );
+        let obs = env.reset_to(ep.initial_state);
+        for (d, (&mine, &theirs)) in obs.iter().zip(&ep.initial_obs).enumerate() {
+            let ulps = ulps_apart(mine, theirs);
+            assert!(
+                ulps <= reset_obs_ulps,
+                "{file} ep {} reset obs[{d}]: {mine} vs {theirs}",
+                ep.index
+            );
+            reset_off += usize::from(ulps > 0);
+        }
         for t in 0..ep.actions.len() {
             let before = if t == 0 { ep.initial_state } else { ep.state[t - 1] };
             env.restore(before, t as u32);
@@ -103,21 +118,27 @@ where
             steps += 1;
         }
     }
-    eprintln!("{file}: one step from {steps} recorded states, worst state error {worst:e}");
+    eprintln!(
+        "{file}: one step from {steps} recorded states, worst state error {worst:e}; \
+         {reset_off} reset observation values one f32 ulp off"
+    );
     worst
 }
 
-/// How a replay went: the first step whose state is off by more than the tolerance (`None`: none
-/// is) and the worst state error before it.
+/// How a replay went: the first step whose state is off by more than the tolerance and by more
+/// than 1e-3 (`None`: none is), the worst state error before the first, and over the episode.
 #[derive(Debug)]
 struct Replay {
     index: u64,
     parted_at: Option<usize>,
+    lost_at: Option<usize>,
     worst: f64,
+    worst_overall: f64,
 }
 
 /// Each episode replayed open loop from its reset state, checking that every step before it parts
-/// from the recording (by more than `tolerance`) has the recorded reward and flags.
+/// from the recording (by more than `tolerance`) has the recorded reward and flags; after that, the
+/// replay goes on with the recorded actions only to measure.
 fn replay<E, const OBS: usize>(
     file: &str,
     make: impl Fn() -> E,
@@ -134,14 +155,22 @@ where
         let mut r = Replay {
             index: ep.index,
             parted_at: None,
+            lost_at: None,
             worst: 0.0,
+            worst_overall: 0.0,
         };
         for t in 0..ep.actions.len() {
             let step = env.step(&[ep.actions[t]]);
             let ds = state_err(codec, &env.state(), &ep.state[t]);
-            if ds > tolerance {
+            r.worst_overall = r.worst_overall.max(ds);
+            if ds > 1e-3 && r.lost_at.is_none() {
+                r.lost_at = Some(t);
+            }
+            if ds > tolerance && r.parted_at.is_none() {
                 r.parted_at = Some(t);
-                break;
+            }
+            if r.parted_at.is_some() {
+                continue;
             }
             r.worst = r.worst.max(ds);
             let at = format!("{file} ep {} step {t}", ep.index);
@@ -182,11 +211,50 @@ const CARTPOLE: StateCodec<CartPoleState> = StateCodec {
 
 #[test]
 fn cartpole_one_step_parity() {
-    check_one_step("cartpole.json", CartPole::default, &CARTPOLE);
+    check_one_step("cartpole.json", CartPole::default, &CARTPOLE, 0);
 }
 
 #[test]
 fn cartpole_replays_within_1e_10() {
     let replays = replay("cartpole.json", CartPole::default, &CARTPOLE, 1e-10);
     assert_replays_within(&replays, "cartpole.json", 1e-10);
+}
+
+const ACROBOT: StateCodec<AcrobotState> = StateCodec {
+    read: |v| AcrobotState {
+        theta1: v[0],
+        theta2: v[1],
+        theta1_dot: v[2],
+        theta2_dot: v[3],
+    },
+    values: |s| vec![s.theta1, s.theta2, s.theta1_dot, s.theta2_dot],
+};
+
+/// gymnasium computes the reset observation's cos/sin of the `float32` reset state with NumPy's
+/// `float32` routines, about one argument in a thousand one ulp away from the correctly rounded
+/// value (see `dtpo_core::env::Acrobot`): one ulp is allowed there.
+#[test]
+fn acrobot_one_step_parity() {
+    check_one_step("acrobot.json", Acrobot::default, &ACROBOT, 1);
+}
+
+/// The low-energy random episode and the two swing-ups replay within 1e-10 to their end; episode
+/// 3, 500 steps with the second link spinning, parts at step 167 (measured: off by more than 1e-10
+/// from there, by at most 2.3e-10 to its end), so the bound is asserted up to that step only.
+#[test]
+fn acrobot_replays_within_1e_10_until_the_measured_step() {
+    const PARTS: [(u64, usize); 1] = [(3, 167)];
+    let replays = replay("acrobot.json", Acrobot::default, &ACROBOT, 1e-10);
+    for r in &replays {
+        eprintln!("acrobot.json {r:?}");
+        match PARTS.iter().find(|(i, _)| *i == r.index) {
+            Some(&(_, at)) => assert!(
+                r.parted_at.is_none_or(|t| t >= at),
+                "ep {}: parted at {:?}, before the measured step {at}",
+                r.index,
+                r.parted_at
+            ),
+            None => assert_eq!(r.parted_at, None, "ep {}: replay off by more than 1e-10", r.index),
+        }
+    }
 }

@@ -1,10 +1,12 @@
 //! Plants a policy can control: the [`Env`] trait and its implementations.
 
+mod acrobot;
 mod cartpole;
 mod discrete;
 mod numpy;
 mod pendulum;
 
+pub use acrobot::{Acrobot, AcrobotParams, AcrobotState, acrobot_observation};
 pub use cartpole::{CartPole, CartPoleParams, CartPoleState, cartpole_observation};
 pub use discrete::{DiscreteActions, Discretized, InvalidAction, MAX_DISCRETE_ACTIONS};
 pub use numpy::Numerics;
