@@ -9,7 +9,10 @@
 //! difference between `libm` and glibc grows until the replay parts, at a measured step).
 
 use crate::util::{fixture_path, read_json};
-use dtpo_core::env::{Acrobot, AcrobotState, CartPole, CartPoleState, Env};
+use dtpo_core::env::{
+    Acrobot, AcrobotParams, AcrobotState, CartPole, CartPoleParams, CartPoleState, Env, MountainCar, MountainCarParams,
+    MountainCarState,
+};
 use serde_json::Value;
 
 /// How a plant's state is written in the files (`[x, ẋ, θ, θ̇]` etc.).
@@ -66,6 +69,19 @@ fn load<S>(file: &str, codec: &StateCodec<S>) -> Vec<Episode<S>> {
 fn state_err<S>(codec: &StateCodec<S>, a: &S, b: &S) -> f64 {
     let (a, b) = ((codec.values)(a), (codec.values)(b));
     a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+/// The file's `env_spec` is the plant's id, time limit and solve threshold, and each of
+/// `constants` (gymnasium's attribute name, the plant's default) is the recorded one.
+fn check_spec<E: Env<OBS, 1>, const OBS: usize>(file: &str, env: &E, constants: &[(&str, f64)]) {
+    let doc = read_json(&fixture_path("gymnasium").join(file));
+    let spec = &doc["env_spec"];
+    assert_eq!(spec["id"], E::ID, "{file}");
+    assert_eq!(spec["max_episode_steps"], env.max_episode_steps(), "{file}");
+    assert_eq!(spec["reward_threshold"].as_f64(), E::REWARD_THRESHOLD, "{file}");
+    for (name, value) in constants {
+        assert_eq!(doc["constants"][name].as_f64(), Some(*value), "{file}: {name}");
+    }
 }
 
 /// How many `f32` steps apart `a` and `b` are (both finite, of one sign).
@@ -257,4 +273,72 @@ fn acrobot_replays_within_1e_10_until_the_measured_step() {
             None => assert_eq!(r.parted_at, None, "ep {}: replay off by more than 1e-10", r.index),
         }
     }
+}
+
+const MOUNTAIN_CAR: StateCodec<MountainCarState> = StateCodec {
+    read: |v| MountainCarState {
+        position: v[0],
+        velocity: v[1],
+    },
+    values: |s| vec![s.position, s.velocity],
+};
+
+#[test]
+fn mountain_car_one_step_parity() {
+    check_one_step("mountain_car.json", MountainCar::default, &MOUNTAIN_CAR, 0);
+}
+
+#[test]
+fn mountain_car_replays_within_1e_10() {
+    let replays = replay("mountain_car.json", MountainCar::default, &MOUNTAIN_CAR, 1e-10);
+    assert_replays_within(&replays, "mountain_car.json", 1e-10);
+}
+
+#[test]
+fn recorded_specs_and_constants_are_the_defaults() {
+    let c = CartPoleParams::default();
+    check_spec(
+        "cartpole.json",
+        &CartPole::default(),
+        &[
+            ("gravity", c.gravity),
+            ("masscart", c.mass_cart),
+            ("masspole", c.mass_pole),
+            ("length", c.half_length),
+            ("force_mag", c.force_mag),
+            ("tau", c.tau),
+            ("theta_threshold_radians", c.theta_threshold),
+            ("x_threshold", c.x_threshold),
+        ],
+    );
+    let a = AcrobotParams::default();
+    check_spec(
+        "acrobot.json",
+        &Acrobot::default(),
+        &[
+            ("dt", a.dt),
+            ("LINK_LENGTH_1", a.link_length_1),
+            ("LINK_MASS_1", a.link_mass_1),
+            ("LINK_MASS_2", a.link_mass_2),
+            ("LINK_COM_POS_1", a.link_com_pos_1),
+            ("LINK_COM_POS_2", a.link_com_pos_2),
+            ("LINK_MOI", a.link_moi),
+            ("MAX_VEL_1", a.max_vel_1),
+            ("MAX_VEL_2", a.max_vel_2),
+        ],
+    );
+    let m = MountainCarParams::default();
+    check_spec(
+        "mountain_car.json",
+        &MountainCar::default(),
+        &[
+            ("min_position", m.min_position),
+            ("max_position", m.max_position),
+            ("max_speed", m.max_speed),
+            ("goal_position", m.goal_position),
+            ("goal_velocity", m.goal_velocity),
+            ("force", m.force),
+            ("gravity", m.gravity),
+        ],
+    );
 }

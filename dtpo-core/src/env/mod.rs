@@ -3,12 +3,14 @@
 mod acrobot;
 mod cartpole;
 mod discrete;
+mod mountain_car;
 mod numpy;
 mod pendulum;
 
 pub use acrobot::{Acrobot, AcrobotParams, AcrobotState, acrobot_observation};
 pub use cartpole::{CartPole, CartPoleParams, CartPoleState, cartpole_observation};
 pub use discrete::{DiscreteActions, Discretized, InvalidAction, MAX_DISCRETE_ACTIONS};
+pub use mountain_car::{MountainCar, MountainCarParams, MountainCarState, mountain_car_observation};
 pub use numpy::Numerics;
 pub use pendulum::{Pendulum, PendulumParams, PendulumState, angle_normalize, pendulum_observation};
 
