@@ -10,8 +10,8 @@
 
 use crate::util::{fixture_path, read_json};
 use dtpo_core::env::{
-    Acrobot, AcrobotParams, AcrobotState, CartPole, CartPoleParams, CartPoleState, Env, MountainCar, MountainCarParams,
-    MountainCarState,
+    Acrobot, AcrobotParams, AcrobotState, CartPole, CartPoleParams, CartPoleState, Env, MountainCar,
+    MountainCarContinuous, MountainCarContinuousParams, MountainCarParams, MountainCarState, Numerics,
 };
 use serde_json::Value;
 
@@ -294,6 +294,58 @@ fn mountain_car_replays_within_1e_10() {
     assert_replays_within(&replays, "mountain_car.json", 1e-10);
 }
 
+fn mountain_car_continuous(numerics: Numerics) -> impl Fn() -> MountainCarContinuous {
+    move || {
+        MountainCarContinuous::new(MountainCarContinuousParams {
+            numerics,
+            ..MountainCarContinuousParams::default()
+        })
+    }
+}
+
+#[test]
+fn mountain_car_continuous_numpy2_one_step_parity() {
+    let make = mountain_car_continuous(Numerics::NumPy2);
+    check_one_step("mountain_car_continuous_numpy2.json", make, &MOUNTAIN_CAR, 0);
+}
+
+#[test]
+fn mountain_car_continuous_numpy2_replays_within_1e_10() {
+    let file = "mountain_car_continuous_numpy2.json";
+    let replays = replay(file, mountain_car_continuous(Numerics::NumPy2), &MOUNTAIN_CAR, 1e-10);
+    assert_replays_within(&replays, file, 1e-10);
+}
+
+#[test]
+fn mountain_car_continuous_numpy1_one_step_parity_with_float64_numerics() {
+    let make = mountain_car_continuous(Numerics::Float64);
+    check_one_step("mountain_car_continuous_numpy1.json", make, &MOUNTAIN_CAR, 0);
+}
+
+#[test]
+fn mountain_car_continuous_numpy1_replays_within_1e_10_with_float64_numerics() {
+    let file = "mountain_car_continuous_numpy1.json";
+    let replays = replay(file, mountain_car_continuous(Numerics::Float64), &MOUNTAIN_CAR, 1e-10);
+    assert_replays_within(&replays, file, 1e-10);
+}
+
+/// Each numerics against the other's file: the two part (as the files record), so the right
+/// `Numerics` is needed to reproduce either.
+#[test]
+fn mountain_car_continuous_numerics_are_not_interchangeable() {
+    for (file, numerics) in [
+        ("mountain_car_continuous_numpy1.json", Numerics::NumPy2),
+        ("mountain_car_continuous_numpy2.json", Numerics::Float64),
+    ] {
+        let replays = replay(file, mountain_car_continuous(numerics), &MOUNTAIN_CAR, 1e-10);
+        eprintln!("{file} with {numerics:?}: {replays:?}");
+        assert!(
+            replays.iter().all(|r| r.parted_at.is_some()),
+            "{file} with {numerics:?}"
+        );
+    }
+}
+
 #[test]
 fn recorded_specs_and_constants_are_the_defaults() {
     let c = CartPoleParams::default();
@@ -341,4 +393,25 @@ fn recorded_specs_and_constants_are_the_defaults() {
             ("gravity", m.gravity),
         ],
     );
+    let k = MountainCarContinuousParams::default();
+    for file in [
+        "mountain_car_continuous_numpy2.json",
+        "mountain_car_continuous_numpy1.json",
+    ] {
+        check_spec(
+            file,
+            &MountainCarContinuous::default(),
+            &[
+                ("min_action", f64::from(k.min_action)),
+                ("max_action", f64::from(k.max_action)),
+                ("min_position", k.min_position),
+                ("max_position", k.max_position),
+                ("max_speed", k.max_speed),
+                ("goal_position", k.goal_position),
+                ("goal_velocity", k.goal_velocity),
+                ("power", k.power),
+                ("gravity", k.gravity),
+            ],
+        );
+    }
 }

@@ -4,6 +4,7 @@ mod acrobot;
 mod cartpole;
 mod discrete;
 mod mountain_car;
+mod mountain_car_continuous;
 mod numpy;
 mod pendulum;
 
@@ -11,6 +12,7 @@ pub use acrobot::{Acrobot, AcrobotParams, AcrobotState, acrobot_observation};
 pub use cartpole::{CartPole, CartPoleParams, CartPoleState, cartpole_observation};
 pub use discrete::{DiscreteActions, Discretized, InvalidAction, MAX_DISCRETE_ACTIONS};
 pub use mountain_car::{MountainCar, MountainCarParams, MountainCarState, mountain_car_observation};
+pub use mountain_car_continuous::{MountainCarContinuous, MountainCarContinuousParams};
 pub use numpy::Numerics;
 pub use pendulum::{Pendulum, PendulumParams, PendulumState, angle_normalize, pendulum_observation};
 
