@@ -1,10 +1,11 @@
-//! The `no_std` core of dtpo: one definition of the plant, the tree policy and its numbers,
+//! The `no_std` core of dtpo: one definition of each plant, the tree policy and its numbers,
 //! shared unchanged by the trainer, the code generator, the generated code's tests and the firmware.
 //!
 //! # Brief overview
-//! - [`env`]: the [`Env`](env::Env) trait, [`Pendulum`](env::Pendulum) (gymnasium's Pendulum-v1,
-//!   to the last bit where `libm` allows) and [`Discretized`](env::Discretized), the K-torque action
-//!   adapter of the paper's discretization study.
+//! - [`env`]: the [`Env`] trait (observations, an [`ActionSpace`] that is a box or `Discrete(n)`,
+//!   save and restore), gymnasium's classic-control plants to the last bit where `libm` allows —
+//!   [`Pendulum`], [`CartPole`], [`Acrobot`], [`MountainCar`], [`MountainCarContinuous`] — and
+//!   [`Discretized`], the K-torque action adapter of the paper's discretization study.
 //! - [`tree`]: [`Node`](tree::Node) and [`TreePolicy`](tree::TreePolicy), a validated decision tree whose
 //!   inference allocates nothing and cannot panic: `x[f] <= t` goes left, NaN goes right.
 //! - [`fixed`]: the quantizer to signed 32-bit fixed point and the integer tree evaluation that decides
@@ -37,6 +38,8 @@ pub mod gaussian;
 pub mod tree;
 pub mod wire;
 
-pub use env::{Discretized, Env, Pendulum, PendulumState, Step};
+pub use env::{
+    Acrobot, ActionSpace, CartPole, Discretized, Env, MountainCar, MountainCarContinuous, Pendulum, PendulumState, Step,
+};
 pub use fixed::FixedPoint;
 pub use tree::{ActionKind, Leaf, Node, TreeError, TreePolicy};
