@@ -5,7 +5,7 @@
 //! - [`env`]: the [`Env`] trait (observations, an [`ActionSpace`] that is a box or `Discrete(n)`,
 //!   save and restore), gymnasium's classic-control plants to the last bit where `libm` allows —
 //!   [`Pendulum`], [`CartPole`], [`Acrobot`], [`MountainCar`], [`MountainCarContinuous`] — and
-//!   [`Discretized`], the K-torque action adapter of the paper's discretization study.
+//!   [`DiscreteActions`], the K evenly spaced commands of the paper's discretization study.
 //! - [`tree`]: [`Node`](tree::Node) and [`TreePolicy`](tree::TreePolicy), a validated decision tree whose
 //!   inference allocates nothing and cannot panic: `x[f] <= t` goes left, NaN goes right.
 //! - [`fixed`]: the quantizer to signed 32-bit fixed point and the integer tree evaluation that decides
@@ -39,7 +39,8 @@ pub mod tree;
 pub mod wire;
 
 pub use env::{
-    Acrobot, ActionSpace, CartPole, Discretized, Env, MountainCar, MountainCarContinuous, Pendulum, PendulumState, Step,
+    Acrobot, ActionSpace, CartPole, DiscreteActions, Env, MountainCar, MountainCarContinuous, Pendulum, PendulumState,
+    Step,
 };
 pub use fixed::FixedPoint;
 pub use tree::{ActionKind, Leaf, Node, TreeError, TreePolicy};

@@ -1,9 +1,7 @@
 //! The discretized action space of the paper's §4.1: K evenly spaced commands, optionally with an
-//! extra zero command, put in front of a continuous [`Env`].
+//! extra zero command, over a one-dimensional box (the trainer discretizes a plant with it).
 
-use super::{Env, Step};
 use heapless::Vec;
-use rand_core::Rng;
 
 /// The most discrete actions an adapter holds (fixed capacity: no allocation).
 pub const MAX_DISCRETE_ACTIONS: usize = 256;
@@ -121,48 +119,9 @@ impl<const ACT: usize> DiscreteActions<ACT> {
     }
 }
 
-/// A continuous environment driven by action indices through a [`DiscreteActions`] table.
-#[derive(Clone, Debug)]
-pub struct Discretized<E, const ACT: usize> {
-    /// The plant.
-    pub env: E,
-    /// The index → command table.
-    pub actions: DiscreteActions<ACT>,
-}
-
-impl<E, const ACT: usize> Discretized<E, ACT> {
-    /// Puts `actions` in front of `env`.
-    pub fn new(env: E, actions: DiscreteActions<ACT>) -> Self {
-        Discretized { env, actions }
-    }
-
-    /// Number of discrete actions.
-    pub fn n_actions(&self) -> usize {
-        self.actions.len()
-    }
-
-    /// Starts an episode from a random state.
-    pub fn reset<const OBS: usize, R: Rng + ?Sized>(&mut self, rng: &mut R) -> [f32; OBS]
-    where
-        E: Env<OBS, ACT>,
-    {
-        self.env.reset(rng)
-    }
-
-    /// Applies the command of action `index`.
-    pub fn step<const OBS: usize>(&mut self, index: usize) -> Result<Step<OBS>, InvalidAction>
-    where
-        E: Env<OBS, ACT>,
-    {
-        let command = self.actions.command(index)?;
-        Ok(self.env.step(&command))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::{Pendulum, PendulumState};
 
     fn torques(k: usize, zero: bool) -> std::vec::Vec<f32> {
         DiscreteActions::pendulum_torques(k, zero)
@@ -209,24 +168,8 @@ mod tests {
             Err(InvalidAction::BadCount(1))
         );
         assert!(DiscreteActions::pendulum_torques(MAX_DISCRETE_ACTIONS, false).is_err());
-        let mut d = Discretized::new(
-            Pendulum::default(),
-            DiscreteActions::pendulum_torques(3, false).unwrap(),
-        );
-        d.env.reset_to(PendulumState {
-            theta: 0.0,
-            theta_dot: 0.0,
-        });
-        assert_eq!(
-            d.step::<3>(3),
-            Err(InvalidAction::OutOfRange { index: 3, n_actions: 3 })
-        );
-        let s = d.step::<3>(2).unwrap();
-        let mut p = Pendulum::default();
-        p.reset_to(PendulumState {
-            theta: 0.0,
-            theta_dot: 0.0,
-        });
-        assert_eq!(s, p.step(&[2.0]));
+        let d = DiscreteActions::pendulum_torques(3, false).unwrap();
+        assert_eq!(d.command(3), Err(InvalidAction::OutOfRange { index: 3, n_actions: 3 }));
+        assert_eq!(d.command(2), Ok([2.0]));
     }
 }

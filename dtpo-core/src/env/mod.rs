@@ -10,7 +10,7 @@ mod pendulum;
 
 pub use acrobot::{Acrobot, AcrobotParams, AcrobotState, acrobot_observation};
 pub use cartpole::{CartPole, CartPoleParams, CartPoleState, cartpole_observation};
-pub use discrete::{DiscreteActions, Discretized, InvalidAction, MAX_DISCRETE_ACTIONS};
+pub use discrete::{DiscreteActions, InvalidAction, MAX_DISCRETE_ACTIONS};
 pub use mountain_car::{MountainCar, MountainCarParams, MountainCarState, mountain_car_observation};
 pub use mountain_car_continuous::{MountainCarContinuous, MountainCarContinuousParams};
 pub use numpy::Numerics;
