@@ -3,7 +3,7 @@
 
 use crate::config::{Algo, Preset, TrainConfig};
 use crate::plant::{Actions, EnvPlant, Plant};
-use dtpo_core::env::Pendulum;
+use dtpo_core::env::{Acrobot, CartPole, MountainCar, MountainCarContinuous, Pendulum};
 
 /// A plant the command line knows by name.
 #[derive(Clone, Copy, Debug)]
@@ -34,13 +34,51 @@ impl Registered {
 /// The presets as measured on Pendulum-v1 (README, "Beyond the paper").
 fn pendulum_tune(_: &mut TrainConfig, _: Preset) {}
 
-const PLANTS: &[Registered] = &[Registered {
-    id: "Pendulum-v1",
-    make: || EnvPlant::boxed(Pendulum::default()),
-    target_return: -200.0,
-    summary: "swing up and balance a pendulum with a bounded torque",
-    tune: pendulum_tune,
-}];
+/// Budgets for plants whose episodes run to 500 or 999 steps: fewer, larger iterations than
+/// Pendulum's 200-step episodes need, and a 16-leaf tree.
+fn long_episode_tune(c: &mut TrainConfig, preset: Preset) {
+    c.max_leaf_nodes = 16;
+    c.max_iterations = if preset == Preset::Best { 300 } else { 500 };
+    c.eval_episodes = 20;
+}
+
+const PLANTS: &[Registered] = &[
+    Registered {
+        id: "Pendulum-v1",
+        make: || EnvPlant::boxed(Pendulum::default()),
+        target_return: -200.0,
+        summary: "swing up and balance a pendulum with a bounded torque",
+        tune: pendulum_tune,
+    },
+    Registered {
+        id: "CartPole-v1",
+        make: || EnvPlant::boxed(CartPole::default()),
+        target_return: 475.0,
+        summary: "keep a pole upright on a cart pushed left or right",
+        tune: long_episode_tune,
+    },
+    Registered {
+        id: "Acrobot-v1",
+        make: || EnvPlant::boxed(Acrobot::default()),
+        target_return: -100.0,
+        summary: "swing a two-link arm's tip above a line with a torque of -1, 0 or +1 on the elbow",
+        tune: long_episode_tune,
+    },
+    Registered {
+        id: "MountainCar-v0",
+        make: || EnvPlant::boxed(MountainCar::default()),
+        target_return: -110.0,
+        summary: "drive an underpowered car up a hill by rocking (push left, none, right)",
+        tune: long_episode_tune,
+    },
+    Registered {
+        id: "MountainCarContinuous-v0",
+        make: || EnvPlant::boxed(MountainCarContinuous::default()),
+        target_return: 90.0,
+        summary: "the mountain car with a continuous force and a penalty on its square",
+        tune: long_episode_tune,
+    },
+];
 
 /// Every plant the command line knows, in `dtpo-train envs` order.
 pub fn registered() -> &'static [Registered] {
