@@ -4,14 +4,15 @@
 use serde::{Deserialize, Serialize};
 
 /// Which algorithm trains the tree.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Algo {
     /// DTPO-c: Gaussian leaves on the continuous torque.
-    #[value(name = "dtpo-c")]
+    #[cfg_attr(feature = "cli", value(name = "dtpo-c"))]
     DtpoC,
     /// Discrete DTPO on K evenly spaced torques.
-    #[value(name = "dtpo")]
+    #[cfg_attr(feature = "cli", value(name = "dtpo"))]
     Dtpo,
 }
 
@@ -49,7 +50,8 @@ impl std::fmt::Display for ObsEncodingConfig {
 }
 
 /// How candidate trees are scored every `eval_interval` iterations.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Selection {
     /// The reference: fresh random start states each time (so the best tree is partly the luckiest draw).
@@ -164,7 +166,8 @@ pub struct TrainConfig {
 }
 
 /// Named starting points for a configuration.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {
     /// The paper's settings with the reference's behaviour, defects included where they shape results.

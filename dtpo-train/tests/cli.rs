@@ -200,12 +200,27 @@ fn eval_refuses_a_tree_made_for_another_plant() {
     let tmp = tempfile::tempdir().unwrap();
     let eval = |path: &Path| dtpo_train(&["eval", path.to_str().unwrap(), "--episodes", "2"]);
 
-    // Reads three floats and commands one, like a Pendulum tree, but says it is for CartPole.
+    // Reads three floats and commands one, like a Pendulum tree, but says it is for CartPole:
+    // flown on CartPole it would read the wrong observations.
     let other_env = firmware_tree_with(tmp.path(), |doc| doc["env"] = "CartPole-v1".into());
     refused(
         &eval(&other_env),
-        &["tree.json", "field \"env\"", "CartPole-v1", "Pendulum-v1"],
+        &["tree.json", "field \"features\"", "CartPole-v1", "cart_position"],
     );
+
+    // A plant nobody registered.
+    let unknown = firmware_tree_with(tmp.path(), |doc| doc["env"] = "CartPoleSwingup-v0".into());
+    refused(
+        &eval(&unknown),
+        &["tree.json", "field \"env\"", "unknown environment", "CartPole-v1"],
+    );
+
+    // CartPole's own names, but a continuous torque: not CartPole's action space.
+    let other_actions = firmware_tree_with(tmp.path(), |doc| {
+        doc["env"] = "CartPole-v1".into();
+        doc["features"] = serde_json::json!(["cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"]);
+    });
+    refused(&eval(&other_actions), &["tree.json", "field \"action\"", "Discrete(2)"]);
 
     let other_features = firmware_tree_with(tmp.path(), |doc| {
         doc["features"] = serde_json::json!(["x", "x_dot", "theta"]);
