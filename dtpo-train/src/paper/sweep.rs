@@ -15,6 +15,8 @@ pub enum Study {
     Discretization,
     /// Table 4 vs Table 5: DTPO-c against RPO and PPO.
     Comparison,
+    /// Every registered plant with its own best preset and tree algorithm (`<env>/seed<N>`).
+    ClassicControl,
 }
 
 /// Budget overrides for a reduced sweep (`None` keeps the paper's).
@@ -102,6 +104,13 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
                     a.extend(["--evaluation-rollouts".to_owned(), n.to_string()]);
                 }
                 settings.push((algo.into(), a));
+            }
+        }
+        Study::ClassicControl => {
+            for plant in crate::registry::registered() {
+                let mut args = strings(&["--env", plant.id]);
+                args.extend(tree_budget.iter().cloned());
+                settings.push((plant.id.to_owned(), args));
             }
         }
     }
@@ -227,6 +236,12 @@ mod tests {
             c.iter()
                 .filter(|j| j.setting == "dtpo-c")
                 .all(|j| j.args.windows(2).any(|w| w == ["--max-iterations", "50"]))
+        );
+        let cc = jobs(Study::ClassicControl, &[1], &Budget::default());
+        assert_eq!(cc.len(), crate::registry::registered().len());
+        assert!(
+            cc.iter()
+                .any(|j| j.setting == "CartPole-v1" && j.args[..2] == ["--env", "CartPole-v1"])
         );
         let line = command_line("dtpo-train", Path::new("sw"), &c[0]);
         assert!(

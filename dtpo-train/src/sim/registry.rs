@@ -34,12 +34,30 @@ impl Registered {
 /// The presets as measured on Pendulum-v1 (README, "Beyond the paper").
 fn pendulum_tune(_: &mut TrainConfig, _: Preset) {}
 
-/// Budgets for plants whose episodes run to 500 or 999 steps: fewer, larger iterations than
-/// Pendulum's 200-step episodes need, and a 16-leaf tree.
-fn long_episode_tune(c: &mut TrainConfig, preset: Preset) {
+/// What every plant but Pendulum starts from: a 16-leaf tree, 20 selection episodes (their
+/// episodes run to 500 or 999 steps, or end early), 300 iterations under `best`.
+fn classic_control_tune(c: &mut TrainConfig, preset: Preset) {
     c.max_leaf_nodes = 16;
     c.max_iterations = if preset == Preset::Best { 300 } else { 500 };
     c.eval_episodes = 20;
+}
+
+/// CartPole is solved within 30 iterations (seed 1: 500 from 210 k steps on); 100 leave margin.
+fn cartpole_tune(c: &mut TrainConfig, preset: Preset) {
+    classic_control_tune(c, preset);
+    if preset == Preset::Best {
+        c.max_iterations = 100;
+    }
+}
+
+/// MountainCar's reward is −1 until the flag: with `best`'s η = 0.5 the trees stalled at −116…−156
+/// after 300 iterations (seeds 1–2); η = 1 and 600 iterations reach −103…−108.
+fn mountain_car_tune(c: &mut TrainConfig, preset: Preset) {
+    classic_control_tune(c, preset);
+    if preset == Preset::Best {
+        c.learning_rate = 1.0;
+        c.max_iterations = 600;
+    }
 }
 
 const PLANTS: &[Registered] = &[
@@ -55,28 +73,28 @@ const PLANTS: &[Registered] = &[
         make: || EnvPlant::boxed(CartPole::default()),
         target_return: 475.0,
         summary: "keep a pole upright on a cart pushed left or right",
-        tune: long_episode_tune,
+        tune: cartpole_tune,
     },
     Registered {
         id: "Acrobot-v1",
         make: || EnvPlant::boxed(Acrobot::default()),
         target_return: -100.0,
         summary: "swing a two-link arm's tip above a line with a torque of -1, 0 or +1 on the elbow",
-        tune: long_episode_tune,
+        tune: classic_control_tune,
     },
     Registered {
         id: "MountainCar-v0",
         make: || EnvPlant::boxed(MountainCar::default()),
         target_return: -110.0,
         summary: "drive an underpowered car up a hill by rocking (push left, none, right)",
-        tune: long_episode_tune,
+        tune: mountain_car_tune,
     },
     Registered {
         id: "MountainCarContinuous-v0",
         make: || EnvPlant::boxed(MountainCarContinuous::default()),
         target_return: 90.0,
         summary: "the mountain car with a continuous force and a penalty on its square",
-        tune: long_episode_tune,
+        tune: classic_control_tune,
     },
 ];
 
