@@ -63,7 +63,7 @@ struct Cli {
     #[arg(long, value_enum, default_value = "min-expected")]
     layout: LayoutArg,
     /// The observation box of min-expected, LOW:HIGH per observation dimension, comma-separated
-    /// [default: the environment's, if known (Pendulum-v1)].
+    /// [default: the environment's, if dtpo-core knows it and it is finite].
     #[arg(long, value_name = "LOW:HIGH,...", allow_hyphen_values = true)]
     obs_bounds: Option<String>,
     /// Reject fields the format does not define.

@@ -177,7 +177,7 @@ pub struct Options {
     /// How the comparisons are arranged.
     pub layout: Layout,
     /// The observation box for [`Layout::MinExpected`]; `None`: the environment's, when
-    /// dtpo-core knows it (`Pendulum-v1`).
+    /// dtpo-core knows it and its box is finite (every classic-control plant but CartPole-v1).
     pub obs_bounds: Option<ObsBounds>,
     /// The source file, named in the header; `None` for a tree built in memory.
     pub source: Option<Source>,

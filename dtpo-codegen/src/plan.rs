@@ -6,7 +6,7 @@ use crate::error::{CodegenError, OptionError};
 use crate::ir::{Decision, Ir, Test};
 use crate::layout::{InputModel, LayoutInfo, arrange};
 use crate::options::{Options, Precision, valid_fn_name};
-use dtpo_core::env::{Env, Pendulum};
+use dtpo_core::env::{Acrobot, CartPole, Env, MountainCar, MountainCarContinuous, Pendulum};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, TreeDocument};
 use dtpo_core::tree::{Leaf, Node};
@@ -40,14 +40,28 @@ pub(crate) struct Model {
     pub samples: bool,
 }
 
-/// The observation box of an environment dtpo-core knows, by id and feature names.
+/// The observation box of an environment dtpo-core knows, by id and feature names, when every
+/// bound is finite (CartPole's velocities are not: give `--obs-bounds`, or rely on `samples`).
 fn known_bounds(doc: &TreeDocument) -> Option<(Vec<(f32, f32)>, &'static str)> {
-    let id = <Pendulum as Env<3, 1>>::ID;
-    if doc.env != id || doc.features != <Pendulum as Env<3, 1>>::FEATURES {
+    env_bounds::<Pendulum, 3, 1>(doc)
+        .or_else(|| env_bounds::<CartPole, 4, 1>(doc))
+        .or_else(|| env_bounds::<Acrobot, 6, 1>(doc))
+        .or_else(|| env_bounds::<MountainCar, 2, 1>(doc))
+        .or_else(|| env_bounds::<MountainCarContinuous, 2, 1>(doc))
+}
+
+fn env_bounds<E, const OBS: usize, const ACT: usize>(doc: &TreeDocument) -> Option<(Vec<(f32, f32)>, &'static str)>
+where
+    E: Env<OBS, ACT> + Default,
+{
+    if doc.env != E::ID || !doc.features.iter().map(String::as_str).eq(E::FEATURES) {
         return None;
     }
-    let (low, high) = Pendulum::default().observation_bounds();
-    Some((low.into_iter().zip(high).collect(), id))
+    let (low, high) = E::default().observation_bounds();
+    if low.iter().chain(&high).any(|b| !b.is_finite()) {
+        return None;
+    }
+    Some((low.into_iter().zip(high).collect(), E::ID))
 }
 
 /// Whether the tree records training samples on every leaf (a leaf without them reads as 0).
