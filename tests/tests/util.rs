@@ -20,7 +20,9 @@ pub fn shared_dir() -> PathBuf {
 
 /// A file of the repository's test data, `tests/fixtures/<relative>` (see the READMEs there).
 pub fn fixture_path(relative: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(relative)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(relative)
 }
 
 /// The workspace root.
