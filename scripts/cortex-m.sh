@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # The generated policies on emulated Cortex-M cores (see cortex-m/README.md).
 #
-#   scripts/cortex-m.sh [check]
+#   scripts/cortex-m.sh [check] [loop]     (default: both)
 #
 #   check    every codegen test tree and the firmware tree, compiled for the Cortex-M0
 #            (thumbv6m-none-eabi, QEMU microbit) and the Cortex-M4F (thumbv7em-none-eabihf, QEMU
 #            mps2-an386), run on their threshold probes and >= 100 000 random inputs; every output
 #            must equal dtpo-core's interpreter bit for bit
+#   loop     the firmware tree's act and act_fixed on the emulated M4F behind its UART, 100
+#            closed-loop episodes each, every return bit-equal to dtpo-train eval
 #
 # Compilers: a rustup toolchain that has the target (`rustup target add thumbv7em-none-eabihf
 # thumbv6m-none-eabi`), else Debian's rustc 1.63 with rust-src ($DTPO_OLD_RUSTC, default
@@ -148,10 +150,25 @@ do_check() {
   echo "check: $((SECONDS - start)) s"
 }
 
+do_loop() {
+  step "loop: the firmware tree's policy on the emulated Cortex-M4F behind its UART, $EPISODES episodes"
+  local case_dir=$OUT/checks/cases/firmware dir=$OUT/loop
+  [ -f "$case_dir/case.rs" ] || "$HOST" prepare-checks "$OUT/checks/cases" > /dev/null
+  build_elf m4f "$case_dir" uart "$dir"
+  local fn
+  for fn in act act_fixed; do
+    # The serial port is QEMU's stdin/stdout; the harness's semihosting console (its error
+    # messages) goes to stderr so that it cannot garble the frames.
+    "$HOST" fly firmware-example/tree.json "$EPISODES" "$fn" -- timeout 600 qemu-system-arm -M mps2-an386 \
+      -display none -monitor none -serial stdio -chardev file,id=semi,path=/dev/stderr \
+      -semihosting-config enable=on,target=native,chardev=semi -kernel "$dir/harness.elf"
+  done
+}
+
 jobs=("$@")
-[ ${#jobs[@]} -gt 0 ] || jobs=(check)
+[ ${#jobs[@]} -gt 0 ] || jobs=(check loop)
 for job in "${jobs[@]}"; do
-  case $job in check) ;; *) die "unknown job '$job' (check)" ;; esac
+  case $job in check | loop) ;; *) die "unknown job '$job' (check, loop)" ;; esac
 done
 
 step "compilers"

@@ -16,10 +16,11 @@
 //! `*.out` and `*.ticks` into its run directory.
 
 mod cases;
+mod fly;
 mod words;
 
 use anyhow::{Result, bail};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 fn usage() -> &'static str {
@@ -37,6 +38,20 @@ fn run(args: &[String]) -> Result<()> {
     match arg(0)? {
         "prepare-checks" => cases::prepare_checks(Path::new(arg(1)?)),
         "compare" => cases::compare(Path::new(arg(1)?), Path::new(arg(2)?), arg(3)?),
+        "fly" => {
+            let episodes = arg(2)?
+                .parse()
+                .map_err(|_| anyhow::anyhow!("EPISODES: not a number: {}", arg(2).unwrap_or("")))?;
+            let fixed = match arg(3)? {
+                "act" => false,
+                "act_fixed" => true,
+                other => bail!("FUNCTION must be act or act_fixed, not {other}"),
+            };
+            if arg(4)? != "--" || args.len() < 6 {
+                bail!("{}", usage());
+            }
+            fly::fly(&PathBuf::from(arg(1)?), episodes, fixed, &args[5..])
+        }
         _ => bail!("{}", usage()),
     }
 }
