@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The generated policies on emulated Cortex-M cores (see cortex-m/README.md).
 #
-#   scripts/cortex-m.sh [check] [loop]     (default: both)
+#   scripts/cortex-m.sh [check] [loop] [figures]     (default: check loop)
 #
 #   check    every codegen test tree and the firmware tree, compiled for the Cortex-M0
 #            (thumbv6m-none-eabi, QEMU microbit) and the Cortex-M4F (thumbv7em-none-eabihf, QEMU
@@ -9,6 +9,8 @@
 #            must equal dtpo-core's interpreter bit for bit
 #   loop     the firmware tree's act and act_fixed on the emulated M4F behind its UART, 100
 #            closed-loop episodes each, every return bit-equal to dtpo-train eval
+#   figures  bytes, instructions per call and wrong decisions, ours against emlearn's C (pip
+#            installs emlearn 0.23.2 and scikit-learn into target/cortex-m/venv)
 #
 # Compilers: a rustup toolchain that has the target (`rustup target add thumbv7em-none-eabihf
 # thumbv6m-none-eabi`), else Debian's rustc 1.63 with rust-src ($DTPO_OLD_RUSTC, default
@@ -92,9 +94,11 @@ build_rt() {
 build_elf() {
   local core=$1 case_dir=$2 harness=$3 dir=$4
   mkdir -p "$dir"
-  local externs=(--extern "cm_rt=$OUT/rt/$core/libcm_rt.rlib") objects=()
+  local externs=(--extern "cm_rt=$OUT/rt/$core/libcm_rt.rlib") objects=() extra=()
+  # A case may build its crates at another opt-level (the later -C opt-level wins).
+  [ ! -f "$case_dir/rustc-flags" ] || read -r -a extra < "$case_dir/rustc-flags"
   if [ -f "$case_dir/policy.rs" ]; then
-    DTPO_CM_POLICY=$case_dir/policy.rs rustc_for "$core" --crate-type rlib --crate-name policy \
+    DTPO_CM_POLICY=$case_dir/policy.rs rustc_for "$core" "${extra[@]}" --crate-type rlib --crate-name policy \
       "$HARNESS/policy.rs" -o "$dir/libpolicy.rlib"
     externs+=(--extern "policy=$dir/libpolicy.rlib")
   fi
@@ -107,7 +111,7 @@ build_elf() {
       -c "$HARNESS/emlearn_shim.c" -o "$dir/emlearn.o"
     objects+=("$dir/emlearn.o")
   fi
-  DTPO_CM_CASE=$case_dir/case.rs rustc_for "$core" --crate-type staticlib --crate-name "cm_$harness" \
+  DTPO_CM_CASE=$case_dir/case.rs rustc_for "$core" "${extra[@]}" --crate-type staticlib --crate-name "cm_$harness" \
     "${externs[@]}" "$HARNESS/$harness.rs" -o "$dir/libharness.a"
   # shellcheck disable=SC2086 # GCC_FLOAT is a word list
   arm-none-eabi-gcc -mcpu="${CPU[$core]}" -mthumb ${GCC_FLOAT[$core]} -nostartfiles \
@@ -165,10 +169,36 @@ do_loop() {
   done
 }
 
+do_figures() {
+  step "figures: ours and emlearn 0.23.2 on both cores"
+  local venv=$OUT/venv
+  if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import emlearn, sklearn' 2> /dev/null; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install -q emlearn==0.23.2 scikit-learn
+  fi
+  local dir=$OUT/figures tree core case_dir variant
+  rm -rf "$dir"
+  "$HOST" prepare-figures "$dir"
+  for tree in "$dir"/*/; do
+    tree=${tree%/}
+    "$venv/bin/python" "$HARNESS/emlearn_c.py" "$tree/emlearn-tree.json" "$tree/emlearn" > /dev/null
+  done
+  for core in "${CORES[@]}"; do
+    for case_dir in "$dir"/*/*/; do
+      case_dir=${case_dir%/}
+      [ -f "$case_dir/case.rs" ] || continue
+      variant=${case_dir#"$dir"/}
+      build_elf "$core" "$case_dir" check "$dir/$core/$variant"
+      run_check "$core" "$case_dir" "$dir/$core/$variant"
+    done
+  done
+  "$HOST" figures "$dir"
+}
+
 jobs=("$@")
 [ ${#jobs[@]} -gt 0 ] || jobs=(check loop)
 for job in "${jobs[@]}"; do
-  case $job in check | loop) ;; *) die "unknown job '$job' (check, loop)" ;; esac
+  case $job in check | loop | figures) ;; *) die "unknown job '$job' (check, loop, figures)" ;; esac
 done
 
 step "compilers"

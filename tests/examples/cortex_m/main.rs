@@ -16,6 +16,7 @@
 //! `*.out` and `*.ticks` into its run directory.
 
 mod cases;
+mod figures;
 mod fly;
 mod words;
 
@@ -38,6 +39,8 @@ fn run(args: &[String]) -> Result<()> {
     match arg(0)? {
         "prepare-checks" => cases::prepare_checks(Path::new(arg(1)?)),
         "compare" => cases::compare(Path::new(arg(1)?), Path::new(arg(2)?), arg(3)?),
+        "prepare-figures" => figures::prepare(Path::new(arg(1)?)),
+        "figures" => figures::report(Path::new(arg(1)?)),
         "fly" => {
             let episodes = arg(2)?
                 .parse()
