@@ -4,4 +4,5 @@ mod util;
 
 mod codegen;
 mod firmware_loop;
+mod old_rustc;
 mod pendulum_golden;
