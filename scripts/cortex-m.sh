@@ -24,6 +24,11 @@ OUT=$ROOT/target/cortex-m
 HARNESS=$ROOT/cortex-m
 OLD_RUSTC=${DTPO_OLD_RUSTC:-/usr/bin/rustc}
 EPISODES=${DTPO_CM_EPISODES:-100}
+# Under -icount every instruction advances QEMU's virtual clock by 2^shift ns, so SysTick
+# differences count instructions; the host tool (tests/examples/cortex_m/figures.rs) converts
+# ticks with the same shift.
+ICOUNT_SHIFT=8
+shopt -s nullglob
 
 die() { printf 'cortex-m.sh: %s\n' "$*" >&2; exit 1; }
 step() { printf '\n==> %s\n' "$*"; }
@@ -119,20 +124,27 @@ build_elf() {
     "${objects[@]}" "$dir/libharness.a" -lm -lc -lgcc -o "$dir/harness.elf"
 }
 
-# run_check CORE CASE_DIR RUN_DIR: the harness on every *.in of the case, under -icount (one
-# virtual time step per instruction, so the SysTick counts are instruction counts).
+# run_check CORE CASE_DIR RUN_DIR: the harness on every *.in of the case, under -icount.
 run_check() {
   local core=$1 case_dir=$2 dir=$3 f
   rm -f "$dir"/*.in "$dir"/*.out "$dir"/*.ticks
   for f in "$case_dir"/*.in; do ln -s "$f" "$dir/"; done
   if ! (cd "$dir" && timeout 900 qemu-system-arm -M "${MACHINE[$core]}" -display none -monitor none \
-        -serial null -semihosting-config enable=on,target=native -icount shift=8,sleep=off \
+        -serial null -semihosting-config enable=on,target=native -icount shift=$ICOUNT_SHIFT,sleep=off \
         -kernel harness.elf); then
     die "$core: ${case_dir#"$ROOT"/}: the harness failed under QEMU (${dir#"$ROOT"/})"
   fi
 }
 
 HOST=$ROOT/target/debug/examples/cortex_m
+PREPARED=0
+# The case directories, afresh (a tree dropped from the corpus must not linger), once per run.
+prepare_cases() {
+  [ "$PREPARED" = 0 ] || return 0
+  rm -rf "$OUT/checks/cases"
+  "$HOST" prepare-checks "$OUT/checks/cases"
+  PREPARED=1
+}
 build_host() {
   step "host side (dtpo-tests example cortex_m: the interpreter, the codegen corpus, the loop)"
   cargo build -q -p dtpo-tests --example cortex_m
@@ -140,7 +152,7 @@ build_host() {
 
 do_check() {
   step "check: the codegen corpus and the firmware tree on both cores, bit for bit"
-  "$HOST" prepare-checks "$OUT/checks/cases"
+  prepare_cases
   local core case_dir name start=$SECONDS
   for core in "${CORES[@]}"; do
     for case_dir in "$OUT"/checks/cases/*/; do
@@ -157,7 +169,7 @@ do_check() {
 do_loop() {
   step "loop: the firmware tree's policy on the emulated Cortex-M4F behind its UART, $EPISODES episodes"
   local case_dir=$OUT/checks/cases/firmware dir=$OUT/loop
-  [ -f "$case_dir/case.rs" ] || "$HOST" prepare-checks "$OUT/checks/cases" > /dev/null
+  prepare_cases > /dev/null
   build_elf m4f "$case_dir" uart "$dir"
   local fn
   for fn in act act_fixed; do
