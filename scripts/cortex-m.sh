@@ -171,14 +171,18 @@ do_loop() {
   local case_dir=$OUT/checks/cases/firmware dir=$OUT/loop
   prepare_cases > /dev/null
   build_elf m4f "$case_dir" uart "$dir"
-  local fn
+  local fn start=$SECONDS
   for fn in act act_fixed; do
     # The serial port is QEMU's stdin/stdout; the harness's semihosting console (its error
-    # messages) goes to stderr so that it cannot garble the frames.
-    "$HOST" fly firmware-example/tree.json "$EPISODES" "$fn" -- timeout 600 qemu-system-arm -M mps2-an386 \
-      -display none -monitor none -serial stdio -chardev file,id=semi,path=/dev/stderr \
-      -semihosting-config enable=on,target=native,chardev=semi -kernel "$dir/harness.elf"
+    # messages) goes to a file, so that it cannot garble the frames.
+    if ! "$HOST" fly firmware-example/tree.json "$EPISODES" "$fn" -- timeout 600 qemu-system-arm -M mps2-an386 \
+      -display none -monitor none -serial stdio -chardev "file,id=semi,path=$dir/console-$fn.txt" \
+      -semihosting-config enable=on,target=native,chardev=semi -kernel "$dir/harness.elf"; then
+      cat "$dir/console-$fn.txt" >&2 || true
+      die "loop: $fn failed on the emulated M4F"
+    fi
   done
+  echo "loop: $((SECONDS - start)) s"
 }
 
 do_figures() {
