@@ -6,6 +6,7 @@
 //! `.data`, zeroes `.bss` and (with `--cfg cm_fpu`) enables the FPU before any Rust code runs,
 //! and ARM semihosting (`bkpt 0xab`) for files, the console and the exit code.
 #![no_std]
+#![deny(unsafe_op_in_unsafe_fn)]
 
 use core::arch::{asm, global_asm};
 
@@ -99,12 +100,16 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
 }
 
 /// One semihosting call: operation `op`, parameter `arg` (a value or the address of a block).
-fn semihost(op: u32, arg: usize) -> isize {
+///
+/// # Safety
+/// `arg` must be what `op` expects: for the calls below, the address of a parameter block whose
+/// pointers are valid for what the call does with them (read a name or bytes, write at most the
+/// given length into a buffer nobody else uses meanwhile).
+unsafe fn semihost(op: u32, arg: usize) -> isize {
     let result: isize;
     // SAFETY: `bkpt 0xab` is the ARM semihosting trap; QEMU (started with
-    // `-semihosting-config enable=on`) performs `op` and returns in r0. The operations used
-    // below only read the blocks and buffers their callers pass, or write into buffers the
-    // callers hand over as `&mut`.
+    // `-semihosting-config enable=on`) performs `op` and returns in r0; the caller vouches for
+    // `arg`.
     unsafe {
         asm!("bkpt #0xab", inout("r0") op as isize => result, in("r1") arg, options(nostack));
     }
@@ -144,7 +149,8 @@ impl File {
         }
         path[..name.len()].copy_from_slice(name.as_bytes());
         let block = [path.as_ptr() as usize, mode as usize, name.len()];
-        let h = semihost(SYS_OPEN, block.as_ptr() as usize);
+        // SAFETY: SYS_OPEN reads the NUL-terminated name in `path`, which outlives the call.
+        let h = unsafe { semihost(SYS_OPEN, block.as_ptr() as usize) };
         if h < 0 {
             None
         } else {
@@ -163,8 +169,9 @@ impl File {
     /// Reads until `buf` is full or the file ends; returns the bytes read.
     pub fn read(self, buf: &mut [u8]) -> usize {
         let block = [self.0 as usize, buf.as_mut_ptr() as usize, buf.len()];
+        // SAFETY: SYS_READ writes at most `buf.len()` bytes into `buf`, borrowed mutably here.
         // The result is the number of bytes *not* read.
-        let left = semihost(SYS_READ, block.as_ptr() as usize);
+        let left = unsafe { semihost(SYS_READ, block.as_ptr() as usize) };
         if left < 0 || left as usize > buf.len() {
             fail("cortex-m harness: SYS_READ failed");
         }
@@ -174,7 +181,8 @@ impl File {
     /// Writes all of `bytes`.
     pub fn write(self, bytes: &[u8]) {
         let block = [self.0 as usize, bytes.as_ptr() as usize, bytes.len()];
-        if semihost(SYS_WRITE, block.as_ptr() as usize) != 0 {
+        // SAFETY: SYS_WRITE reads `bytes.len()` bytes from `bytes`.
+        if unsafe { semihost(SYS_WRITE, block.as_ptr() as usize) } != 0 {
             fail("cortex-m harness: SYS_WRITE failed");
         }
     }
@@ -182,14 +190,16 @@ impl File {
     /// Closes the file.
     pub fn close(self) {
         let block = [self.0 as usize];
-        semihost(SYS_CLOSE, block.as_ptr() as usize);
+        // SAFETY: SYS_CLOSE reads the handle from `block`.
+        unsafe { semihost(SYS_CLOSE, block.as_ptr() as usize) };
     }
 }
 
 /// Ends the emulation: QEMU exits with status 0 (`ok`) or 1.
 pub fn exit(ok: bool) -> ! {
     loop {
-        semihost(SYS_EXIT, if ok { EXIT_OK } else { EXIT_FAIL });
+        // SAFETY: on 32-bit ARM, SYS_EXIT takes the reason code itself, no memory.
+        unsafe { semihost(SYS_EXIT, if ok { EXIT_OK } else { EXIT_FAIL }) };
     }
 }
 
