@@ -10,7 +10,7 @@
 #   loop     the firmware tree's act and act_fixed on the emulated M4F behind its UART, 100
 #            closed-loop episodes each, every return bit-equal to dtpo-train eval
 #   figures  bytes, instructions per call and wrong decisions, ours against emlearn's C (pip
-#            installs emlearn 0.23.2 and scikit-learn into target/cortex-m/venv)
+#            installs emlearn 0.23.2 and scikit-learn 1.9.1 into target/cortex-m/venv)
 #
 # Compilers: a rustup toolchain that has the target (`rustup target add thumbv7em-none-eabihf
 # thumbv6m-none-eabi`), else Debian's rustc 1.63 with rust-src ($DTPO_OLD_RUSTC, default
@@ -187,10 +187,16 @@ do_loop() {
 
 do_figures() {
   step "figures: ours and emlearn 0.23.2 on both cores"
-  local venv=$OUT/venv
-  if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import emlearn, sklearn' 2> /dev/null; then
+  # emlearn_c.py replaces a fitted tree's arrays through scikit-learn's pickling interface, which
+  # changes between releases: the versions it was written against.
+  local venv=$OUT/venv requirements="emlearn==0.23.2 scikit-learn==1.9.1"
+  if [ "$(cat "$venv/requirements.txt" 2> /dev/null)" != "$requirements" ]; then
+    need python3 "the figures need Python 3 with venv"
+    rm -rf "$venv"
     python3 -m venv "$venv"
-    "$venv/bin/pip" install -q emlearn==0.23.2 scikit-learn
+    # shellcheck disable=SC2086 # a word list
+    "$venv/bin/pip" install -q $requirements
+    echo "$requirements" > "$venv/requirements.txt"
   fi
   local dir=$OUT/figures tree core case_dir variant
   rm -rf "$dir"
