@@ -11,9 +11,10 @@
 //! ```
 //!
 //! A case directory holds the generated `policy.rs` (or, for emlearn, `c-flags` for its C), the
-//! `case.rs` that tells the harness (`cortex-m/check.rs`) which functions it has, `case.json`
-//! for this tool, and the inputs (`*.in`: rows of little-endian 32-bit words). The harness writes
-//! `*.out` and `*.ticks` into its run directory.
+//! `case.rs` that tells the harness (`cortex-m/check.rs`) which functions it has, the inputs
+//! (`*.in`: rows of little-endian 32-bit words), and `case.json` (a check's tree and options, for
+//! `compare`) or `rustc-flags` (a figure built at another opt-level). The harness writes `*.out`
+//! and `*.ticks` into its run directory.
 
 mod cases;
 mod figures;
