@@ -5,4 +5,5 @@ mod util;
 mod classic_control_golden;
 mod codegen;
 mod firmware_loop;
+mod old_rustc;
 mod pendulum_golden;
