@@ -1,0 +1,111 @@
+//! Pins what the neural baselines do on Pendulum-v1, recorded before they were made
+//! plant-generic: the first iterations' `metrics.csv` rows (wall time zeroed) of CleanRL's RPO and
+//! PPO (Table 5 settings, seed 1), and the files of a short run written through `rpo_run`
+//! (metrics, training episodes and the final evaluation). Any change that moves one bit of a
+//! network, a normalizer, a loss or an evaluation fails here.
+//!
+//! Re-record only for a deliberate change of results:
+//! `INSTA_UPDATE=always cargo test -p dtpo-train --test pendulum_pin_rpo`.
+
+use dtpo_train::dtpo::start_states;
+use dtpo_train::rng::Stream;
+use dtpo_train::rpo::{RpoConfig, RpoTrainer};
+use dtpo_train::rpo_run;
+
+/// Iterations of each Table 5 run: enough for the learning rate, the Adam moments, the
+/// normalizers and the reward accumulator to have moved away from their initial values.
+const ITERATIONS: usize = 3;
+
+/// The `metrics.csv` header and rows `rpo_run` writes, for the first [`ITERATIONS`] of `config`,
+/// each with the in-training evaluation on the run's 50 selection start states.
+fn rows(config: RpoConfig) -> String {
+    let mut trainer = RpoTrainer::new(config).unwrap();
+    let seed = trainer.config().seed;
+    let gamma = trainer.config().gamma;
+    let starts = start_states(
+        trainer.plant().as_ref(),
+        seed,
+        Stream::Selection,
+        rpo_run::EVAL_EPISODES,
+    );
+    let mut out = String::from(
+        "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std\n",
+    );
+    for _ in 0..ITERATIONS {
+        let m = trainer.step().unwrap();
+        let eval = trainer.evaluate(&starts, gamma);
+        let train = m.mean_episodic_return().map_or(String::new(), |v| v.to_string());
+        out.push_str(&format!(
+            "{},{},0.000,{},{},{},{},{},{},{},{},{},{},{}\n",
+            m.iteration,
+            m.timesteps,
+            eval.mean_return(),
+            eval.mean_discounted(),
+            train,
+            m.learning_rate,
+            m.pg_loss,
+            m.v_loss,
+            m.entropy,
+            m.approx_kl,
+            m.clipfrac,
+            m.explained_variance,
+            m.action_std
+        ));
+    }
+    out
+}
+
+#[test]
+fn table_5_rpo_seed_1() {
+    insta::assert_snapshot!("rpo_seed1", rows(RpoConfig::rpo()));
+}
+
+#[test]
+fn table_5_ppo_seed_1() {
+    insta::assert_snapshot!("ppo_seed1", rows(RpoConfig::ppo()));
+}
+
+/// `metrics.csv` with the wall-time column zeroed.
+fn without_wall_time(csv: &str) -> String {
+    csv.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let mut v: Vec<&str> = l.split(',').collect();
+            if i > 0 && v.len() > 2 {
+                v[2] = "0.000";
+            }
+            v.join(",") + "\n"
+        })
+        .collect()
+}
+
+/// A whole (short) run through `rpo_run`, as `dtpo-train train --algo rpo` does it: the files it
+/// writes are what sweeps and reports read.
+#[test]
+fn short_rpo_run_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = RpoConfig {
+        total_timesteps: 2 * 2048,
+        ..RpoConfig::rpo()
+    };
+    let trainer = rpo_run::start(config, dir.path()).unwrap();
+    let summary = rpo_run::run_to_end(trainer, dir.path(), 20, &mut |_, _| {}).unwrap();
+    let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    let episodes = std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap();
+    let returns: Vec<String> = summary["returns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.to_string())
+        .collect();
+    insta::assert_snapshot!(
+        "rpo_short_run",
+        format!(
+            "{}--- episodes.csv\n{episodes}--- final evaluation\nmean {} sem {}\n{}\n",
+            without_wall_time(&metrics),
+            summary["mean_return"],
+            summary["sem_return"],
+            returns.join("\n")
+        )
+    );
+}
