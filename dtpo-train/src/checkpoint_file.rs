@@ -11,8 +11,8 @@ use std::path::Path;
 
 /// Format of the bytes after the header. Bump it whenever a checkpointed type changes shape.
 /// (Format 1 was the headerless encoding of the first releases; 2 stored Pendulum states, 3 any
-/// plant's.)
-pub const FORMAT_VERSION: u16 = 3;
+/// plant's in tree runs, 4 any plant's in RPO/PPO runs too.)
+pub const FORMAT_VERSION: u16 = 4;
 
 /// The first bytes of every checkpoint this build writes.
 pub const MAGIC: &[u8; 8] = b"DTPOCKPT";
@@ -76,7 +76,10 @@ mod tests {
         let mut other = bytes.clone();
         other[8] = 9;
         let e = decode::<State>(&other, path).unwrap_err().to_string();
-        assert!(e.contains("checkpoint format 9") && e.contains("reads format 3"), "{e}");
+        assert!(
+            e.contains("checkpoint format 9") && e.contains(&format!("reads format {FORMAT_VERSION}")),
+            "{e}"
+        );
 
         let e = decode::<State>(&bytes[..9], path).unwrap_err().to_string();
         assert!(e.contains("truncated checkpoint header"), "{e}");

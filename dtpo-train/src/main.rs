@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, TrainConfig};
-use dtpo_train::rpo::RpoConfig;
+use dtpo_train::rpo::{RpoConfig, Variant};
 use dtpo_train::{commands, rpo_run, run, sweep};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -44,9 +44,10 @@ enum AlgoArg {
     DtpoC,
     /// Discrete DTPO on K evenly spaced torques.
     Dtpo,
-    /// CleanRL's RPO (neural baseline, Table 5).
+    /// CleanRL's RPO (neural baseline, Table 5; box action spaces).
     Rpo,
-    /// CleanRL's PPO (neural baseline).
+    /// CleanRL's PPO (neural baseline): Gaussian on a box plant, categorical (ppo.py) on a
+    /// discrete one.
     Ppo,
 }
 
@@ -304,17 +305,22 @@ struct TrainArgs {
 }
 
 impl TrainArgs {
+    /// The defaults of the CleanRL script for `--algo` on `--env` (`rpo_continuous_action.py`,
+    /// `ppo_continuous_action.py`, or `ppo.py` on a discrete plant), with the flags given.
     fn rpo_config(&self) -> Result<RpoConfig> {
-        let mut c = if self.algo == AlgoArg::Ppo {
-            RpoConfig::ppo()
+        let variant = if self.algo == AlgoArg::Ppo {
+            Variant::Ppo
         } else {
-            RpoConfig::rpo()
+            Variant::Rpo
         };
+        let plant = dtpo_train::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
+        let mut c = RpoConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
         }
         set!(
             total_timesteps,
+            num_envs,
             num_steps,
             num_minibatches,
             update_epochs,
@@ -336,7 +342,8 @@ impl TrainArgs {
             c.anneal_lr = v;
         }
         c.target_kl = self.target_kl.or(c.target_kl);
-        c.validate().map_err(anyhow::Error::msg)?;
+        c.validate_for(&c.env_id, &plant.actions())
+            .map_err(anyhow::Error::msg)?;
         Ok(c)
     }
 

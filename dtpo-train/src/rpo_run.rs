@@ -1,14 +1,17 @@
-//! An RPO/PPO run on disk, laid out like a tree run so that sweeps and reports treat both alike:
-//! `config.json`, `metrics.csv` (one row per 2048-step iteration, with a deterministic
+//! An RPO/PPO run on disk, on any plant, laid out like a tree run so that sweeps and reports
+//! treat both alike: `config.json`, `metrics.csv` (one row per iteration, with a deterministic
 //! evaluation on the same 50 start states every iteration), `episodes.csv` (every stochastic
 //! training episode), `rpo-checkpoint.bin` (after every iteration) and, at the end,
 //! `summary.json` with the final evaluation on the same start states as every tree.
 
 use crate::artifacts::write_atomic;
 use crate::dtpo::{final_start_states, start_states};
+use crate::plant::Plant;
+use crate::registry;
 use crate::rng::Stream;
-use crate::rpo::{RpoCheckpoint, RpoConfig, RpoTrainer, first_moving_average_at_least};
-use crate::run::{CONFIG, SUMMARY};
+use crate::rollout::Evaluation;
+use crate::rpo::{RpoCheckpoint, RpoConfig, RpoIterationMetrics, RpoTrainer, first_moving_average_at_least};
+use crate::run::{CONFIG, SUMMARY, first_reach_key};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use std::fs::OpenOptions;
@@ -17,7 +20,8 @@ use std::path::Path;
 
 /// The resumable state of an RPO/PPO run.
 pub const CHECKPOINT: &str = "rpo-checkpoint.bin";
-const HEADER: &str = "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std";
+/// The columns of `metrics.csv`.
+pub const HEADER: &str = "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std";
 /// Episodes of the in-training evaluation (as many as a tree run's).
 pub const EVAL_EPISODES: usize = 50;
 
@@ -31,8 +35,38 @@ fn save_checkpoint(dir: &Path, t: &RpoTrainer) -> Result<()> {
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
-/// Starts an RPO/PPO run in `dir`.
+/// One `metrics.csv` row: iteration `m` and the in-training evaluation after it (`action_std`
+/// is empty for a categorical head).
+pub fn csv_row(m: &RpoIterationMetrics, eval: &Evaluation) -> String {
+    let train = m.mean_episodic_return().map_or(String::new(), |v| v.to_string());
+    let action_std = m.action_std.map_or(String::new(), |v| v.to_string());
+    format!(
+        "{},{},{:.3},{},{},{},{},{},{},{},{},{},{},{}",
+        m.iteration,
+        m.timesteps,
+        m.wall_seconds,
+        eval.mean_return(),
+        eval.mean_discounted(),
+        train,
+        m.learning_rate,
+        m.pg_loss,
+        m.v_loss,
+        m.entropy,
+        m.approx_kl,
+        m.clipfrac,
+        m.explained_variance,
+        action_std
+    )
+}
+
+/// Starts an RPO/PPO run in `dir` on the registered plant `config.env_id`.
 pub fn start(config: RpoConfig, dir: &Path) -> Result<RpoTrainer> {
+    let plant = registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
+    start_with_plant(config, plant, dir)
+}
+
+/// [`start`] on the caller's own plant (`config.env_id` must be its id).
+pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<RpoTrainer> {
     if is_rpo_run(dir) || dir.join(crate::run::CHECKPOINT).exists() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
@@ -40,7 +74,7 @@ pub fn start(config: RpoConfig, dir: &Path) -> Result<RpoTrainer> {
         );
     }
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let trainer = RpoTrainer::new(config).map_err(anyhow::Error::msg)?;
+    let trainer = RpoTrainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(trainer.config())? + "\n").as_bytes(),
@@ -65,12 +99,31 @@ fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
     write_atomic(path, out.as_bytes()).with_context(|| format!("{}", path.display()))
 }
 
-/// Reopens an RPO/PPO run; rows after the checkpoint are dropped.
-pub fn resume(dir: &Path) -> Result<RpoTrainer> {
+fn read_checkpoint(dir: &Path) -> Result<RpoCheckpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes = std::fs::read(&path).with_context(|| format!("{}", path.display()))?;
-    let cp: RpoCheckpoint = crate::checkpoint_file::decode(&bytes, &path)?;
+    crate::checkpoint_file::decode(&bytes, &path)
+}
+
+/// Reopens an RPO/PPO run on the registered plant its config names; rows after the checkpoint
+/// are dropped.
+pub fn resume(dir: &Path) -> Result<RpoTrainer> {
+    let cp = read_checkpoint(dir)?;
     let trainer = RpoTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    drop_rows_after_checkpoint(dir, trainer)
+}
+
+/// [`resume`] on the caller's own plant.
+pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<RpoTrainer> {
+    let cp = read_checkpoint(dir)?;
+    let trainer =
+        RpoTrainer::from_checkpoint_with_plant(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    drop_rows_after_checkpoint(dir, trainer)
+}
+
+/// Rows written after the checkpoint (by a run stopped before its next checkpoint) would be
+/// written again by the resumed run.
+fn drop_rows_after_checkpoint(dir: &Path, trainer: RpoTrainer) -> Result<RpoTrainer> {
     let (iters, steps) = (trainer.iteration(), trainer.timesteps());
     keep_lines(&dir.join("metrics.csv"), |l| {
         l.split(',')
@@ -87,8 +140,20 @@ pub fn resume(dir: &Path) -> Result<RpoTrainer> {
     Ok(trainer)
 }
 
+/// The key of the training moving-average reach, named like the first reach
+/// ([`first_reach_key`]): Pendulum's −200 keeps the name of the paper's tables.
+fn ma_reach_key(target: Option<f64>) -> &'static str {
+    if target == Some(-200.0) {
+        "first_training_ma20_reach_minus_200"
+    } else {
+        "first_training_ma20_reach_target"
+    }
+}
+
 /// Runs to the end, evaluating every iteration on the fixed start states, then the final
-/// evaluation on `evaluation_rollouts` of the final stream. Returns the summary JSON.
+/// evaluation on `evaluation_rollouts` of the final stream (the same start states as every
+/// tree of the seed). The first reach is of the plant's target return
+/// ([`registry::target_return`]). Returns the summary JSON.
 pub fn run_to_end(
     mut trainer: RpoTrainer,
     dir: &Path,
@@ -97,49 +162,29 @@ pub fn run_to_end(
 ) -> Result<serde_json::Value> {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
-    let selection = start_states(trainer.plant().as_ref(), seed, Stream::Selection, EVAL_EPISODES);
+    let target = trainer.target_return();
+    let selection = start_states(trainer.plant(), seed, Stream::Selection, EVAL_EPISODES);
     let mut metrics = OpenOptions::new().append(true).open(dir.join("metrics.csv"))?;
     let mut episodes = OpenOptions::new().append(true).open(dir.join("episodes.csv"))?;
-    let mut first_reach: Option<(u64, f64)> = None;
     while let Some(m) = trainer.step() {
         let eval = trainer.evaluate(&selection, gamma);
-        let ret = eval.mean_return();
-        if ret >= -200.0 && first_reach.is_none() {
-            first_reach = Some((m.timesteps, m.wall_seconds));
-        }
-        let train = m.mean_episodic_return().map_or(String::new(), |v| v.to_string());
-        writeln!(
-            metrics,
-            "{},{},{:.3},{},{},{},{},{},{},{},{},{},{},{}",
-            m.iteration,
-            m.timesteps,
-            m.wall_seconds,
-            ret,
-            eval.mean_discounted(),
-            train,
-            m.learning_rate,
-            m.pg_loss,
-            m.v_loss,
-            m.entropy,
-            m.approx_kl,
-            m.clipfrac,
-            m.explained_variance,
-            m.action_std
-        )?;
+        writeln!(metrics, "{}", csv_row(&m, &eval))?;
         for e in &m.episodes {
             writeln!(episodes, "{},{},{}", e.global_step, e.episodic_return, e.length)?;
         }
         metrics.flush()?;
         episodes.flush()?;
         save_checkpoint(dir, &trainer)?;
-        progress(&trainer, Some(ret));
+        progress(&trainer, Some(eval.mean_return()));
     }
-    // First reach of −200 from the files (so that a resumed run reports the same).
+    // The first reach of the target from the files (so that a resumed run reports the same).
     let text = std::fs::read_to_string(dir.join("metrics.csv"))?;
-    first_reach = text.lines().skip(1).find_map(|l| {
-        let v: Vec<&str> = l.split(',').collect();
-        let ret: f64 = v.get(3)?.parse().ok()?;
-        (ret >= -200.0).then(|| Some((v.get(1)?.parse().ok()?, v.get(2)?.parse().ok()?)))?
+    let first_reach: Option<(u64, f64)> = target.and_then(|target| {
+        text.lines().skip(1).find_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            let ret: f64 = v.get(3)?.parse().ok()?;
+            (ret >= target).then(|| Some((v.get(1)?.parse().ok()?, v.get(2)?.parse().ok()?)))?
+        })
     });
     let eps_text = std::fs::read_to_string(dir.join("episodes.csv"))?;
     let eps: Vec<crate::rpo::TrainingEpisode> = eps_text
@@ -154,14 +199,12 @@ pub fn run_to_end(
             })
         })
         .collect();
-    let ma = first_moving_average_at_least(&eps, 20, -200.0);
-    let final_eval = trainer.evaluate(
-        &final_start_states(trainer.plant().as_ref(), seed, evaluation_rollouts),
-        gamma,
-    );
+    let ma = target.and_then(|target| first_moving_average_at_least(&eps, 20, target));
+    let final_eval = trainer.evaluate(&final_start_states(trainer.plant(), seed, evaluation_rollouts), gamma);
     let summary = json!({
         "algo": match trainer.config().variant { crate::rpo::Variant::Rpo => "rpo", crate::rpo::Variant::Ppo => "ppo" },
         "seed": seed,
+        "env": trainer.config().env_id,
         "episodes": evaluation_rollouts,
         "mean_return": final_eval.mean_return(),
         "sem_return": final_eval.sem_return(),
@@ -169,8 +212,9 @@ pub fn run_to_end(
         "iterations": trainer.iteration(),
         "timesteps": trainer.timesteps(),
         "wall_seconds": trainer.wall_seconds(),
-        "first_reach_minus_200": first_reach.map(|(t, s): (u64, f64)| json!({"timesteps": t, "wall_seconds": s})),
-        "first_training_ma20_reach_minus_200": ma,
+        "target_return": target,
+        (first_reach_key(target)): first_reach.map(|(t, s): (u64, f64)| json!({"timesteps": t, "wall_seconds": s, "target_return": target})),
+        (ma_reach_key(target)): ma,
         "leaves": null,
         "num_discrete_actions": null,
     });

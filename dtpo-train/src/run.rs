@@ -90,7 +90,7 @@ pub struct RunSummary {
 
 /// The key a first reach is recorded under: Pendulum's −200 keeps the name the paper's tables
 /// and earlier runs use.
-fn first_reach_key(target: Option<f64>) -> &'static str {
+pub(crate) fn first_reach_key(target: Option<f64>) -> &'static str {
     if target == Some(-200.0) {
         "first_reach_minus_200"
     } else {

@@ -22,12 +22,7 @@ fn rows(config: RpoConfig) -> String {
     let mut trainer = RpoTrainer::new(config).unwrap();
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
-    let starts = start_states(
-        trainer.plant().as_ref(),
-        seed,
-        Stream::Selection,
-        rpo_run::EVAL_EPISODES,
-    );
+    let starts = start_states(trainer.plant(), seed, Stream::Selection, rpo_run::EVAL_EPISODES);
     let mut out = String::from(
         "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std\n",
     );
@@ -49,7 +44,7 @@ fn rows(config: RpoConfig) -> String {
             m.approx_kl,
             m.clipfrac,
             m.explained_variance,
-            m.action_std
+            m.action_std.map_or(String::new(), |v| v.to_string())
         ));
     }
     out

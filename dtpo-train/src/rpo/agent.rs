@@ -1,26 +1,75 @@
-//! CleanRL's continuous-action `Agent`: a critic and an actor mean (separate 3-64-64 tanh
-//! networks) and a state-independent log-std, plus the one Adam over all of them.
+//! CleanRL's `Agent`s: a critic and an actor (separate obs-64-64 tanh networks), with either a
+//! Gaussian head (the continuous scripts: the actor is the action mean, plus a state-independent
+//! log-std per action dimension) or a categorical one (`ppo.py`: the actor's outputs are the
+//! logits of the `n` actions), and the one Adam over all of them.
 
 use crate::mlp::{Adam, AdamVariant, CLEANRL_EPS, Mlp, MlpScratch, clip_grad_norm_many};
+use crate::plant::Actions;
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::wrappers::OBS_DIM;
-
-/// Action width of Pendulum.
-pub const ACT_DIM: usize = 1;
 /// Hidden widths of both networks.
 pub const HIDDEN: [usize; 2] = [64, 64];
 /// `layer_init`'s hidden-layer gain.
 pub const HIDDEN_GAIN: f64 = core::f64::consts::SQRT_2;
 /// `layer_init`'s gain on the critic's output layer.
 pub const CRITIC_OUTPUT_GAIN: f64 = 1.0;
-/// `layer_init`'s gain on the actor's output layer (near-zero initial means).
+/// `layer_init`'s gain on the actor's output layer (near-zero initial means, or near-uniform
+/// initial action probabilities).
 pub const ACTOR_OUTPUT_GAIN: f64 = 0.01;
 
-/// `[OBS_DIM, 64, 64, out]`.
-pub fn network_sizes(out: usize) -> Vec<usize> {
-    let mut s = vec![OBS_DIM];
+/// What the actor's outputs mean.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Head {
+    /// `N(actor(s), diag exp(logstd)²)` over `dim` real action values.
+    Gaussian {
+        /// Action dimensions.
+        dim: usize,
+    },
+    /// `Categorical(logits = actor(s))` over `n` actions.
+    Categorical {
+        /// Number of actions.
+        n: usize,
+    },
+}
+
+impl Head {
+    /// The head CleanRL's scripts give a plant with these actions.
+    pub fn for_actions(actions: &Actions) -> Self {
+        match actions {
+            Actions::Box { low, .. } => Head::Gaussian { dim: low.len() },
+            Actions::Discrete(n) => Head::Categorical { n: *n as usize },
+        }
+    }
+
+    /// Actor outputs: the mean's dimensions or the logits.
+    pub fn actor_outputs(&self) -> usize {
+        match *self {
+            Head::Gaussian { dim } => dim,
+            Head::Categorical { n } => n,
+        }
+    }
+
+    /// Values per stored action: the action's dimensions, or 1 (the index as `f32`).
+    pub fn action_width(&self) -> usize {
+        match *self {
+            Head::Gaussian { dim } => dim,
+            Head::Categorical { .. } => 1,
+        }
+    }
+
+    /// Log-std parameters: one per action dimension, none for a categorical head.
+    pub fn logstd_len(&self) -> usize {
+        match *self {
+            Head::Gaussian { dim } => dim,
+            Head::Categorical { .. } => 0,
+        }
+    }
+}
+
+/// `[obs_dim, 64, 64, out]`.
+pub fn network_sizes(obs_dim: usize, out: usize) -> Vec<usize> {
+    let mut s = vec![obs_dim];
     s.extend_from_slice(&HIDDEN);
     s.push(out);
     s
@@ -29,6 +78,7 @@ pub fn network_sizes(out: usize) -> Vec<usize> {
 /// The networks and the log-std, with their gradient accumulators.
 #[derive(Clone, Debug)]
 pub struct Agent {
+    head: Head,
     critic: Mlp,
     actor: Mlp,
     logstd: Vec<f32>,
@@ -36,38 +86,68 @@ pub struct Agent {
 }
 
 impl Agent {
-    /// CleanRL's init: the critic is built (and drawn) first, then the actor mean; log-std 0.
-    pub fn new<R: Rng + ?Sized>(rng: &mut R) -> Self {
-        let critic = Mlp::new_orthogonal(&network_sizes(1), HIDDEN_GAIN, CRITIC_OUTPUT_GAIN, rng);
-        let actor = Mlp::new_orthogonal(&network_sizes(ACT_DIM), HIDDEN_GAIN, ACTOR_OUTPUT_GAIN, rng);
+    /// CleanRL's init: the critic is built (and drawn) first, then the actor; log-std 0.
+    pub fn new<R: Rng + ?Sized>(obs_dim: usize, head: Head, rng: &mut R) -> Self {
+        let critic = Mlp::new_orthogonal(&network_sizes(obs_dim, 1), HIDDEN_GAIN, CRITIC_OUTPUT_GAIN, rng);
+        let actor = Mlp::new_orthogonal(
+            &network_sizes(obs_dim, head.actor_outputs()),
+            HIDDEN_GAIN,
+            ACTOR_OUTPUT_GAIN,
+            rng,
+        );
         Agent {
+            head,
             critic,
             actor,
-            logstd: vec![0.0; ACT_DIM],
-            logstd_grad: vec![0.0; ACT_DIM],
+            logstd: vec![0.0; head.logstd_len()],
+            logstd_grad: vec![0.0; head.logstd_len()],
         }
     }
 
-    /// From stored parameters; errors on a length mismatch.
-    pub fn from_params(critic: &[f32], actor: &[f32], logstd: &[f32]) -> Result<Self, String> {
-        let c = Mlp::zeros(&network_sizes(1));
-        let a = Mlp::zeros(&network_sizes(ACT_DIM));
-        if critic.len() != c.num_params() || actor.len() != a.num_params() || logstd.len() != ACT_DIM {
+    /// From stored parameters; errors, naming the group, on a length mismatch.
+    pub fn from_params(
+        obs_dim: usize,
+        head: Head,
+        critic: &[f32],
+        actor: &[f32],
+        logstd: &[f32],
+    ) -> Result<Self, String> {
+        let (critic_sizes, actor_sizes) = (network_sizes(obs_dim, 1), network_sizes(obs_dim, head.actor_outputs()));
+        for (what, sizes, got) in [
+            ("critic", &critic_sizes, critic.len()),
+            ("actor", &actor_sizes, actor.len()),
+        ] {
+            let expected = Mlp::zeros(sizes).num_params();
+            if got != expected {
+                return Err(format!(
+                    "checkpoint {what}: {got} parameters, a {sizes:?} network has {expected}"
+                ));
+            }
+        }
+        if logstd.len() != head.logstd_len() {
             return Err(format!(
-                "checkpoint: expected {} critic, {} actor and {ACT_DIM} log-std parameters, got {}, {} and {}",
-                c.num_params(),
-                a.num_params(),
-                critic.len(),
-                actor.len(),
-                logstd.len()
+                "checkpoint log-std: {} parameters, the {head:?} head has {}",
+                logstd.len(),
+                head.logstd_len()
             ));
         }
         Ok(Agent {
-            critic: Mlp::from_params(&network_sizes(1), critic),
-            actor: Mlp::from_params(&network_sizes(ACT_DIM), actor),
+            head,
+            critic: Mlp::from_params(&critic_sizes, critic),
+            actor: Mlp::from_params(&actor_sizes, actor),
             logstd: logstd.to_vec(),
-            logstd_grad: vec![0.0; ACT_DIM],
+            logstd_grad: vec![0.0; logstd.len()],
         })
+    }
+
+    /// The head.
+    pub fn head(&self) -> Head {
+        self.head
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.critic.in_dim()
     }
 
     /// The critic `V(obs)`.
@@ -75,12 +155,12 @@ impl Agent {
         &self.critic
     }
 
-    /// The actor mean network.
+    /// The actor: the mean network, or the logits.
     pub fn actor(&self) -> &Mlp {
         &self.actor
     }
 
-    /// `actor_logstd`.
+    /// `actor_logstd` (empty for a categorical head).
     pub fn logstd(&self) -> &[f32] {
         &self.logstd
     }
@@ -100,27 +180,16 @@ impl Agent {
         (&mut self.critic, &mut self.actor, &mut self.logstd)
     }
 
-    /// Mean action and value of one normalized observation (rollout; batch of one).
-    pub fn act_and_value(&self, obs: &[f32; OBS_DIM], scratch: &mut MlpScratch) -> ([f32; ACT_DIM], f32) {
-        let mut mean = [0.0f32; ACT_DIM];
-        let mut value = [0.0f32];
-        self.actor.forward(obs, &mut mean, scratch);
-        self.critic.forward(obs, &mut value, scratch);
-        (mean, value[0])
+    /// The actor's outputs (mean or logits) for one observation (a batch of one).
+    pub fn actor_outputs(&self, obs: &[f32], out: &mut [f32], scratch: &mut MlpScratch) {
+        self.actor.forward(obs, out, scratch);
     }
 
-    /// `V(obs)` of one normalized observation.
-    pub fn value(&self, obs: &[f32; OBS_DIM], scratch: &mut MlpScratch) -> f32 {
+    /// `V(obs)` of one observation.
+    pub fn value(&self, obs: &[f32], scratch: &mut MlpScratch) -> f32 {
         let mut value = [0.0f32];
         self.critic.forward(obs, &mut value, scratch);
         value[0]
-    }
-
-    /// The deterministic action (the actor mean) of one normalized observation.
-    pub fn mean_action(&self, obs: &[f32; OBS_DIM], scratch: &mut MlpScratch) -> [f32; ACT_DIM] {
-        let mut mean = [0.0f32; ACT_DIM];
-        self.actor.forward(obs, &mut mean, scratch);
-        mean
     }
 
     /// Zero every gradient accumulator.
@@ -131,14 +200,14 @@ impl Agent {
     }
 
     /// Training forward passes on a minibatch (kept for [`Agent::backward`]).
-    pub(crate) fn forward_train(&mut self, obs: &[f32], mean: &mut [f32], value: &mut [f32]) {
-        self.actor.forward_train(obs, mean);
+    pub(crate) fn forward_train(&mut self, obs: &[f32], actor_out: &mut [f32], value: &mut [f32]) {
+        self.actor.forward_train(obs, actor_out);
         self.critic.forward_train(obs, value);
     }
 
     /// Backward passes of the last [`Agent::forward_train`], plus the log-std gradient.
-    pub(crate) fn backward(&mut self, d_mean: &[f32], d_value: &[f32], d_logstd: &[f64]) {
-        self.actor.backward(d_mean);
+    pub(crate) fn backward(&mut self, d_actor: &[f32], d_value: &[f32], d_logstd: &[f64]) {
+        self.actor.backward(d_actor);
         self.critic.backward(d_value);
         for (g, d) in self.logstd_grad.iter_mut().zip(d_logstd) {
             *g += *d as f32;
@@ -177,7 +246,7 @@ impl AgentOptimizer {
         AgentOptimizer {
             critic: adam(agent.critic.num_params()),
             actor: adam(agent.actor.num_params()),
-            logstd: adam(ACT_DIM),
+            logstd: adam(agent.logstd.len()),
         }
     }
 
@@ -185,7 +254,7 @@ impl AgentOptimizer {
     pub fn check(&self, agent: &Agent) -> Result<(), String> {
         let sized = self.critic.num_params() == agent.critic.num_params()
             && self.actor.num_params() == agent.actor.num_params()
-            && self.logstd.num_params() == ACT_DIM;
+            && self.logstd.num_params() == agent.logstd.len();
         let in_step =
             self.critic.step_count() == self.actor.step_count() && self.actor.step_count() == self.logstd.step_count();
         if sized && in_step {

@@ -1,6 +1,7 @@
 //! The hyperparameters of CleanRL's `rpo_continuous_action.py` / `ppo_continuous_action.py`
-//! (the paper's Table 5) and their checks.
+//! (the paper's Table 5) and `ppo.py` (discrete actions), and their checks.
 
+use crate::plant::{Actions, Plant};
 use serde::{Deserialize, Serialize};
 
 /// Which CleanRL script is reproduced.
@@ -19,13 +20,14 @@ pub enum Variant {
 pub struct RpoConfig {
     /// RPO or PPO.
     pub variant: Variant,
-    /// Environment id (only `Pendulum-v1`).
+    /// Environment id: a registered plant's (`RpoTrainer::new`), or the id of the plant given to
+    /// `RpoTrainer::with_plant`.
     pub env_id: String,
     /// Environment steps of the whole run; also the horizon of the learning-rate annealing.
     pub total_timesteps: u64,
     /// Adam learning rate at the first iteration.
     pub learning_rate: f64,
-    /// Parallel environments (only 1, as in Table 5).
+    /// Parallel environments (a box plant: only 1, as in Table 5; `ppo.py` uses 4).
     pub num_envs: usize,
     /// Steps per environment per iteration (the batch).
     pub num_steps: usize,
@@ -98,6 +100,52 @@ impl RpoConfig {
         }
     }
 
+    /// CleanRL's `ppo.py` defaults, the script for `Discrete(n)` action spaces: a categorical
+    /// head, 4 environments of 128 steps, 4 minibatches and 4 epochs, learning rate 2.5e-4
+    /// (annealed), entropy coefficient 0.01, and no observation or reward normalization. Its
+    /// `env_id` default, CartPole-v1, and its 500 000 steps.
+    pub fn ppo_discrete() -> Self {
+        RpoConfig {
+            variant: Variant::Ppo,
+            env_id: "CartPole-v1".into(),
+            total_timesteps: 500_000,
+            learning_rate: 2.5e-4,
+            num_envs: 4,
+            num_steps: 128,
+            anneal_lr: true,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            num_minibatches: 4,
+            update_epochs: 4,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.01,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            rpo_alpha: 0.0,
+            seed: 1,
+        }
+    }
+
+    /// The defaults of the CleanRL script `variant` runs on `plant` ([`RpoConfig::rpo`] or
+    /// [`RpoConfig::ppo`] on a box, [`RpoConfig::ppo_discrete`] on `Discrete(n)`), for that
+    /// plant. RPO on a discrete plant is refused: its noise perturbs a Gaussian mean, which a
+    /// categorical head does not have.
+    pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, String> {
+        let base = match (variant, plant.actions()) {
+            (Variant::Rpo, Actions::Box { .. }) => Self::rpo(),
+            (Variant::Ppo, Actions::Box { .. }) => Self::ppo(),
+            (Variant::Ppo, Actions::Discrete(_)) => Self::ppo_discrete(),
+            (Variant::Rpo, Actions::Discrete(n)) => return Err(rpo_on_discrete(&plant.id(), n)),
+        };
+        Ok(RpoConfig {
+            env_id: plant.id(),
+            ..base
+        })
+    }
+
     /// `num_envs · num_steps`.
     pub fn batch_size(&self) -> usize {
         self.num_envs * self.num_steps
@@ -137,14 +185,8 @@ impl RpoConfig {
     pub fn validate(&self) -> Result<(), String> {
         let fail = |m: &str| Err(m.to_owned());
         let finite_non_negative = |x: f64| x.is_finite() && x >= 0.0;
-        if self.env_id != "Pendulum-v1" {
-            return Err(format!("env_id {:?}: only Pendulum-v1 is supported", self.env_id));
-        }
-        if self.num_envs != 1 {
-            return fail("num_envs must be 1 (the only setting of Table 5)");
-        }
-        if self.num_steps == 0 || self.num_minibatches == 0 {
-            return fail("num_steps and num_minibatches must be at least 1");
+        if self.num_envs == 0 || self.num_steps == 0 || self.num_minibatches == 0 {
+            return fail("num_envs, num_steps and num_minibatches must be at least 1");
         }
         // CleanRL would run a short last minibatch; refusing it keeps every minibatch the same
         // size and avoids a one-sample minibatch, whose unbiased std is NaN.
@@ -185,4 +227,41 @@ impl RpoConfig {
         }
         Ok(())
     }
+
+    /// [`RpoConfig::validate`], and that the configuration can run on a plant with `actions`:
+    /// RPO needs a box, and a box plant runs one environment (CleanRL normalizes observations per
+    /// environment, and the evaluation freezes the statistics of the one there is).
+    pub fn validate_for(&self, env_id: &str, actions: &Actions) -> Result<(), String> {
+        self.validate()?;
+        match actions {
+            Actions::Discrete(n) if self.variant == Variant::Rpo => Err(rpo_on_discrete(env_id, *n)),
+            Actions::Discrete(0) => Err(format!("{env_id}: a Discrete(0) action space has no action to take")),
+            Actions::Discrete(_) => Ok(()),
+            Actions::Box { .. } if self.num_envs != 1 => Err(format!(
+                "num_envs {}: a box plant ({env_id}) runs one environment (each has its own \
+                 observation statistics, and the evaluation freezes the one there is)",
+                self.num_envs
+            )),
+            Actions::Box { low, high } => {
+                if low.is_empty() || low.len() != high.len() {
+                    return Err(format!(
+                        "{env_id}: an action box needs one low and one high bound per dimension"
+                    ));
+                }
+                // ClipAction clamps to the box; `f32::clamp` needs ordered, non-NaN bounds.
+                if low.iter().zip(high).any(|(l, h)| l.is_nan() || h.is_nan() || l > h) {
+                    return Err(format!("{env_id}: action box {low:?}..{high:?} is not ordered"));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Why `--algo rpo` cannot run on a discrete plant.
+fn rpo_on_discrete(env_id: &str, n: u32) -> String {
+    format!(
+        "{env_id} has a Discrete({n}) action space: RPO perturbs a Gaussian action mean, so it needs \
+         a box; use --algo ppo (CleanRL's ppo.py, a categorical head) for a discrete plant"
+    )
 }

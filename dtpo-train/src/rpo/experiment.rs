@@ -1,5 +1,6 @@
 //! The acceptance experiment: a full run, the step at which the moving average of training
-//! returns first reaches −200, and the final deterministic evaluation.
+//! returns first reaches the plant's target (−200 on Pendulum, gymnasium's threshold elsewhere:
+//! `registry::target_return`), and the final deterministic evaluation.
 
 use serde::Serialize;
 
@@ -10,8 +11,6 @@ use crate::dtpo::final_start_states;
 
 /// Episodes in the moving average of the acceptance criterion.
 pub const MOVING_AVERAGE_WINDOW: usize = 20;
-/// The return the moving average has to reach.
-pub const TARGET_RETURN: f64 = -200.0;
 
 /// The `global_step` of the first episode at which the mean of the last `window` episodic
 /// returns is `≥ threshold` (`None` if never, or with fewer than `window` episodes).
@@ -43,8 +42,10 @@ pub struct ExperimentReport {
     pub total_timesteps: u64,
     /// Training episodes that ended.
     pub episodes: usize,
-    /// `global_step` at which the 20-episode moving average first reached −200.
-    pub first_reach_200: Option<u64>,
+    /// The plant's target return (`None`: it has none, and nothing is reached).
+    pub target_return: Option<f64>,
+    /// `global_step` at which the 20-episode moving average first reached the target.
+    pub first_reach_target: Option<u64>,
     /// The 20-episode moving average at the end of training.
     pub final_moving_average: Option<f64>,
     /// Mean undiscounted return of the deterministic evaluation on `final_start_states(seed, n)`.
@@ -77,10 +78,7 @@ pub fn run_experiment(
     let train_seconds = trainer.wall_seconds();
     let clock = std::time::Instant::now();
     let cfg = trainer.config();
-    let eval = trainer.evaluate(
-        &final_start_states(trainer.plant().as_ref(), cfg.seed, eval_episodes),
-        cfg.gamma,
-    );
+    let eval = trainer.evaluate(&final_start_states(trainer.plant(), cfg.seed, eval_episodes), cfg.gamma);
     let eval_seconds = clock.elapsed().as_secs_f64();
     let tail = episodes.len().saturating_sub(MOVING_AVERAGE_WINDOW);
     let final_moving_average = (episodes.len() >= MOVING_AVERAGE_WINDOW)
@@ -90,7 +88,10 @@ pub fn run_experiment(
         seed: cfg.seed,
         total_timesteps: trainer.timesteps(),
         episodes: episodes.len(),
-        first_reach_200: first_moving_average_at_least(&episodes, MOVING_AVERAGE_WINDOW, TARGET_RETURN),
+        target_return: trainer.target_return(),
+        first_reach_target: trainer
+            .target_return()
+            .and_then(|target| first_moving_average_at_least(&episodes, MOVING_AVERAGE_WINDOW, target)),
         final_moving_average,
         eval_mean: eval.mean_return(),
         eval_sem: eval.sem_return(),
@@ -116,7 +117,7 @@ mod acceptance {
                     "  step {:>8}  return {:>9.1}  std {:.3}  v_loss {:.4}  ev {:.3}",
                     m.timesteps,
                     m.mean_episodic_return().unwrap_or(f64::NAN),
-                    m.action_std,
+                    m.action_std.unwrap_or(f64::NAN),
                     m.v_loss,
                     m.explained_variance
                 );
@@ -139,7 +140,7 @@ mod acceptance {
                 ..RpoConfig::rpo()
             });
             assert!(
-                report.first_reach_200.is_some_and(|s| s <= 500_000),
+                report.first_reach_target.is_some_and(|s| s <= 500_000),
                 "seed {seed}: {report:?}"
             );
         }

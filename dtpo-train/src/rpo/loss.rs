@@ -3,18 +3,23 @@
 //! `loss = pg_loss − ent_coef·entropy + vf_coef·v_loss` with
 //! * `pg_loss = mean(max(−A·r, −A·clip(r, 1 ± clip_coef)))`, `r = exp(logp_new − logp_old)`,
 //! * `v_loss = ½·mean(max((V − R)², (V_old + clip(V − V_old, ±clip_coef) − R)²))`,
-//! * the Gaussian `N(μ + z, exp(logstd))` of the stored (unclipped) action, `z` the RPO noise.
+//! * the policy's log-probability of the stored action: for the Gaussian head, of the
+//!   (unclipped) action under `N(μ + z, exp(logstd))`, `z` the RPO noise; for the categorical
+//!   head, of the action index under `softmax(logits)`.
 //!
-//! Gradients flow to the actor mean through `∂logp/∂μ = (a − μ')/σ²`, to the log-std through
-//! `∂logp/∂logσ = ((a − μ')/σ)² − 1` and the entropy's `∂/∂logσ = 1`, and to the critic
-//! through the value loss.
+//! Gradients flow to the critic through the value loss, and to the actor:
+//! * Gaussian: to the mean through `∂logp/∂μ = (a − μ')/σ²`, to the log-std through
+//!   `∂logp/∂logσ = ((a − μ')/σ)² − 1` and the entropy's `∂/∂logσ = 1`;
+//! * categorical: to the logits through `∂logp_a/∂lⱼ = [j = a] − pⱼ` and the entropy's
+//!   `∂H/∂lⱼ = −pⱼ(log pⱼ + H)` (the entropy depends on the state here, so it is a per-sample
+//!   mean, not a constant).
 
 use crate::mlp::clipped_value_loss;
 use dtpo_core::gaussian::LOG_2PI;
 use rand_core::Rng;
 
-use super::agent::{ACT_DIM, Agent};
-use super::wrappers::OBS_DIM;
+use super::agent::{Agent, Head};
+use super::categorical;
 
 /// `log N(a; μ, exp(logσ)²)` of one dimension, in f64 (torch's `Normal.log_prob`).
 pub fn log_density(a: f64, mean: f64, logstd: f64) -> f64 {
@@ -78,9 +83,9 @@ pub struct LossCoefs {
 /// One minibatch, gathered from the rollout.
 #[derive(Clone, Debug, Default)]
 pub struct Minibatch {
-    /// Normalized observations, `b × OBS_DIM`.
+    /// What the policy saw (normalized on a box plant), `b × obs_dim`.
     pub obs: Vec<f32>,
-    /// Stored unclipped actions, `b × ACT_DIM`.
+    /// Stored actions, `b × Head::action_width`: unclipped values, or the index as `f32`.
     pub actions: Vec<f32>,
     /// Rollout log-probabilities.
     pub old_logp: Vec<f64>,
@@ -90,7 +95,7 @@ pub struct Minibatch {
     pub returns: Vec<f32>,
     /// Rollout values `V_old`.
     pub values: Vec<f32>,
-    /// RPO noise on the mean, `b × ACT_DIM` (zeros for PPO).
+    /// RPO noise on the mean, `b × dim` (zeros for PPO; unused by a categorical head).
     pub noise: Vec<f32>,
 }
 
@@ -139,49 +144,34 @@ pub struct MinibatchStats {
 /// Scratch buffers of [`loss_and_grad`], grown on first use.
 #[derive(Clone, Debug, Default)]
 pub struct LossScratch {
-    mean: Vec<f32>,
+    actor_out: Vec<f32>,
     value: Vec<f32>,
-    d_mean: Vec<f32>,
+    d_actor: Vec<f32>,
     d_value: Vec<f32>,
     adv: Vec<f64>,
+    logp: Vec<f64>,
+    d_logits: Vec<f64>,
 }
 
-/// Zeroes the agent's gradients, runs the minibatch forward, and accumulates the gradient of
-/// the loss into the agent (no clipping, no step). Returns the minibatch statistics.
-pub fn loss_and_grad(agent: &mut Agent, mb: &Minibatch, coefs: &LossCoefs, s: &mut LossScratch) -> MinibatchStats {
-    let b = mb.len();
-    debug_assert!(mb.obs.len() == b * OBS_DIM && mb.actions.len() == b * ACT_DIM && mb.noise.len() == b * ACT_DIM);
-    s.mean.resize(b * ACT_DIM, 0.0);
-    s.value.resize(b, 0.0);
-    s.d_mean.resize(b * ACT_DIM, 0.0);
-    s.d_value.resize(b, 0.0);
-    agent.zero_grad();
-    agent.forward_train(&mb.obs, &mut s.mean, &mut s.value);
-    let mut logstd = [0.0f32; ACT_DIM];
-    logstd.copy_from_slice(agent.logstd());
-    let inv_b = 1.0 / b as f64;
+/// What the policy-gradient part of the loss sums over a minibatch.
+#[derive(Clone, Copy, Debug, Default)]
+struct PolicySums {
+    pg_loss: f64,
+    old_kl: f64,
+    kl: f64,
+    clipped: usize,
+}
 
-    normalized_advantages(&mb.advantages, coefs.norm_adv, &mut s.adv);
-
-    let clip = coefs.clip_coef;
-    let (mut pg_loss, mut old_kl, mut kl, mut clipped) = (0.0, 0.0, 0.0, 0usize);
-    let mut d_logstd = [0.0f64; ACT_DIM];
-    for i in 0..b {
-        let row = i * ACT_DIM..(i + 1) * ACT_DIM;
-        // RPO: the perturbed mean, in f32 like `action_mean + z`.
-        let mut perturbed = [0.0f32; ACT_DIM];
-        for (k, p) in perturbed.iter_mut().enumerate() {
-            *p = s.mean[row.start + k] + mb.noise[row.start + k];
-        }
-        let logp = log_prob(&mb.actions[row.clone()], &perturbed, &logstd);
-        let logratio = logp - mb.old_logp[i];
+impl PolicySums {
+    /// Adds one sample's clipped-surrogate term for `logratio` and advantage `a`; returns
+    /// `∂loss/∂logp` of the sample (the `1/b` of the mean included).
+    fn add(&mut self, logratio: f64, a: f64, clip: f64, inv_b: f64) -> f64 {
         let ratio = logratio.exp();
-        old_kl += -logratio;
-        kl += (ratio - 1.0) - logratio;
+        self.old_kl += -logratio;
+        self.kl += (ratio - 1.0) - logratio;
         if (ratio - 1.0).abs() > clip {
-            clipped += 1;
+            self.clipped += 1;
         }
-        let a = s.adv[i];
         let unclipped = -a * ratio;
         let clipped_term = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
         // torch.max: the unclipped branch wins ties; when the clipped branch is strictly
@@ -191,19 +181,35 @@ pub fn loss_and_grad(agent: &mut Agent, mb: &Minibatch, coefs: &LossCoefs, s: &m
         } else {
             (clipped_term, 0.0)
         };
-        pg_loss += term;
-        let d_logp = d_ratio * ratio * inv_b;
-        for (k, &p) in perturbed.iter().enumerate() {
-            let (dm, ds) = log_density_grad(f64::from(mb.actions[row.start + k]), f64::from(p), f64::from(logstd[k]));
-            s.d_mean[row.start + k] = (d_logp * dm) as f32;
-            d_logstd[k] += d_logp * ds;
+        self.pg_loss += term;
+        d_ratio * ratio * inv_b
+    }
+}
+
+/// Zeroes the agent's gradients, runs the minibatch forward, and accumulates the gradient of
+/// the loss into the agent (no clipping, no step). Returns the minibatch statistics.
+pub fn loss_and_grad(agent: &mut Agent, mb: &Minibatch, coefs: &LossCoefs, s: &mut LossScratch) -> MinibatchStats {
+    let b = mb.len();
+    let head = agent.head();
+    let (outs, width) = (head.actor_outputs(), head.action_width());
+    debug_assert!(mb.obs.len() == b * agent.obs_dim() && mb.actions.len() == b * width);
+    s.actor_out.resize(b * outs, 0.0);
+    s.value.resize(b, 0.0);
+    s.d_actor.resize(b * outs, 0.0);
+    s.d_value.resize(b, 0.0);
+    agent.zero_grad();
+    agent.forward_train(&mb.obs, &mut s.actor_out, &mut s.value);
+    let inv_b = 1.0 / b as f64;
+
+    normalized_advantages(&mb.advantages, coefs.norm_adv, &mut s.adv);
+
+    let (sums, entropy, d_logstd) = match head {
+        Head::Gaussian { dim } => gaussian_policy_grad(agent.logstd(), dim, mb, coefs, inv_b, s),
+        Head::Categorical { n } => {
+            let (sums, entropy) = categorical_policy_grad(n, mb, coefs, inv_b, s);
+            (sums, entropy, Vec::new())
         }
-    }
-    // −ent_coef·mean(Σ_d (logσ_d + c)): ∂/∂logσ_d = −ent_coef.
-    for d in &mut d_logstd {
-        *d -= coefs.ent_coef;
-    }
-    let entropy = entropy(&logstd);
+    };
 
     let vclip = coefs.clip_vloss.then_some(coefs.clip_coef as f32);
     let v_loss = clipped_value_loss(&s.value, &mb.returns, &mb.values, vclip, &mut s.d_value);
@@ -211,18 +217,83 @@ pub fn loss_and_grad(agent: &mut Agent, mb: &Minibatch, coefs: &LossCoefs, s: &m
     for d in &mut s.d_value {
         *d *= vf;
     }
-    agent.backward(&s.d_mean, &s.d_value, &d_logstd);
+    agent.backward(&s.d_actor, &s.d_value, &d_logstd);
 
-    let pg_loss = pg_loss * inv_b;
+    let pg_loss = sums.pg_loss * inv_b;
     MinibatchStats {
         loss: pg_loss - coefs.ent_coef * entropy + coefs.vf_coef * v_loss,
         pg_loss,
         v_loss,
         entropy,
-        old_approx_kl: old_kl * inv_b,
-        approx_kl: kl * inv_b,
-        clipfrac: clipped as f64 * inv_b,
+        old_approx_kl: sums.old_kl * inv_b,
+        approx_kl: sums.kl * inv_b,
+        clipfrac: sums.clipped as f64 * inv_b,
     }
+}
+
+/// The Gaussian head's surrogate over the minibatch: writes `∂loss/∂μ` into `s.d_actor` and
+/// returns the sums, the (state-independent) entropy and `∂loss/∂logσ`.
+fn gaussian_policy_grad(
+    logstd: &[f32],
+    dim: usize,
+    mb: &Minibatch,
+    coefs: &LossCoefs,
+    inv_b: f64,
+    s: &mut LossScratch,
+) -> (PolicySums, f64, Vec<f64>) {
+    debug_assert!(mb.noise.len() == mb.len() * dim && logstd.len() == dim);
+    let mut sums = PolicySums::default();
+    let mut d_logstd = vec![0.0f64; dim];
+    let mut perturbed = vec![0.0f32; dim];
+    for i in 0..mb.len() {
+        let row = i * dim..(i + 1) * dim;
+        // RPO: the perturbed mean, in f32 like `action_mean + z`.
+        for (k, p) in perturbed.iter_mut().enumerate() {
+            *p = s.actor_out[row.start + k] + mb.noise[row.start + k];
+        }
+        let logp = log_prob(&mb.actions[row.clone()], &perturbed, logstd);
+        let d_logp = sums.add(logp - mb.old_logp[i], s.adv[i], coefs.clip_coef, inv_b);
+        for (k, &p) in perturbed.iter().enumerate() {
+            let (dm, ds) = log_density_grad(f64::from(mb.actions[row.start + k]), f64::from(p), f64::from(logstd[k]));
+            s.d_actor[row.start + k] = (d_logp * dm) as f32;
+            d_logstd[k] += d_logp * ds;
+        }
+    }
+    // −ent_coef·mean(Σ_d (logσ_d + c)): ∂/∂logσ_d = −ent_coef.
+    for d in &mut d_logstd {
+        *d -= coefs.ent_coef;
+    }
+    (sums, entropy(logstd), d_logstd)
+}
+/// The categorical head's surrogate and entropy bonus over the minibatch: writes `∂loss/∂l`
+/// into `s.d_actor` and returns the sums and the mean entropy.
+fn categorical_policy_grad(
+    n: usize,
+    mb: &Minibatch,
+    coefs: &LossCoefs,
+    inv_b: f64,
+    s: &mut LossScratch,
+) -> (PolicySums, f64) {
+    s.logp.resize(n, 0.0);
+    s.d_logits.resize(n, 0.0);
+    let mut sums = PolicySums::default();
+    let mut entropy_sum = 0.0;
+    for i in 0..mb.len() {
+        let row = i * n..(i + 1) * n;
+        categorical::log_softmax(&s.actor_out[row.clone()], &mut s.logp);
+        // The stored index is exact in f32 (the rollout wrote `i as f32`, with i < n).
+        let action = mb.actions[i] as usize;
+        let d_logp = sums.add(s.logp[action] - mb.old_logp[i], s.adv[i], coefs.clip_coef, inv_b);
+        let h = categorical::entropy(&s.logp);
+        entropy_sum += h;
+        categorical::log_prob_grad(&s.logp, action, d_logp, &mut s.d_logits);
+        // −ent_coef·mean(H): each sample's share of the bonus.
+        categorical::add_entropy_grad(&s.logp, h, -coefs.ent_coef * inv_b, &mut s.d_logits);
+        for (d, &g) in s.d_actor[row].iter_mut().zip(&s.d_logits) {
+            *d = g as f32;
+        }
+    }
+    (sums, entropy_sum * inv_b)
 }
 
 /// `(A − mean)/(std + 1e-8)` with the unbiased std when `normalize`, else `A`, into `out`.

@@ -3,14 +3,20 @@
 use dtpo_core::env::{Env, Pendulum};
 use rand_core::SeedableRng;
 
-use super::agent::{ACT_DIM, Agent};
+use super::agent::{Agent, Head};
 use super::loss::{
     LossCoefs, LossScratch, Minibatch, draw_noise, log_density, log_density_grad, log_prob, loss_and_grad,
 };
-use super::wrappers::{NormalizedPendulum, OBS_DIM, RMS_INITIAL_COUNT, RewardNormalizer, RunningMeanStd};
+use super::wrappers::{RMS_INITIAL_COUNT, RewardNormalizer, RunningMeanStd, WrappedEnv, clip_action};
 use super::*;
 use crate::mlp::init::uniform_f64;
+use crate::plant::{Actions, EnvPlant, Plant};
 use crate::rng::TrainRng;
+
+/// Pendulum's observation width.
+const OBS_DIM: usize = 3;
+/// Pendulum's action width.
+const ACT_DIM: usize = 1;
 
 fn rng(seed: u64) -> TrainRng {
     TrainRng::seed_from_u64(seed)
@@ -98,6 +104,10 @@ fn bad_configurations_are_errors() {
         },
         RpoConfig {
             env_id: "HalfCheetah-v4".into(),
+            ..RpoConfig::rpo()
+        },
+        RpoConfig {
+            num_envs: 0,
             ..RpoConfig::rpo()
         },
         RpoConfig {
@@ -197,13 +207,19 @@ fn running_mean_std_matches_a_two_pass_computation() {
 
 #[test]
 fn clip_action_is_pendulums_action_box() {
-    let (lo, hi) = Pendulum::default().action_bounds();
-    assert_eq!((lo[0], hi[0]), (-wrappers::MAX_TORQUE, wrappers::MAX_TORQUE));
-    assert_eq!(
-        [-7.0, -1.5, 0.25, 3.0].map(wrappers::clip_action),
-        [-2.0, -1.5, 0.25, 2.0]
-    );
-    assert!(wrappers::clip_action(f32::NAN).is_nan());
+    let Actions::Box { low, high } = EnvPlant::new(Pendulum::default()).actions() else {
+        panic!("Pendulum has a box")
+    };
+    assert_eq!((low.as_slice(), high.as_slice()), (&[-2.0f32][..], &[2.0f32][..]));
+    let clipped = [-7.0, -1.5, 0.25, 3.0].map(|a| {
+        let mut out = [0.0f32];
+        clip_action(&[a], &low, &high, &mut out);
+        out[0]
+    });
+    assert_eq!(clipped, [-2.0, -1.5, 0.25, 2.0]);
+    let mut out = [0.0f32];
+    clip_action(&[f32::NAN], &low, &high, &mut out);
+    assert!(out[0].is_nan());
 }
 
 #[test]
@@ -237,10 +253,11 @@ fn reward_normalizer_accumulates_discounted_returns_cut_only_by_termination() {
 #[test]
 fn wrapped_pendulum_normalizes_autoresets_and_never_resets_the_return_accumulator() {
     let gamma = 0.99;
-    let mut wrapped = NormalizedPendulum::new(gamma);
+    let mut wrapped = WrappedEnv::new(EnvPlant::boxed(Pendulum::default()), gamma);
     let mut raw = Pendulum::default();
     let (mut r1, mut r2) = (rng(3), rng(3));
-    let _ = wrapped.reset(&mut r1);
+    let mut obs = [0.0f32; OBS_DIM];
+    wrapped.reset(&mut r1, &mut obs);
     let mut raw_obs = raw.reset(&mut r2);
     let mut obs_rms = RunningMeanStd::new(OBS_DIM);
     obs_rms.update_one(&raw_obs.map(f64::from));
@@ -248,7 +265,7 @@ fn wrapped_pendulum_normalizes_autoresets_and_never_resets_the_return_accumulato
     for i in 0..450 {
         // A torque outside the bounds exercises ClipAction.
         let action = if i % 3 == 0 { 5.0 } else { -0.7 };
-        let s = wrapped.step(action, &mut r1);
+        let s = wrapped.step(&[action], &mut r1, &mut obs);
         let raw_step = raw.step(&[action.clamp(-2.0, 2.0)]);
         episode_return += raw_step.reward;
         ret = ret * gamma + raw_step.reward; // Pendulum never terminates
@@ -264,16 +281,20 @@ fn wrapped_pendulum_normalizes_autoresets_and_never_resets_the_return_accumulato
         } else {
             assert_eq!(s.episode, None);
         }
-        assert_eq!(wrapped.reward_normalizer().ret, ret, "step {i}");
-        assert_eq!(wrapped.obs_normalizer().rms, obs_rms, "step {i}");
+        assert_eq!(wrapped.reward_normalizer().unwrap().ret, ret, "step {i}");
+        let norm = wrapped.obs_normalizer().unwrap();
+        assert_eq!(norm.rms, obs_rms, "step {i}");
         // The returned observation is the current raw one (the reset one after a done),
         // normalized with the statistics that include it.
-        assert_eq!(s.obs, wrapped.obs_normalizer().apply(raw_obs));
-        assert!(s.obs.iter().all(|x| x.abs() <= 10.0) && s.reward.abs() <= 10.0);
+        let mut expected = [0.0f32; OBS_DIM];
+        norm.apply(&raw_obs, &mut expected);
+        assert_eq!(obs, expected);
+        assert!(obs.iter().all(|x| x.abs() <= 10.0) && s.reward.abs() <= 10.0);
     }
     assert_eq!(ended.len(), 2);
     // 450 step observations and 3 reset observations.
-    assert!((wrapped.obs_normalizer().rms.count - (453.0 + RMS_INITIAL_COUNT)).abs() < 1e-9);
+    let count = wrapped.obs_normalizer().unwrap().rms.count;
+    assert!((count - (453.0 + RMS_INITIAL_COUNT)).abs() < 1e-9);
 }
 
 // ------------------------------------------------------------------ Gaussian and loss
@@ -335,7 +356,7 @@ fn kink_free_minibatch(agent: &Agent, b: usize, seed: u64) -> Minibatch {
 
 #[test]
 fn minibatch_loss_gradient_matches_finite_differences() {
-    let mut agent = Agent::new(&mut rng(11));
+    let mut agent = Agent::new(OBS_DIM, Head::Gaussian { dim: ACT_DIM }, &mut rng(11));
     agent.logstd_mut()[0] = -0.3;
     let coefs = LossCoefs {
         clip_coef: 0.2,
@@ -464,7 +485,7 @@ fn corrupt_checkpoints_are_errors() {
     cp.actor.pop();
     assert!(RpoTrainer::from_checkpoint(cp).is_err());
     let mut cp = t.checkpoint();
-    cp.env.obs.rms.mean.pop();
+    cp.envs[0].normalizers.as_mut().unwrap().obs.rms.mean.pop();
     assert!(RpoTrainer::from_checkpoint(cp).is_err());
     let mut cp = t.checkpoint();
     cp.timesteps = 5;
@@ -490,21 +511,23 @@ fn iteration_metrics_report_training_episodes() {
 fn evaluation_is_deterministic_and_leaves_the_statistics_alone() {
     let mut t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
     t.step();
-    let before = t.obs_normalizer().clone();
-    let starts = crate::dtpo::final_start_states(t.plant().as_ref(), 1, 5);
+    let before = t.obs_normalizer().unwrap().clone();
+    let starts = crate::dtpo::final_start_states(t.plant(), 1, 5);
     let a = t.evaluate(&starts, 0.99);
     let b = t.evaluate(&starts, 0.99);
     assert_eq!(a, b);
-    assert_eq!(t.obs_normalizer(), &before);
+    assert_eq!(t.obs_normalizer(), Some(&before));
     assert_eq!(a.returns.len(), 5);
     assert!(a.returns.iter().zip(&a.discounted).all(|(r, d)| *r <= 0.0 && *r <= *d));
     // The same episode flown by hand.
     let mut env = Pendulum::default();
     let mut obs = env.reset_to(starts[2].decode().unwrap());
-    let mut scratch = crate::mlp::MlpScratch::new();
+    let mut scratch = PolicyScratch::default();
     let mut ret = 0.0;
     for _ in 0..200 {
-        let s = env.step(&[t.deterministic_torque(obs, &mut scratch)]);
+        let mut torque = [0.0f32];
+        t.deterministic_action(&obs, &mut torque, &mut scratch);
+        let s = env.step(&torque);
         ret += s.reward;
         obs = s.obs;
     }

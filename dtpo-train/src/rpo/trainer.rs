@@ -1,32 +1,34 @@
-//! The CleanRL training loop, one 2048-step iteration at a time, with checkpoints.
+//! The CleanRL training loop, one `num_envs · num_steps` iteration at a time, with checkpoints.
 //!
 //! Iteration `k` (1-based, as CleanRL counts): set the annealed learning rate → roll out
-//! `num_steps` steps with `a ~ N(μ(s), σ)` (no noise), storing the unclipped `a`, `logp(a)`
-//! and `V(s)` → bootstrap with `V(next_obs)` → GAE → `R = A + V` → `update_epochs` epochs of
-//! shuffled minibatches (RPO noise on every forward) with a joint gradient-norm clip and one
+//! `num_steps` steps in each environment with `a ~ N(μ(s), σ)` (no noise) or
+//! `a ~ Categorical(logits(s))`, storing the unclipped `a` (or the index), `logp(a)` and `V(s)`
+//! → bootstrap with `V(next_obs)` per environment → GAE → `R = A + V` → `update_epochs` epochs
+//! of shuffled minibatches (RPO noise on every forward) with a joint gradient-norm clip and one
 //! Adam step each → optional `target_kl` break after an epoch.
 //!
 //! Randomness comes from `rng::stream(seed, …, k)`: `Rollout` (action noise and resets),
 //! `PolicyShuffle` and `RpoNoise`; the initial reset uses `Rollout` at `u64::MAX` and the
 //! initial parameters `Init`. So a checkpoint needs no generator state, only the parameters,
-//! Adam, the wrapper statistics and the environment.
+//! Adam, the wrapper statistics and the environments.
 
 use std::time::Instant;
 
 use crate::gae;
 use crate::mlp::init::shuffle;
 use crate::mlp::{MlpScratch, explained_variance};
-use crate::plant::{EnvPlant, Plant, PlantState};
+use crate::plant::{Actions, Plant, PlantState};
+use crate::registry;
 use crate::rng::{Stream, stream};
 use crate::rollout::Evaluation;
-use dtpo_core::env::Pendulum;
 use dtpo_core::gaussian::standard_normal;
 use serde::{Deserialize, Serialize};
 
-use super::agent::{ACT_DIM, Agent, AgentOptimizer};
+use super::agent::{Agent, AgentOptimizer, Head};
+use super::categorical;
 use super::config::RpoConfig;
 use super::loss::{LossCoefs, LossScratch, Minibatch, MinibatchStats, draw_noise, log_prob, loss_and_grad};
-use super::wrappers::{EnvSnapshot, NormalizedPendulum, OBS_DIM, ObsNormalizer, TrainingEpisode, clip_action};
+use super::wrappers::{EnvSnapshot, ObsNormalizer, TrainingEpisode, WrappedEnv, clip_action};
 
 /// Everything needed to continue a run bit-identically.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -41,16 +43,16 @@ pub struct RpoCheckpoint {
     pub wall_seconds: f64,
     /// Critic parameters (`Mlp` layout).
     pub critic: Vec<f32>,
-    /// Actor-mean parameters.
+    /// Actor parameters (the mean or the logits).
     pub actor: Vec<f32>,
-    /// `actor_logstd`.
+    /// `actor_logstd` (empty for a categorical head).
     pub logstd: Vec<f32>,
     /// Adam state.
     pub optimizer: AgentOptimizer,
-    /// The wrapped environment.
-    pub env: EnvSnapshot,
-    /// The normalized observation the next iteration starts from.
-    pub next_obs: [f32; OBS_DIM],
+    /// The wrapped environments, one per `num_envs`.
+    pub envs: Vec<EnvSnapshot>,
+    /// The observations the next iteration starts from, `num_envs × obs_dim`.
+    pub next_obs: Vec<f32>,
 }
 
 /// What one iteration reports (CleanRL's TensorBoard scalars). The losses and KLs are those of
@@ -79,8 +81,9 @@ pub struct RpoIterationMetrics {
     pub clipfrac: f64,
     /// Explained variance of the rollout values for the returns.
     pub explained_variance: f64,
-    /// `exp(actor_logstd)` after the update.
-    pub action_std: f64,
+    /// `exp(actor_logstd)` after the update, averaged over the action dimensions (`None` for a
+    /// categorical head).
+    pub action_std: Option<f64>,
     /// Epochs run (fewer than `update_epochs` after a `target_kl` break).
     pub epochs: usize,
     /// Stochastic training episodes that ended in this iteration (raw returns).
@@ -117,14 +120,26 @@ impl Rollout {
     }
 }
 
+/// Buffers of [`RpoTrainer::deterministic_action`], reused from step to step.
+#[derive(Clone, Debug, Default)]
+pub struct PolicyScratch {
+    mlp: MlpScratch,
+    obs: Vec<f32>,
+    out: Vec<f32>,
+}
+
 /// A CleanRL RPO/PPO run in progress.
 #[derive(Debug)]
 pub struct RpoTrainer {
     config: RpoConfig,
+    plant: Box<dyn Plant>,
+    /// The plant's action box (ClipAction of the deterministic policy); `None` when discrete.
+    action_box: Option<(Vec<f32>, Vec<f32>)>,
+    target_return: Option<f64>,
     agent: Agent,
     optimizer: AgentOptimizer,
-    env: NormalizedPendulum,
-    next_obs: [f32; OBS_DIM],
+    envs: Vec<WrappedEnv>,
+    next_obs: Vec<f32>,
     iteration: usize,
     timesteps: u64,
     wall_offset: f64,
@@ -136,29 +151,68 @@ pub struct RpoTrainer {
     loss_scratch: LossScratch,
 }
 
+/// The config names the plant it runs on, and fits its action space.
+fn check_plant(config: &RpoConfig, plant: &dyn Plant) -> Result<(), String> {
+    if config.env_id != plant.id() {
+        return Err(format!(
+            "the config is for {:?}, the plant is {:?}",
+            config.env_id,
+            plant.id()
+        ));
+    }
+    config.validate_for(&config.env_id, &plant.actions())
+}
+
 impl RpoTrainer {
-    /// A new run: initial parameters from `Init`, first reset from `Rollout` at `u64::MAX`.
+    /// A new run on the registered plant `config.env_id`.
     pub fn new(config: RpoConfig) -> Result<Self, String> {
+        let plant = registry::make(&config.env_id)?;
+        Self::with_plant(config, plant)
+    }
+
+    /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
+    /// its id. Initial parameters from `Init`; the environments are reset in order from
+    /// `Rollout` at `u64::MAX`.
+    pub fn with_plant(config: RpoConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
         config.validate()?;
-        let agent = Agent::new(&mut stream(config.seed, Stream::Init, 0));
+        check_plant(&config, plant.as_ref())?;
+        let head = Head::for_actions(&plant.actions());
+        let agent = Agent::new(plant.obs_dim(), head, &mut stream(config.seed, Stream::Init, 0));
         let optimizer = AgentOptimizer::new(&agent, config.learning_rate);
-        let mut env = NormalizedPendulum::new(config.gamma);
-        let next_obs = env.reset(&mut stream(config.seed, Stream::Rollout, u64::MAX));
-        Ok(Self::assemble(config, agent, optimizer, env, next_obs))
+        let obs_dim = plant.obs_dim();
+        let mut rng = stream(config.seed, Stream::Rollout, u64::MAX);
+        let mut next_obs = vec![0.0f32; config.num_envs * obs_dim];
+        let envs = next_obs
+            .chunks_exact_mut(obs_dim)
+            .map(|obs| {
+                let mut env = WrappedEnv::new(plant.clone_box(), config.gamma);
+                env.reset(&mut rng, obs);
+                env
+            })
+            .collect();
+        Ok(Self::assemble(config, plant, agent, optimizer, envs, next_obs))
     }
 
     fn assemble(
         config: RpoConfig,
+        plant: Box<dyn Plant>,
         agent: Agent,
         optimizer: AgentOptimizer,
-        env: NormalizedPendulum,
-        next_obs: [f32; OBS_DIM],
+        envs: Vec<WrappedEnv>,
+        next_obs: Vec<f32>,
     ) -> Self {
+        let action_box = match plant.actions() {
+            Actions::Box { low, high } => Some((low, high)),
+            Actions::Discrete(_) => None,
+        };
         RpoTrainer {
             config,
+            action_box,
+            target_return: registry::target_return(plant.as_ref()),
+            plant,
             agent,
             optimizer,
-            env,
+            envs,
             next_obs,
             iteration: 0,
             timesteps: 0,
@@ -172,16 +226,51 @@ impl RpoTrainer {
         }
     }
 
-    /// Continues a run from a checkpoint.
+    /// Continues a run from a checkpoint, on the registered plant its config names.
     pub fn from_checkpoint(cp: RpoCheckpoint) -> Result<Self, String> {
+        let plant = registry::make(&cp.config.env_id)?;
+        Self::from_checkpoint_with_plant(cp, plant)
+    }
+
+    /// [`RpoTrainer::from_checkpoint`] on the caller's own plant. Every size is checked against
+    /// the plant and the config (a damaged file, or one from another plant or build, is an error
+    /// naming the part, never a panic further down).
+    pub fn from_checkpoint_with_plant(cp: RpoCheckpoint, plant: Box<dyn Plant>) -> Result<Self, String> {
         cp.config.validate()?;
+        check_plant(&cp.config, plant.as_ref())?;
         if cp.iteration > cp.config.num_iterations() || cp.timesteps != (cp.iteration * cp.config.batch_size()) as u64 {
             return Err("checkpoint: iteration and timesteps do not match the configuration".into());
         }
-        let agent = Agent::from_params(&cp.critic, &cp.actor, &cp.logstd)?;
+        let obs_dim = plant.obs_dim();
+        let head = Head::for_actions(&plant.actions());
+        let agent = Agent::from_params(obs_dim, head, &cp.critic, &cp.actor, &cp.logstd)?;
         cp.optimizer.check(&agent)?;
-        let env = NormalizedPendulum::from_snapshot(cp.env, cp.config.gamma)?;
-        let mut t = Self::assemble(cp.config, agent, cp.optimizer, env, cp.next_obs);
+        if cp.envs.len() != cp.config.num_envs {
+            return Err(format!(
+                "checkpoint: {} environments, the config runs {}",
+                cp.envs.len(),
+                cp.config.num_envs
+            ));
+        }
+        if cp.next_obs.len() != cp.config.num_envs * obs_dim {
+            return Err(format!(
+                "checkpoint next observations: {} values, {} environments of {} observations need {}",
+                cp.next_obs.len(),
+                cp.config.num_envs,
+                obs_dim,
+                cp.config.num_envs * obs_dim
+            ));
+        }
+        let envs = cp
+            .envs
+            .into_iter()
+            .enumerate()
+            .map(|(e, s)| {
+                WrappedEnv::from_snapshot(plant.clone_box(), s, cp.config.gamma)
+                    .map_err(|m| format!("environment {e}: {m}"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut t = Self::assemble(cp.config, plant, agent, cp.optimizer, envs, cp.next_obs);
         t.iteration = cp.iteration;
         t.timesteps = cp.timesteps;
         t.wall_offset = cp.wall_seconds;
@@ -199,8 +288,8 @@ impl RpoTrainer {
             actor: self.agent.actor().params().to_vec(),
             logstd: self.agent.logstd().to_vec(),
             optimizer: self.optimizer.clone(),
-            env: self.env.snapshot(),
-            next_obs: self.next_obs,
+            envs: self.envs.iter().map(WrappedEnv::snapshot).collect(),
+            next_obs: self.next_obs.clone(),
         }
     }
 
@@ -214,9 +303,10 @@ impl RpoTrainer {
         &self.agent
     }
 
-    /// The observation statistics the policy was trained with (frozen for evaluation).
-    pub fn obs_normalizer(&self) -> &ObsNormalizer {
-        self.env.obs_normalizer()
+    /// The observation statistics the policy was trained with (frozen for evaluation); `None`
+    /// on a discrete plant, whose policy sees raw observations.
+    pub fn obs_normalizer(&self) -> Option<&ObsNormalizer> {
+        self.envs.first().and_then(WrappedEnv::obs_normalizer)
     }
 
     /// Iterations completed.
@@ -239,28 +329,47 @@ impl RpoTrainer {
         self.iteration >= self.config.num_iterations()
     }
 
-    /// The deterministic torque for a raw Pendulum observation: the actor mean on the
-    /// observation normalized with the current (frozen) statistics, clipped to ±2 as
-    /// ClipAction would.
-    pub fn deterministic_torque(&self, raw_obs: [f32; OBS_DIM], scratch: &mut MlpScratch) -> f32 {
-        let obs = self.env.obs_normalizer().apply(raw_obs);
-        clip_action(self.agent.mean_action(&obs, scratch)[0])
-    }
-
-    /// Flies the deterministic policy for one full episode from each start state with
-    /// dtpo-core's Pendulum, the protocol of `rollout::evaluate`. The statistics stay frozen.
-    pub fn evaluate(&self, starts: &[PlantState], gamma: f64) -> Evaluation {
-        let mut scratch = MlpScratch::new();
-        let plant = EnvPlant::new(Pendulum::default());
-        crate::rollout::evaluate_with(&plant, starts, gamma, |obs, action| {
-            let obs: [f32; OBS_DIM] = obs.try_into().expect("Pendulum observations");
-            action[0] = self.deterministic_torque(obs, &mut scratch);
-        })
-    }
-
     /// The plant it trains on, as the shared evaluation protocol drives it.
-    pub fn plant(&self) -> Box<dyn Plant> {
-        EnvPlant::boxed(Pendulum::default())
+    pub fn plant(&self) -> &dyn Plant {
+        self.plant.as_ref()
+    }
+
+    /// The return the "first reach" figures measure (see [`registry::target_return`]).
+    pub fn target_return(&self) -> Option<f64> {
+        self.target_return
+    }
+
+    /// The deterministic action for a raw observation, into `action` (the plant's action
+    /// width). Box: the actor mean on the observation normalized with the current (frozen)
+    /// statistics, clipped to the box as ClipAction would. Discrete: the most probable action
+    /// (`argmax` of the logits on the raw observation), as `[i as f32]`.
+    pub fn deterministic_action(&self, raw_obs: &[f32], action: &mut [f32], scratch: &mut PolicyScratch) {
+        let PolicyScratch { mlp, obs, out } = scratch;
+        out.resize(self.agent.head().actor_outputs(), 0.0);
+        match &self.action_box {
+            Some((low, high)) => {
+                let norm = self
+                    .obs_normalizer()
+                    .expect("a box plant's wrapper stack normalizes observations");
+                obs.resize(raw_obs.len(), 0.0);
+                norm.apply(raw_obs, obs);
+                self.agent.actor_outputs(obs, out, mlp);
+                clip_action(out, low, high, action);
+            }
+            None => {
+                self.agent.actor_outputs(raw_obs, out, mlp);
+                action[0] = categorical::argmax(out) as f32;
+            }
+        }
+    }
+
+    /// Flies the deterministic policy for one full episode from each start state, the protocol
+    /// of `rollout::evaluate` (so returns compare with the trees'). The statistics stay frozen.
+    pub fn evaluate(&self, starts: &[PlantState], gamma: f64) -> Evaluation {
+        let mut scratch = PolicyScratch::default();
+        crate::rollout::evaluate_with(self.plant.as_ref(), starts, gamma, |obs, action| {
+            self.deterministic_action(obs, action, &mut scratch);
+        })
     }
 
     /// Runs one iteration. Returns `None` when the run is finished (nothing was done).
@@ -278,6 +387,9 @@ impl RpoTrainer {
 
         self.iteration = k;
         self.timesteps += self.config.batch_size() as u64;
+        let logstd = self.agent.logstd();
+        let action_std =
+            (!logstd.is_empty()).then(|| logstd.iter().map(|s| f64::from(*s).exp()).sum::<f64>() / logstd.len() as f64);
         Some(RpoIterationMetrics {
             iteration: k,
             timesteps: self.timesteps,
@@ -290,60 +402,86 @@ impl RpoTrainer {
             approx_kl: last.approx_kl,
             clipfrac,
             explained_variance: explained_variance(&self.rollout.values, &returns),
-            action_std: f64::from(self.agent.logstd()[0]).exp(),
+            action_std,
             epochs,
             episodes,
         })
     }
 
-    /// The rollout of iteration `k`; returns the training episodes that ended in it.
+    /// The rollout of iteration `k`; returns the training episodes that ended in it. Each step
+    /// acts in every environment in turn (`t`-major storage, `index = t·num_envs + e`).
     fn collect(&mut self, k: usize) -> Vec<TrainingEpisode> {
         let mut rng = stream(self.config.seed, Stream::Rollout, k as u64);
-        let mut logstd = [0.0f32; ACT_DIM];
-        logstd.copy_from_slice(self.agent.logstd());
-        let std = logstd.map(|s| f64::from(s).exp());
+        let head = self.agent.head();
+        let obs_dim = self.plant.obs_dim();
+        let n_envs = self.envs.len();
+        let logstd = self.agent.logstd().to_vec();
+        let std: Vec<f64> = logstd.iter().map(|s| f64::from(*s).exp()).collect();
+        let mut out = vec![0.0f32; head.actor_outputs()];
+        let mut action = vec![0.0f32; head.action_width()];
+        let mut logp_all = vec![0.0f64; head.actor_outputs()];
+        let mut obs = vec![0.0f32; obs_dim];
         let mut episodes = Vec::new();
         let r = &mut self.rollout;
         r.clear();
         for step in 0..self.config.num_steps {
-            let obs = self.next_obs;
-            let (mean, value) = self.agent.act_and_value(&obs, &mut self.scratch);
-            let mut action = [0.0f32; ACT_DIM];
-            for d in 0..ACT_DIM {
-                action[d] = (f64::from(mean[d]) + std[d] * standard_normal(&mut rng)) as f32;
+            // CleanRL's `global_step += num_envs` before the step: every episode that ends in
+            // it is logged at the same step count.
+            let global_step = self.timesteps + ((step + 1) * n_envs) as u64;
+            for (env, next) in self.envs.iter_mut().zip(self.next_obs.chunks_exact_mut(obs_dim)) {
+                obs.copy_from_slice(next);
+                self.agent.actor_outputs(&obs, &mut out, &mut self.scratch);
+                let value = self.agent.value(&obs, &mut self.scratch);
+                let logp = match head {
+                    Head::Gaussian { .. } => {
+                        for ((a, m), s) in action.iter_mut().zip(&out).zip(&std) {
+                            *a = (f64::from(*m) + s * standard_normal(&mut rng)) as f32;
+                        }
+                        log_prob(&action, &out, &logstd)
+                    }
+                    Head::Categorical { .. } => {
+                        categorical::log_softmax(&out, &mut logp_all);
+                        let i = categorical::sample(&logp_all, &mut rng);
+                        action[0] = i as f32;
+                        logp_all[i]
+                    }
+                };
+                let s = env.step(&action, &mut rng, next);
+                if let Some((episodic_return, length)) = s.episode {
+                    episodes.push(TrainingEpisode {
+                        global_step,
+                        episodic_return,
+                        length,
+                    });
+                }
+                r.obs.extend_from_slice(&obs);
+                r.actions.extend_from_slice(&action);
+                r.logp.push(logp);
+                r.values.push(value);
+                r.rewards.push(s.reward);
+                r.dones.push(s.done());
             }
-            let logp = log_prob(&action, &mean, &logstd);
-            let s = self.env.step(action[0], &mut rng);
-            if let Some((episodic_return, length)) = s.episode {
-                episodes.push(TrainingEpisode {
-                    global_step: self.timesteps + step as u64 + 1,
-                    episodic_return,
-                    length,
-                });
-            }
-            r.obs.extend_from_slice(&obs);
-            r.actions.extend_from_slice(&action);
-            r.logp.push(logp);
-            r.values.push(value);
-            r.rewards.push(s.reward);
-            r.dones.push(s.done());
-            self.next_obs = s.obs;
         }
         episodes
     }
 
-    /// GAE with CleanRL's bootstrap `V(next_obs)·(1 − next_done)` (the mask comes from the last
-    /// `done`), rounded to f32 like torch's buffers; `returns = A + V`.
+    /// GAE with CleanRL's bootstrap `V(next_obs)·(1 − next_done)` per environment (the mask
+    /// comes from its last `done`), rounded to f32 like torch's buffers; `returns = A + V`.
     fn advantages_and_returns(&mut self) -> (Vec<f32>, Vec<f32>) {
-        let bootstrap = f64::from(self.agent.value(&self.next_obs, &mut self.scratch));
+        let obs_dim = self.plant.obs_dim();
+        let bootstrap: Vec<f64> = self
+            .next_obs
+            .chunks_exact(obs_dim)
+            .map(|obs| f64::from(self.agent.value(obs, &mut self.scratch)))
+            .collect();
         let r = &self.rollout;
         let values: Vec<f64> = r.values.iter().map(|v| f64::from(*v)).collect();
         let adv = gae::advantages(
             &r.rewards,
             &values,
             &r.dones,
-            &[bootstrap],
-            1,
+            &bootstrap,
+            self.envs.len(),
             self.config.gamma,
             self.config.gae_lambda,
         );
@@ -368,6 +506,13 @@ impl RpoTrainer {
         let mut shuffle_rng = stream(cfg.seed, Stream::PolicyShuffle, k as u64);
         let mut noise_rng = stream(cfg.seed, Stream::RpoNoise, k as u64);
         let r = &self.rollout;
+        let (obs_dim, head) = (self.plant.obs_dim(), self.agent.head());
+        let width = head.action_width();
+        // The RPO noise perturbs a Gaussian mean; a categorical head has none to perturb.
+        let noise_width = match head {
+            Head::Gaussian { dim } => dim,
+            Head::Categorical { .. } => 0,
+        };
         // np.arange once per iteration, shuffled in place every epoch.
         self.perm.clear();
         self.perm.extend(0..r.logp.len());
@@ -380,14 +525,14 @@ impl RpoTrainer {
                 let mb = &mut self.minibatch;
                 mb.clear();
                 for &i in idx {
-                    mb.obs.extend_from_slice(&r.obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
-                    mb.actions.extend_from_slice(&r.actions[i * ACT_DIM..(i + 1) * ACT_DIM]);
+                    mb.obs.extend_from_slice(&r.obs[i * obs_dim..(i + 1) * obs_dim]);
+                    mb.actions.extend_from_slice(&r.actions[i * width..(i + 1) * width]);
                     mb.old_logp.push(r.logp[i]);
                     mb.advantages.push(advantages[i]);
                     mb.returns.push(returns[i]);
                     mb.values.push(r.values[i]);
                 }
-                mb.noise.resize(idx.len() * ACT_DIM, 0.0);
+                mb.noise.resize(idx.len() * noise_width, 0.0);
                 draw_noise(alpha, &mut noise_rng, &mut mb.noise);
                 last = loss_and_grad(&mut self.agent, mb, &coefs, &mut self.loss_scratch);
                 self.agent.clip_grad_norm(max_norm);

@@ -1,19 +1,21 @@
-//! The gymnasium 0.29.1 wrapper stack CleanRL puts around Pendulum-v1, innermost first:
-//! RecordEpisodeStatistics (raw returns) → ClipAction → NormalizeObservation → clip obs to
-//! ±10 → NormalizeReward(γ) → clip reward to ±10, inside a one-env `SyncVectorEnv` that
-//! resets a finished episode at once and returns the reset observation.
+//! The gymnasium 0.29.1 wrapper stacks CleanRL puts around each sub-environment, innermost
+//! first, inside a `SyncVectorEnv` that resets a finished episode at once and returns the reset
+//! observation:
+//! - a box plant (`rpo_continuous_action.py`, `ppo_continuous_action.py`): FlattenObservation
+//!   (the identity on a box observation) → RecordEpisodeStatistics (raw returns) → ClipAction
+//!   (per dimension, to the plant's box) → NormalizeObservation → clip obs to ±10 →
+//!   NormalizeReward(γ) → clip reward to ±10;
+//! - a discrete plant (`ppo.py`): RecordEpisodeStatistics only (raw observations and rewards).
 //!
 //! The order matters: episode statistics see raw rewards, the observation statistics see the
 //! last observation of an episode *and* the reset observation after it, and the reward
 //! normalizer's return accumulator is cut only by termination (never by the time limit), so on
 //! Pendulum it runs across episodes for the whole run.
 
-use dtpo_core::env::{Env, Pendulum, PendulumState};
-use rand_core::Rng;
+use crate::plant::{Actions, Plant, PlantState};
+use crate::rng::TrainRng;
 use serde::{Deserialize, Serialize};
 
-/// Observation width of Pendulum.
-pub const OBS_DIM: usize = 3;
 /// `RunningMeanStd`'s initial count (`epsilon` in gymnasium), so the first update does not
 /// divide by zero.
 pub const RMS_INITIAL_COUNT: f64 = 1e-4;
@@ -23,13 +25,15 @@ pub const NORM_EPS: f64 = 1e-8;
 pub const OBS_CLIP: f64 = 10.0;
 /// CleanRL's `TransformReward` clip.
 pub const REWARD_CLIP: f64 = 10.0;
-/// Pendulum-v1's action box is `[−MAX_TORQUE, MAX_TORQUE]`.
-pub const MAX_TORQUE: f32 = 2.0;
 
-/// ClipAction: `np.clip(a, −2, 2)` (NaN stays NaN, as in NumPy; the simulator clips again
-/// anyway, so this only matters for what a caller sees).
-pub fn clip_action(action: f32) -> f32 {
-    action.clamp(-MAX_TORQUE, MAX_TORQUE)
+/// ClipAction: `np.clip(a, low, high)` per dimension into `out` (NaN stays NaN, as in NumPy;
+/// the plant clips again anyway, so this only matters for what a caller sees). The bounds are
+/// ordered and not NaN (`RpoConfig::validate_for` checks the plant's box).
+pub fn clip_action(action: &[f32], low: &[f32], high: &[f32], out: &mut [f32]) {
+    debug_assert!(action.len() == low.len() && low.len() == high.len() && high.len() == out.len());
+    for (((o, a), l), h) in out.iter_mut().zip(action).zip(low).zip(high) {
+        *o = a.clamp(*l, *h);
+    }
 }
 
 /// gymnasium's `RunningMeanStd`: per-dimension mean and population variance merged with Chan
@@ -97,6 +101,20 @@ impl RunningMeanStd {
         self.count = tot;
     }
 
+    /// [`RunningMeanStd::update_one`] of an `f32` observation (each value widened exactly, so
+    /// the result is the same bit for bit, without a widened copy).
+    pub fn update_one_f32(&mut self, x: &[f32]) {
+        debug_assert_eq!(x.len(), self.dim());
+        let tot = self.count + 1.0;
+        for ((mean, var), &xd) in self.mean.iter_mut().zip(self.var.iter_mut()).zip(x) {
+            let delta = f64::from(xd) - *mean;
+            let m2 = *var * self.count + delta * delta * self.count / tot;
+            *mean += delta / tot;
+            *var = m2 / tot;
+        }
+        self.count = tot;
+    }
+
     /// `update_mean_var_count_from_moments`, in NumPy's operation order.
     pub fn update_from_moments(&mut self, batch_mean: &[f64], batch_var: &[f64], batch_count: f64) {
         let tot = self.count + batch_count;
@@ -125,30 +143,33 @@ pub struct ObsNormalizer {
     pub rms: RunningMeanStd,
 }
 
-impl Default for ObsNormalizer {
-    fn default() -> Self {
+impl ObsNormalizer {
+    /// The initial statistics of a `dim`-wide observation.
+    pub fn new(dim: usize) -> Self {
         ObsNormalizer {
-            rms: RunningMeanStd::new(OBS_DIM),
+            rms: RunningMeanStd::new(dim),
         }
     }
-}
 
-impl ObsNormalizer {
-    /// Updates the statistics with `raw`, then normalizes it (what training sees).
-    pub fn observe(&mut self, raw: [f32; OBS_DIM]) -> [f32; OBS_DIM] {
-        self.rms.update_one(&raw.map(f64::from));
-        self.apply(raw)
+    /// Observation width.
+    pub fn dim(&self) -> usize {
+        self.rms.dim()
+    }
+
+    /// Updates the statistics with `raw`, then normalizes it into `out` (what training sees).
+    pub fn observe(&mut self, raw: &[f32], out: &mut [f32]) {
+        self.rms.update_one_f32(raw);
+        self.apply(raw, out);
     }
 
     /// `clip((raw − μ)/sqrt(var + 1e-8), ±10)` with the current statistics, rounded to f32
-    /// (`torch.Tensor(next_obs)`), without updating them.
-    pub fn apply(&self, raw: [f32; OBS_DIM]) -> [f32; OBS_DIM] {
-        let mut out = [0.0f32; OBS_DIM];
+    /// (`torch.Tensor(next_obs)`), into `out`, without updating them.
+    pub fn apply(&self, raw: &[f32], out: &mut [f32]) {
+        debug_assert!(raw.len() == self.dim() && out.len() == self.dim());
         for (d, o) in out.iter_mut().enumerate() {
             let z = (f64::from(raw[d]) - self.rms.mean[d]) / (self.rms.var[d] + NORM_EPS).sqrt();
             *o = z.clamp(-OBS_CLIP, OBS_CLIP) as f32;
         }
-        out
     }
 }
 
@@ -193,12 +214,11 @@ pub struct TrainingEpisode {
     pub length: u32,
 }
 
-/// What one step of the wrapped environment returns.
+/// What one step of the wrapped environment returns (the observation to act on next, the reset
+/// one after a done, goes into the caller's buffer).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WrappedStep {
-    /// The normalized observation to act on next (the reset observation after a done).
-    pub obs: [f32; OBS_DIM],
-    /// The normalized, clipped reward.
+    /// The reward training sees: normalized and clipped on a box plant, raw on a discrete one.
     pub reward: f64,
     /// The episode ended in a terminal state.
     pub terminated: bool,
@@ -215,107 +235,191 @@ impl WrappedStep {
     }
 }
 
-/// The wrapped environment's state, as a checkpoint stores it.
+/// The normalizing part of the box plants' stack.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EnvSnapshot {
-    /// Simulator state.
-    pub state: PendulumState,
-    /// Steps into the current episode.
-    pub elapsed: u32,
+pub struct Normalizers {
     /// NormalizeObservation's statistics.
     pub obs: ObsNormalizer,
     /// NormalizeReward's statistics and accumulator.
     pub reward: RewardNormalizer,
+}
+
+/// The wrapped environment's state, as a checkpoint stores it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvSnapshot {
+    /// The plant's state and the steps into the current episode.
+    pub state: PlantState,
+    /// The normalizers (box plants; `None` on a discrete plant, which has none).
+    pub normalizers: Option<Normalizers>,
     /// RecordEpisodeStatistics: raw return so far.
     pub episode_return: f64,
     /// RecordEpisodeStatistics: steps so far.
     pub episode_length: u32,
 }
 
-/// Pendulum-v1 inside CleanRL's wrapper stack, with autoreset.
-#[derive(Clone, Debug)]
-pub struct NormalizedPendulum {
-    env: Pendulum,
-    gamma: f64,
-    obs: ObsNormalizer,
-    reward: RewardNormalizer,
-    episode_return: f64,
-    episode_length: u32,
+/// ClipAction's box.
+#[derive(Clone, Debug, PartialEq)]
+struct ActionBox {
+    low: Vec<f32>,
+    high: Vec<f32>,
+    /// The clipped action, reused every step.
+    clipped: Vec<f32>,
 }
 
-impl NormalizedPendulum {
-    /// Fresh statistics; call [`NormalizedPendulum::reset`] before stepping.
-    pub fn new(gamma: f64) -> Self {
-        NormalizedPendulum {
-            env: Pendulum::default(),
+/// One sub-environment of CleanRL's vector env: a plant inside the wrapper stack its action
+/// space calls for, with autoreset.
+#[derive(Clone, Debug)]
+pub struct WrappedEnv {
+    plant: Box<dyn Plant>,
+    gamma: f64,
+    /// ClipAction (box plants).
+    clip: Option<ActionBox>,
+    /// NormalizeObservation and NormalizeReward (box plants).
+    normalizers: Option<Normalizers>,
+    episode_return: f64,
+    episode_length: u32,
+    /// The plant's raw observation, reused every step.
+    raw: Vec<f32>,
+}
+
+impl WrappedEnv {
+    /// `plant` (in whatever state it is) inside its stack, with fresh statistics; call
+    /// [`WrappedEnv::reset`] before stepping.
+    pub fn new(plant: Box<dyn Plant>, gamma: f64) -> Self {
+        let (clip, normalizers) = match plant.actions() {
+            Actions::Box { low, high } => (
+                Some(ActionBox {
+                    clipped: vec![0.0; low.len()],
+                    low,
+                    high,
+                }),
+                Some(Normalizers {
+                    obs: ObsNormalizer::new(plant.obs_dim()),
+                    reward: RewardNormalizer::default(),
+                }),
+            ),
+            Actions::Discrete(_) => (None, None),
+        };
+        WrappedEnv {
+            raw: vec![0.0; plant.obs_dim()],
+            plant,
             gamma,
-            obs: ObsNormalizer::default(),
-            reward: RewardNormalizer::default(),
+            clip,
+            normalizers,
             episode_return: 0.0,
             episode_length: 0,
         }
     }
 
-    /// Continues from a snapshot; errors if the statistics have the wrong widths.
-    pub fn from_snapshot(s: EnvSnapshot, gamma: f64) -> Result<Self, String> {
-        let widths_ok = |r: &RunningMeanStd, dim| r.mean.len() == dim && r.var.len() == dim;
-        if !widths_ok(&s.obs.rms, OBS_DIM) || !widths_ok(&s.reward.rms, 1) {
-            return Err("checkpoint: normalizer statistics have the wrong width".into());
+    /// Continues from a snapshot taken on the same kind of plant; errors (naming the part) if
+    /// the plant state is not one of `plant`'s or the statistics do not fit it.
+    pub fn from_snapshot(plant: Box<dyn Plant>, s: EnvSnapshot, gamma: f64) -> Result<Self, String> {
+        let mut env = Self::new(plant, gamma);
+        let obs_dim = env.plant.obs_dim();
+        match (&env.normalizers, &s.normalizers) {
+            (None, None) => {}
+            (Some(_), Some(n)) => {
+                let widths_ok = |r: &RunningMeanStd, dim| r.mean.len() == dim && r.var.len() == dim;
+                if !widths_ok(&n.obs.rms, obs_dim) {
+                    return Err(format!(
+                        "checkpoint observation statistics: {} means and {} variances, {} has {obs_dim} observations",
+                        n.obs.rms.mean.len(),
+                        n.obs.rms.var.len(),
+                        env.plant.id()
+                    ));
+                }
+                if !widths_ok(&n.reward.rms, 1) {
+                    return Err("checkpoint reward statistics: not one-dimensional".into());
+                }
+            }
+            (Some(_), None) => {
+                return Err(format!(
+                    "checkpoint: no normalizer statistics, but {} (a box plant) has them",
+                    env.plant.id()
+                ));
+            }
+            (None, Some(_)) => {
+                return Err(format!(
+                    "checkpoint: normalizer statistics, but {} (a discrete plant) has none",
+                    env.plant.id()
+                ));
+            }
         }
-        let mut env = Pendulum::default();
-        env.restore(s.state, s.elapsed);
-        Ok(NormalizedPendulum {
-            env,
-            gamma,
-            obs: s.obs,
-            reward: s.reward,
-            episode_return: s.episode_return,
-            episode_length: s.episode_length,
-        })
+        env.plant
+            .restore(&s.state)
+            .map_err(|e| format!("checkpoint plant state: {e}"))?;
+        env.normalizers = s.normalizers;
+        env.episode_return = s.episode_return;
+        env.episode_length = s.episode_length;
+        Ok(env)
     }
 
     /// The state to checkpoint.
     pub fn snapshot(&self) -> EnvSnapshot {
         EnvSnapshot {
-            state: self.env.state(),
-            elapsed: self.env.elapsed_steps(),
-            obs: self.obs.clone(),
-            reward: self.reward.clone(),
+            state: self.plant.save(),
+            normalizers: self.normalizers.clone(),
             episode_return: self.episode_return,
             episode_length: self.episode_length,
         }
     }
 
-    /// The observation normalizer (frozen copies of it drive the evaluation).
-    pub fn obs_normalizer(&self) -> &ObsNormalizer {
-        &self.obs
+    /// The plant inside.
+    pub fn plant(&self) -> &dyn Plant {
+        self.plant.as_ref()
     }
 
-    /// The reward normalizer.
-    pub fn reward_normalizer(&self) -> &RewardNormalizer {
-        &self.reward
+    /// The observation normalizer (box plants; frozen copies of it drive the evaluation).
+    pub fn obs_normalizer(&self) -> Option<&ObsNormalizer> {
+        self.normalizers.as_ref().map(|n| &n.obs)
     }
 
-    /// Starts an episode from a random state; the reset observation updates the statistics.
-    pub fn reset<R: Rng + ?Sized>(&mut self, rng: &mut R) -> [f32; OBS_DIM] {
-        let raw = self.env.reset(rng);
+    /// The reward normalizer (box plants).
+    pub fn reward_normalizer(&self) -> Option<&RewardNormalizer> {
+        self.normalizers.as_ref().map(|n| &n.reward)
+    }
+
+    /// What the policy sees of the raw observation in `self.raw`, into `obs`: normalized with
+    /// the statistics updated by it on a box plant, as it is on a discrete one.
+    fn observe_raw(&mut self, obs: &mut [f32]) {
+        match &mut self.normalizers {
+            Some(n) => n.obs.observe(&self.raw, obs),
+            None => obs.copy_from_slice(&self.raw),
+        }
+    }
+
+    /// Starts an episode from a random state; writes the observation the policy sees (the
+    /// reset observation updates the statistics).
+    pub fn reset(&mut self, rng: &mut TrainRng, obs: &mut [f32]) {
+        self.plant.reset(rng, &mut self.raw);
         self.episode_return = 0.0;
         self.episode_length = 0;
-        self.obs.observe(raw)
+        self.observe_raw(obs);
     }
 
-    /// One step with the raw (unclipped) policy action; a finished episode is reset from `rng`.
-    pub fn step<R: Rng + ?Sized>(&mut self, action: f32, rng: &mut R) -> WrappedStep {
-        let s = self.env.step(&[clip_action(action)]);
+    /// One step with the policy's action (unclipped values on a box plant, `[i as f32]` on a
+    /// discrete one); a finished episode is reset from `rng`. Writes the next observation.
+    pub fn step(&mut self, action: &[f32], rng: &mut TrainRng, obs: &mut [f32]) -> WrappedStep {
+        let s = match &mut self.clip {
+            Some(b) => {
+                clip_action(action, &b.low, &b.high, &mut b.clipped);
+                self.plant.step(&b.clipped, &mut self.raw)
+            }
+            None => self.plant.step(action, &mut self.raw),
+        };
         self.episode_return += s.reward;
         self.episode_length += 1;
-        let obs = self.obs.observe(s.obs);
-        let reward = self.reward.normalize(s.reward, s.terminated, self.gamma);
+        self.observe_raw(obs);
+        let reward = match &mut self.normalizers {
+            Some(n) => n.reward.normalize(s.reward, s.terminated, self.gamma),
+            None => s.reward,
+        };
         let done = s.done();
         let episode = done.then_some((self.episode_return, self.episode_length));
-        let obs = if done { self.reset(rng) } else { obs };
+        if done {
+            self.reset(rng, obs);
+        }
         WrappedStep {
-            obs,
             reward,
             terminated: s.terminated,
             truncated: s.truncated,
