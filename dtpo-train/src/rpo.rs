@@ -48,6 +48,8 @@ mod trainer;
 pub mod wrappers;
 
 #[cfg(test)]
+mod plant_tests;
+#[cfg(test)]
 mod tests;
 
 pub use config::{RpoConfig, Variant};
