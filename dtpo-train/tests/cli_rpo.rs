@@ -1,0 +1,120 @@
+//! `dtpo-train train --algo rpo|ppo` from the command line: a short run and its resume, and the
+//! refusals (exit code 2, one line naming what is wrong) of a configuration the plant cannot run
+//! and of a checkpoint that does not fit the plant.
+
+use dtpo_train::checkpoint_file;
+use dtpo_train::rpo::RpoCheckpoint;
+use dtpo_train::rpo_run::CHECKPOINT;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn dtpo_train(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Exit code 2, nothing on stdout, one line on stderr containing every one of `needles`.
+fn refused(out: &Output, needles: &[&str]) {
+    let message = stderr(out);
+    assert_eq!(out.status.code(), Some(2), "{message}");
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(message.lines().count(), 1, "{message}");
+    for needle in needles {
+        assert!(message.contains(needle), "expected {needle:?} in: {message}");
+    }
+}
+
+/// Two 2048-step RPO iterations on Pendulum in `dir`.
+fn tiny_rpo_run(dir: &Path) -> serde_json::Value {
+    let out = dtpo_train(&[
+        "train",
+        "--algo",
+        "rpo",
+        "--total-timesteps",
+        "4096",
+        "--evaluation-rollouts",
+        "3",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn an_rpo_run_reports_its_plant_and_target_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rpo");
+    let summary = tiny_rpo_run(&dir);
+    assert_eq!(summary["algo"], "rpo");
+    assert_eq!(summary["env"], "Pendulum-v1");
+    assert_eq!(summary["target_return"], -200.0);
+    assert_eq!(summary["iterations"], 2);
+    assert!(summary.get("first_reach_minus_200").is_some());
+    // A finished run resumes to the same summary (nothing left to train). The final evaluation's
+    // size is a flag, not part of the run's config, so it is given again.
+    let out = dtpo_train(&[
+        "train",
+        "--resume",
+        dir.to_str().unwrap(),
+        "--evaluation-rollouts",
+        "3",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let again: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(again["mean_return"], summary["mean_return"]);
+}
+
+#[test]
+fn a_checkpoint_that_does_not_fit_the_plant_is_refused_naming_the_part() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rpo");
+    tiny_rpo_run(&dir);
+    let path = dir.join(CHECKPOINT);
+    let mut cp: RpoCheckpoint = checkpoint_file::decode(&std::fs::read(&path).unwrap(), &path).unwrap();
+    cp.logstd.push(0.0);
+    std::fs::write(&path, checkpoint_file::encode(&cp).unwrap()).unwrap();
+    let out = dtpo_train(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);
+    refused(&out, &[dir.to_str().unwrap(), "checkpoint log-std: 2 parameters"]);
+
+    cp.logstd.pop();
+    cp.envs[0].state.state.truncate(3);
+    std::fs::write(&path, checkpoint_file::encode(&cp).unwrap()).unwrap();
+    let out = dtpo_train(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);
+    refused(&out, &["environment 0: checkpoint plant state"]);
+}
+
+#[test]
+fn configurations_the_plant_cannot_run_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("x");
+    let out = dtpo_train(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--num-envs",
+        "2",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    refused(&out, &["num_envs 2", "Pendulum-v1"]);
+    let out = dtpo_train(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--env",
+        "Nope-v0",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    refused(&out, &["unknown environment \"Nope-v0\""]);
+    assert!(!out_dir.exists(), "a refused run leaves nothing behind");
+}
