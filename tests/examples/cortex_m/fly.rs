@@ -12,7 +12,7 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_train::artifacts::read_policy;
+use dtpo_train::artifacts::{LoadedTree, read_policy};
 use dtpo_train::dtpo::final_start_states;
 use dtpo_train::hil::ANSWER_TIMEOUT;
 use dtpo_train::policy::tree_input;
@@ -106,10 +106,15 @@ impl Uart {
 }
 
 pub fn fly(tree: &Path, episodes: usize, fixed: bool, qemu: &[String]) -> Result<()> {
-    let (policy, encoding, doc) = read_policy(tree)?;
+    let LoadedTree {
+        policy,
+        encoding,
+        plant,
+        doc,
+    } = read_policy(tree)?;
     // The start states of `dtpo-train eval --seed S`, S the one the tree's final evaluation used.
     let seed = doc.training["final_evaluation"]["seed"].as_u64().unwrap_or(1);
-    let starts = final_start_states(seed, episodes);
+    let starts = final_start_states(plant.as_ref(), seed, episodes);
     let fp: Option<FixedPoint> = match (fixed, encoding) {
         (false, _) => None,
         (true, Some(fp)) => Some(fp),
@@ -120,33 +125,36 @@ pub fn fly(tree: &Path, episodes: usize, fixed: bool, qemu: &[String]) -> Result
     let mut failure = None;
     let mut steps = 0u64;
     let clock = Instant::now();
-    let flown = evaluate_with(&starts, 0.99, |obs| {
+    let mut x = vec![0.0f32; plant.obs_dim()];
+    let flown = evaluate_with(plant.as_ref(), &starts, 0.99, |obs, action| {
         steps += 1;
         let answer = match fp {
             // What the firmware's `act_fixed` path computes: the quantized observation in, the
             // quantized torque back, dequantized.
             Some(fp) => {
-                let q = obs.map(|x| fp.quantize(x) as u32);
+                let q: Vec<u32> = obs.iter().map(|x| fp.quantize(*x) as u32).collect();
                 uart.call(b'f', &q, 1).map(|w| fp.dequantize(w[0] as i32))
             }
             // The tree's input as the trainer sees it (quantized and read back for a
             // fixed-point tree), the f32 torque back.
             None => {
-                let x = tree_input(obs, encoding).map(f32::to_bits);
-                uart.call(b'a', &x, 1).map(|w| f32::from_bits(w[0]))
+                x.copy_from_slice(obs);
+                tree_input(&mut x, encoding);
+                let bits: Vec<u32> = x.iter().map(|v| v.to_bits()).collect();
+                uart.call(b'a', &bits, 1).map(|w| f32::from_bits(w[0]))
             }
         };
-        answer.unwrap_or_else(|e| {
+        action[0] = answer.unwrap_or_else(|e| {
             failure.get_or_insert_with(|| anyhow!("step {steps}: {e:#}"));
             0.0
-        })
+        });
     });
     let seconds = clock.elapsed().as_secs_f64();
     if let Some(e) = failure {
         return Err(e);
     }
     uart.quit()?;
-    let expected = evaluate(&policy, encoding, &starts, 0.99);
+    let expected = evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
     let function = if fixed { "act_fixed" } else { "act" };
     for (i, (a, b)) in expected.returns.iter().zip(&flown.returns).enumerate() {
         if a.to_bits() != b.to_bits() {
