@@ -15,7 +15,9 @@ pub enum Study {
     Discretization,
     /// Table 4 vs Table 5: DTPO-c against RPO and PPO.
     Comparison,
-    /// Every registered plant with its own best preset and tree algorithm (`<env>/seed<N>`).
+    /// Every registered plant with its own best preset and tree algorithm (`<env>/seed<N>`), and
+    /// beside it CleanRL's PPO (`<env>-ppo`) and, on a box, RPO (`<env>-rpo`) with their scripts'
+    /// defaults; Pendulum's baselines are the comparison study's.
     ClassicControl,
 }
 
@@ -111,6 +113,23 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
                 let mut args = strings(&["--env", plant.id]);
                 args.extend(tree_budget.iter().cloned());
                 settings.push((plant.id.to_owned(), args));
+                if plant.id == "Pendulum-v1" {
+                    continue;
+                }
+                let neural: &[&str] = match plant.natural_algo() {
+                    crate::config::Algo::DtpoC => &["ppo", "rpo"],
+                    crate::config::Algo::Dtpo => &["ppo"],
+                };
+                for algo in neural {
+                    let mut a = strings(&["--env", plant.id, "--algo", algo]);
+                    if let Some(n) = budget.total_timesteps {
+                        a.extend(["--total-timesteps".to_owned(), n.to_string()]);
+                    }
+                    if let Some(n) = budget.evaluation_rollouts {
+                        a.extend(["--evaluation-rollouts".to_owned(), n.to_string()]);
+                    }
+                    settings.push((format!("{}-{algo}", plant.id), a));
+                }
             }
         }
     }
@@ -238,7 +257,13 @@ mod tests {
                 .all(|j| j.args.windows(2).any(|w| w == ["--max-iterations", "50"]))
         );
         let cc = jobs(Study::ClassicControl, &[1], &Budget::default());
-        assert_eq!(cc.len(), crate::registry::registered().len());
+        // Five tree settings, PPO on the four others, RPO on MountainCarContinuous.
+        assert_eq!(cc.len(), 5 + 4 + 1);
+        assert!(cc.iter().any(|j| j.setting == "MountainCarContinuous-v0-rpo"));
+        assert!(
+            !cc.iter()
+                .any(|j| j.setting == "CartPole-v1-rpo" || j.setting == "Pendulum-v1-ppo")
+        );
         assert!(
             cc.iter()
                 .any(|j| j.setting == "CartPole-v1" && j.args[..2] == ["--env", "CartPole-v1"])
