@@ -4,10 +4,12 @@
 //! inputs per function; the integer functions against `leaf_id_fixed` on the integer thresholds
 //! ±1, `i32::MIN`/`MAX` and as many random integers.
 
-use crate::util::{next_down, next_up};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ReadOptions, TreeDocument, read_tree_json};
-use dtpo_core::tree::{Leaf, Node};
+use dtpo_core::tree::Leaf;
+use dtpo_tests::inputs::{
+    SPECIAL_F32, SPECIAL_I32, for_each_row, pick_f32, pick_i32, threshold_probes, threshold_probes_fixed,
+};
 
 type ActF32 = fn(&[f32], &mut [f32]);
 type ActI32 = fn(&[i32], &mut [i32]);
@@ -34,63 +36,9 @@ mod cases {
     include!(concat!(env!("OUT_DIR"), "/codegen_cases.rs"));
 }
 
-/// xorshift64*: the inputs need only be varied and repeatable.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        ((u128::from(self.next()) * n as u128) >> 64) as usize
-    }
-    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
-    }
-}
-
 fn doc(case: &Case) -> TreeDocument {
     read_tree_json(case.tree_json.as_bytes(), ReadOptions { strict: true })
         .unwrap_or_else(|e| panic!("{}: {e}", case.name))
-}
-
-/// Per feature, the values that matter: every threshold on it and its neighbours.
-fn probes_f32(doc: &TreeDocument) -> Vec<Vec<f32>> {
-    let mut probes = vec![Vec::new(); doc.features.len()];
-    for node in doc.tree.nodes() {
-        if let Node::Split { feature, threshold, .. } = *node {
-            probes[feature as usize].extend([threshold, next_up(threshold), next_down(threshold)]);
-        }
-    }
-    probes
-}
-
-const SPECIAL_F32: [f32; 12] = [
-    0.0,
-    -0.0,
-    f32::NAN,
-    f32::INFINITY,
-    f32::NEG_INFINITY,
-    f32::MAX,
-    f32::MIN,
-    1e-40,
-    -1e-40,
-    100.0,
-    -100.0,
-    1e30,
-];
-
-/// A feature value: a threshold neighbour, a special value, or uniform over a box somewhat wider
-/// than the thresholds' (so that out-of-range values occur too).
-fn pick_f32(rng: &mut Rng, probes: &[f32]) -> f32 {
-    match rng.below(10) {
-        0..=3 if !probes.is_empty() => probes[rng.below(probes.len())],
-        4 => SPECIAL_F32[rng.below(SPECIAL_F32.len())],
-        _ => rng.uniform(-10.0, 10.0),
-    }
 }
 
 /// What the interpreter says for `obs`: the leaf's output, as the generated `act` must return it.
@@ -122,32 +70,17 @@ fn bits(v: &[f32]) -> Vec<u32> {
 
 /// Runs `check` on every threshold neighbour of every split (other features random), every
 /// special value on every feature, then `case.random_inputs` mixed inputs. Returns the count.
-fn for_each_f32_input(case: &Case, doc: &TreeDocument, mut check: impl FnMut(&[f32])) -> usize {
-    let probes = probes_f32(doc);
-    let mut rng = Rng(0x9e37_79b9_7f4a_7c15 ^ case.name.len() as u64);
-    let mut obs = vec![0.0f32; case.obs_dim];
-    let mut count = 0;
-    let random_obs = |rng: &mut Rng, obs: &mut [f32]| {
-        for (f, x) in obs.iter_mut().enumerate() {
-            *x = pick_f32(rng, &probes[f]);
-        }
-    };
-    for (f, values) in probes.iter().enumerate() {
-        for &v in values.iter().chain(&SPECIAL_F32) {
-            for _ in 0..4 {
-                random_obs(&mut rng, &mut obs);
-                obs[f] = v;
-                check(&obs);
-                count += 1;
-            }
-        }
-    }
-    for _ in 0..case.random_inputs {
-        random_obs(&mut rng, &mut obs);
-        check(&obs);
-        count += 1;
-    }
-    count
+fn for_each_f32_input(case: &Case, doc: &TreeDocument, check: impl FnMut(&[f32])) -> usize {
+    let probes = threshold_probes(doc);
+    let seed = 0x9e37_79b9_7f4a_7c15 ^ case.name.len() as u64;
+    for_each_row(
+        &probes,
+        &SPECIAL_F32,
+        case.random_inputs,
+        seed,
+        |rng, f| pick_f32(rng, &probes[f]),
+        check,
+    )
 }
 
 #[test]
@@ -180,34 +113,6 @@ fn generated_f32_policies_match_the_interpreter_bit_for_bit() {
     }
 }
 
-/// Per feature, the integers that matter: each split's integer threshold ±1 and the quantized
-/// threshold neighbours.
-fn probes_i32(doc: &TreeDocument, fp: FixedPoint) -> Vec<Vec<i32>> {
-    let mut probes = vec![Vec::new(); doc.features.len()];
-    for node in doc.tree.nodes() {
-        if let Node::Split { feature, threshold, .. } = *node {
-            let t = fp.threshold(threshold);
-            let p = &mut probes[feature as usize];
-            for d in -1..=1 {
-                p.push((t + d).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32);
-            }
-            p.extend([threshold, next_up(threshold), next_down(threshold)].map(|x| fp.quantize(x)));
-        }
-    }
-    probes
-}
-
-const SPECIAL_I32: [i32; 7] = [i32::MIN, i32::MIN + 1, i32::MAX, i32::MAX - 1, 0, 1, -1];
-
-fn pick_i32(rng: &mut Rng, probes: &[i32], fp: FixedPoint) -> i32 {
-    match rng.below(10) {
-        0..=3 if !probes.is_empty() => probes[rng.below(probes.len())],
-        4 => SPECIAL_I32[rng.below(SPECIAL_I32.len())],
-        5 => rng.next() as i32,
-        _ => fp.quantize(rng.uniform(-10.0, 10.0)),
-    }
-}
-
 #[test]
 fn generated_fixed_policies_match_integer_evaluation() {
     for case in cases::CASES {
@@ -217,9 +122,8 @@ fn generated_fixed_policies_match_integer_evaluation() {
         let doc = doc(case);
         let fp = FixedPoint::new(bits).unwrap();
         let tree = &doc.tree;
-        let probes = probes_i32(&doc, fp);
-        let mut rng = Rng(0x2545_f491_4f6c_dd1d ^ case.name.len() as u64);
-        let mut obs = vec![0i32; case.obs_dim];
+        let probes = threshold_probes_fixed(&doc, fp);
+        let seed = 0x2545_f491_4f6c_dd1d ^ case.name.len() as u64;
         let mut deq = vec![0.0f32; case.obs_dim];
         let mut got = vec![0i32; case.act_dim];
         let mut via_f32 = vec![0.0f32; case.act_dim];
@@ -264,23 +168,14 @@ fn generated_fixed_policies_match_integer_evaluation() {
             }
             n += 1;
         };
-        for (f, values) in probes.iter().enumerate() {
-            for &v in values.iter().chain(&SPECIAL_I32) {
-                for _ in 0..4 {
-                    for (g, x) in obs.iter_mut().enumerate() {
-                        *x = pick_i32(&mut rng, &probes[g], fp);
-                    }
-                    obs[f] = v;
-                    check(&obs);
-                }
-            }
-        }
-        for _ in 0..case.random_inputs {
-            for (g, x) in obs.iter_mut().enumerate() {
-                *x = pick_i32(&mut rng, &probes[g], fp);
-            }
-            check(&obs);
-        }
+        for_each_row(
+            &probes,
+            &SPECIAL_I32,
+            case.random_inputs,
+            seed,
+            |rng, f| pick_i32(rng, &probes[f], fp),
+            &mut check,
+        );
         assert_eq!(
             wrong, 0,
             "{}: {wrong} of {n} inputs differ; first: {first:?}",

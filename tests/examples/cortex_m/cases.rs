@@ -10,10 +10,12 @@
 
 use crate::words;
 use anyhow::{Context, Result, bail};
-use dtpo_codegen::synth::SplitMix64;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::{Leaf, Node};
+use dtpo_tests::inputs::{
+    SPECIAL_F32, SPECIAL_I32, for_each_row, pick_f32, pick_i32, threshold_probes, threshold_probes_fixed,
+};
 use serde_json::{Value, json};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -125,97 +127,33 @@ pub fn splits(doc: &TreeDocument) -> Vec<(usize, f32)> {
         .collect()
 }
 
-const SPECIAL_F32: [f32; 12] = [
-    0.0,
-    -0.0,
-    f32::NAN,
-    f32::INFINITY,
-    f32::NEG_INFINITY,
-    f32::MAX,
-    f32::MIN,
-    1e-40,
-    -1e-40,
-    100.0,
-    -100.0,
-    1e30,
-];
-
-const SPECIAL_I32: [i32; 7] = [i32::MIN, i32::MIN + 1, i32::MAX, i32::MAX - 1, 0, 1, -1];
-
 /// Threshold probes and random rows for the `f32` functions, as in `tests/tests/codegen.rs`.
 fn inputs_f32(doc: &TreeDocument, seed: u64) -> Vec<u32> {
-    let n = doc.features.len();
-    let mut probes = vec![Vec::new(); n];
-    for (f, t) in splits(doc) {
-        probes[f].extend([t, t.next_up(), t.next_down()]);
-    }
-    let mut rng = SplitMix64::new(seed);
-    let pick = |rng: &mut SplitMix64, f: usize| match rng.below(10) {
-        0..=3 if !probes[f].is_empty() => probes[f][rng.below(probes[f].len())],
-        4 => SPECIAL_F32[rng.below(SPECIAL_F32.len())],
-        _ => rng.uniform(-10.0, 10.0),
-    };
+    let probes = threshold_probes(doc);
     let mut out = Vec::new();
-    let row = |rng: &mut SplitMix64, fixed: Option<(usize, f32)>, out: &mut Vec<u32>| {
-        for f in 0..n {
-            let x = match fixed {
-                Some((g, v)) if g == f => v,
-                _ => pick(rng, f),
-            };
-            out.push(x.to_bits());
-        }
-    };
-    for (f, values) in probes.iter().enumerate() {
-        for &v in values.iter().chain(&SPECIAL_F32) {
-            for _ in 0..4 {
-                row(&mut rng, Some((f, v)), &mut out);
-            }
-        }
-    }
-    for _ in 0..RANDOM_INPUTS {
-        row(&mut rng, None, &mut out);
-    }
+    for_each_row(
+        &probes,
+        &SPECIAL_F32,
+        RANDOM_INPUTS,
+        seed,
+        |rng, f| pick_f32(rng, &probes[f]),
+        |row| out.extend(row.iter().map(|x| x.to_bits())),
+    );
     out
 }
 
 /// Integer threshold ±1, quantized threshold neighbours, `i32` extremes, then random rows.
 fn inputs_i32(doc: &TreeDocument, fp: FixedPoint, seed: u64) -> Vec<u32> {
-    let n = doc.features.len();
-    let mut probes = vec![Vec::new(); n];
-    for (f, t) in splits(doc) {
-        let q = fp.threshold(t);
-        for d in -1..=1 {
-            probes[f].push((q + d).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32);
-        }
-        probes[f].extend([t, t.next_up(), t.next_down()].map(|x| fp.quantize(x)));
-    }
-    let mut rng = SplitMix64::new(seed);
-    let pick = |rng: &mut SplitMix64, f: usize| match rng.below(10) {
-        0..=3 if !probes[f].is_empty() => probes[f][rng.below(probes[f].len())],
-        4 => SPECIAL_I32[rng.below(SPECIAL_I32.len())],
-        5 => rng.next_u64() as i32,
-        _ => fp.quantize(rng.uniform(-10.0, 10.0)),
-    };
+    let probes = threshold_probes_fixed(doc, fp);
     let mut out = Vec::new();
-    let row = |rng: &mut SplitMix64, fixed: Option<(usize, i32)>, out: &mut Vec<u32>| {
-        for f in 0..n {
-            let q = match fixed {
-                Some((g, v)) if g == f => v,
-                _ => pick(rng, f),
-            };
-            out.push(q as u32);
-        }
-    };
-    for (f, values) in probes.iter().enumerate() {
-        for &v in values.iter().chain(&SPECIAL_I32) {
-            for _ in 0..4 {
-                row(&mut rng, Some((f, v)), &mut out);
-            }
-        }
-    }
-    for _ in 0..RANDOM_INPUTS {
-        row(&mut rng, None, &mut out);
-    }
+    for_each_row(
+        &probes,
+        &SPECIAL_I32,
+        RANDOM_INPUTS,
+        seed,
+        |rng, f| pick_i32(rng, &probes[f], fp),
+        |row| out.extend(row.iter().map(|q| *q as u32)),
+    );
     out
 }
 
