@@ -170,7 +170,10 @@ impl Acrobot {
     }
 
     /// `[θ̇1, θ̇2, θ̈1, θ̈2]` under `torque`: the "book" equations, in gymnasium's order of
-    /// operations (`x**2` is `x·x`, as NumPy squares).
+    /// operations. `x**2` is computed as `x·x`, correctly rounded. gymnasium squares NumPy
+    /// scalars, which NumPy 2 sends through C's `pow`; glibc's rounds about 8 in 10 000 squares the
+    /// other way, so a replay can part there (measured by `scripts/gym_eval.py`: 1 of 1000
+    /// episodes of a trained tree).
     fn derivatives(&self, s: [f64; 4], torque: f64) -> [f64; 4] {
         let p = &self.params;
         let (m1, m2, l1, lc1, lc2) = (
