@@ -250,6 +250,23 @@ impl TrainConfig {
         c
     }
 
+    /// `preset` for the plant with id `id`, registered or not: a registered plant gets
+    /// [`for_plant`](TrainConfig::for_plant)'s adjustments; any other plant (the caller's own
+    /// `Env`) gets those of the classic-control plants under `default` and `best` (a 16-leaf
+    /// tree, 20 selection episodes, 500 or 300 iterations), which suit episodes of a few hundred
+    /// steps; `paper` stays the reference's settings. Set any field afterwards.
+    pub fn for_env(id: &str, preset: Preset, algo: Algo) -> Self {
+        if let Ok(plant) = crate::registry::lookup(id) {
+            return Self::for_plant(plant, preset, algo);
+        }
+        let mut c = Self::preset(preset, algo);
+        c.env_name = id.to_owned();
+        if preset != Preset::Paper {
+            crate::registry::classic_control_tune(&mut c, preset);
+        }
+        c
+    }
+
     /// Checks the combination is usable, naming the offending flag.
     pub fn validate(&self) -> Result<(), String> {
         let fail = |m: &str| Err(m.to_owned());
@@ -311,6 +328,26 @@ mod tests {
             assert!(best.bootstrap_truncation);
             assert_eq!(best.learning_rate, 0.5);
         }
+    }
+
+    #[test]
+    fn a_plant_outside_the_registry_gets_the_classic_control_adjustments() {
+        let mine = TrainConfig::for_env("Arm-v0", Preset::Best, Algo::DtpoC);
+        assert_eq!(mine.env_name, "Arm-v0");
+        assert_eq!(
+            (mine.max_leaf_nodes, mine.max_iterations, mine.eval_episodes),
+            (16, 300, 20)
+        );
+        let paper = TrainConfig::for_env("Arm-v0", Preset::Paper, Algo::DtpoC);
+        assert_eq!(
+            paper.max_leaf_nodes,
+            TrainConfig::preset(Preset::Paper, Algo::DtpoC).max_leaf_nodes
+        );
+        let cartpole = crate::registry::lookup("CartPole-v1").unwrap();
+        assert_eq!(
+            TrainConfig::for_env("CartPole-v1", Preset::Best, Algo::Dtpo),
+            TrainConfig::for_plant(cartpole, Preset::Best, Algo::Dtpo)
+        );
     }
 
     #[test]

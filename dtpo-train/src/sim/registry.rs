@@ -35,8 +35,9 @@ impl Registered {
 fn pendulum_tune(_: &mut TrainConfig, _: Preset) {}
 
 /// What every plant but Pendulum starts from: a 16-leaf tree, 20 selection episodes (their
-/// episodes run to 500 or 999 steps, or end early), 300 iterations under `best`.
-fn classic_control_tune(c: &mut TrainConfig, preset: Preset) {
+/// episodes run to 500 or 999 steps, or end early), 300 iterations under `best`. Also what
+/// [`TrainConfig::for_env`] applies to a plant that is not registered.
+pub(crate) fn classic_control_tune(c: &mut TrainConfig, preset: Preset) {
     c.max_leaf_nodes = 16;
     c.max_iterations = if preset == Preset::Best { 300 } else { 500 };
     c.eval_episodes = 20;

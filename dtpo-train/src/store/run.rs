@@ -5,6 +5,7 @@
 use crate::artifacts::{document, write_atomic};
 use crate::config::TrainConfig;
 use crate::dtpo::{Checkpoint, IterationMetrics, Trainer};
+use crate::plant::Plant;
 use anyhow::{Context, Result, bail};
 use serde_json::{Map, Value, json};
 use std::fs::OpenOptions;
@@ -63,6 +64,14 @@ pub struct Silent;
 
 impl Progress for Silent {
     fn iteration(&mut self, _: &Trainer, _: &IterationMetrics) {}
+}
+
+/// Any closure is a progress callback, so that a library user reports progress their own way
+/// (a log line, a channel, a plot) without a type of their own: `&mut |trainer, metrics| …`.
+impl<F: FnMut(&Trainer, &IterationMetrics)> Progress for F {
+    fn iteration(&mut self, trainer: &Trainer, metrics: &IterationMetrics) {
+        self(trainer, metrics)
+    }
 }
 
 /// What a finished run reports.
@@ -221,8 +230,16 @@ fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
     write_atomic(path, out.as_bytes()).with_context(|| format!("{}", path.display()))
 }
 
-/// Starts a run in `dir` (which must not hold one already).
+/// Starts a run in `dir` (which must not hold one already) on the registered plant
+/// `config.env_name`.
 pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
+    let plant = crate::registry::make(&config.env_name).map_err(anyhow::Error::msg)?;
+    start_with_plant(config, plant, dir)
+}
+
+/// [`start`] on the caller's own plant (a registered one, or any `Env` wrapped in
+/// [`EnvPlant`](crate::plant::EnvPlant)); `config.env_name` must be its id.
+pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Trainer> {
     if dir.join(CHECKPOINT).exists() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
@@ -230,7 +247,7 @@ pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
         );
     }
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let trainer = Trainer::new(config).map_err(anyhow::Error::msg)?;
+    let trainer = Trainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
     let cfg = serde_json::to_string_pretty(trainer.config())? + "\n";
     write_atomic(&dir.join(CONFIG), cfg.as_bytes())?;
     write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes())?;
@@ -238,13 +255,23 @@ pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
     Ok(trainer)
 }
 
-/// Reopens a run in `dir` from its checkpoint.
+/// Reopens a run in `dir` from its checkpoint, on the registered plant its config names.
 pub fn resume(dir: &Path) -> Result<Trainer> {
+    resume_on(dir, Trainer::from_checkpoint)
+}
+
+/// [`resume`] on the caller's own plant: the same checks (the checkpoint must match the
+/// config.json beside it, and every size in it the config and `plant`), and a checkpoint written
+/// for another plant is refused, naming both.
+pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<Trainer> {
+    resume_on(dir, |cp| Trainer::from_checkpoint_with_plant(cp, plant))
+}
+
+fn resume_on(dir: &Path, open: impl FnOnce(Checkpoint) -> Result<Trainer, String>) -> Result<Trainer> {
     let cp = load_checkpoint(dir)?;
     check_config_matches(dir, &cp.config)?;
     let rows = cp.iteration;
-    let trainer =
-        Trainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.join(CHECKPOINT).display()))?;
+    let trainer = open(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.join(CHECKPOINT).display()))?;
     truncate_metrics(&dir.join(METRICS), rows)?;
     Ok(trainer)
 }
@@ -401,6 +428,27 @@ mod tests {
         };
         assert_eq!(rows(whole.path()), rows(part.path()));
         assert_eq!(rows(whole.path()).len(), 9);
+    }
+
+    #[test]
+    fn a_run_resumes_only_on_the_plant_it_was_started_on() {
+        use crate::plant::EnvPlant;
+        use dtpo_core::env::{CartPole, Pendulum};
+        let dir = tempfile::tempdir().unwrap();
+        start_with_plant(tiny(), EnvPlant::boxed(Pendulum::default()), dir.path()).unwrap();
+        let err = resume_with_plant(dir.path(), EnvPlant::boxed(CartPole::default()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("checkpoint.bin") && err.contains("\"Pendulum-v1\"") && err.contains("\"CartPole-v1\""),
+            "{err}"
+        );
+        let t = resume_with_plant(dir.path(), EnvPlant::boxed(Pendulum::default())).unwrap();
+        assert_eq!(t.iteration(), 0);
+        // and the plant must be the config's from the start
+        let other = tempfile::tempdir().unwrap();
+        let err = start_with_plant(tiny(), EnvPlant::boxed(CartPole::default()), other.path()).unwrap_err();
+        assert!(err.to_string().contains("the config is for \"Pendulum-v1\""), "{err}");
     }
 
     #[test]
