@@ -67,7 +67,9 @@ impl Progress for Silent {
 }
 
 /// Any closure is a progress callback, so that a library user reports progress their own way
-/// (a log line, a channel, a plot) without a type of their own: `&mut |trainer, metrics| …`.
+/// (a log line, a channel, a plot) without a type of their own:
+/// `&mut |t: &Trainer, m: &IterationMetrics| …` (with the argument types written out, since
+/// `run_to_end` takes a `&mut dyn Progress`, which does not tell the closure what they are).
 impl<F: FnMut(&Trainer, &IterationMetrics)> Progress for F {
     fn iteration(&mut self, trainer: &Trainer, metrics: &IterationMetrics) {
         self(trainer, metrics)
@@ -246,8 +248,9 @@ pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) 
             dir.display()
         );
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    // The trainer first: a config that does not fit the plant leaves no empty directory behind.
     let trainer = Trainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let cfg = serde_json::to_string_pretty(trainer.config())? + "\n";
     write_atomic(&dir.join(CONFIG), cfg.as_bytes())?;
     write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes())?;
@@ -447,8 +450,10 @@ mod tests {
         assert_eq!(t.iteration(), 0);
         // and the plant must be the config's from the start
         let other = tempfile::tempdir().unwrap();
-        let err = start_with_plant(tiny(), EnvPlant::boxed(CartPole::default()), other.path()).unwrap_err();
+        let fresh = other.path().join("run");
+        let err = start_with_plant(tiny(), EnvPlant::boxed(CartPole::default()), &fresh).unwrap_err();
         assert!(err.to_string().contains("the config is for \"Pendulum-v1\""), "{err}");
+        assert!(!fresh.exists());
     }
 
     #[test]
