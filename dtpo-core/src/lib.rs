@@ -43,4 +43,7 @@ pub use env::{
     Step,
 };
 pub use fixed::FixedPoint;
+/// The RNG traits [`Env::reset`] takes: a plant in another crate implements `Env` with this
+/// crate's `rand_core`, whatever version that crate depends on itself.
+pub use rand_core;
 pub use tree::{ActionKind, Leaf, Node, TreeError, TreePolicy};
