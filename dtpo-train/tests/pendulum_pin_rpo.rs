@@ -23,29 +23,13 @@ fn rows(config: RpoConfig) -> String {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
     let starts = start_states(trainer.plant(), seed, Stream::Selection, rpo_run::EVAL_EPISODES);
-    let mut out = String::from(
-        "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std\n",
-    );
+    let mut out = format!("{}\n", rpo_run::HEADER);
     for _ in 0..ITERATIONS {
-        let m = trainer.step().unwrap();
+        let mut m = trainer.step().unwrap();
+        m.wall_seconds = 0.0;
         let eval = trainer.evaluate(&starts, gamma);
-        let train = m.mean_episodic_return().map_or(String::new(), |v| v.to_string());
-        out.push_str(&format!(
-            "{},{},0.000,{},{},{},{},{},{},{},{},{},{},{}\n",
-            m.iteration,
-            m.timesteps,
-            eval.mean_return(),
-            eval.mean_discounted(),
-            train,
-            m.learning_rate,
-            m.pg_loss,
-            m.v_loss,
-            m.entropy,
-            m.approx_kl,
-            m.clipfrac,
-            m.explained_variance,
-            m.action_std.map_or(String::new(), |v| v.to_string())
-        ));
+        out.push_str(&rpo_run::csv_row(&m, &eval));
+        out.push('\n');
     }
     out
 }
