@@ -238,6 +238,33 @@ pub fn mean_softmax_entropy(z: &[f64], k: usize) -> f64 {
 mod tests {
     use super::*;
 
+    /// Central finite differences of the DTPO-c surrogate at `z` against its closed-form
+    /// gradient, column by column; returns the gradient.
+    fn assert_continuous_gradient_matches_finite_differences(
+        z: &[f64],
+        actions: &[f32],
+        prev: &[f64],
+        adv: &[f64],
+    ) -> Vec<f64> {
+        let mut g = vec![0.0; z.len()];
+        continuous_surrogate(z, actions, prev, adv, 0.2, Some(&mut g));
+        for j in 0..z.len() {
+            let h = 1e-6;
+            let (mut zp, mut zm) = (z.to_vec(), z.to_vec());
+            zp[j] += h;
+            zm[j] -= h;
+            let fd = (continuous_surrogate(&zp, actions, prev, adv, 0.2, None)
+                - continuous_surrogate(&zm, actions, prev, adv, 0.2, None))
+                / (2.0 * h);
+            assert!(
+                (fd - g[j]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "column {j}: fd {fd} vs {}",
+                g[j]
+            );
+        }
+        g
+    }
+
     /// Central finite differences of the surrogate against the closed-form gradient, at points
     /// inside and outside the clip range.
     #[test]
@@ -249,22 +276,8 @@ mod tests {
             .map(|i| gaussian_logp(f64::from(actions[i]), z_old[2 * i], z_old[2 * i + 1]))
             .collect();
         let adv = [1.0, -0.7, 0.4, -2.0];
+        assert_continuous_gradient_matches_finite_differences(&z, &actions, &prev, &adv);
         let mut g = [0.0; 8];
-        continuous_surrogate(&z, &actions, &prev, &adv, 0.2, Some(&mut g));
-        for j in 0..8 {
-            let h = 1e-6;
-            let (mut zp, mut zm) = (z, z);
-            zp[j] += h;
-            zm[j] -= h;
-            let fd = (continuous_surrogate(&zp, &actions, &prev, &adv, 0.2, None)
-                - continuous_surrogate(&zm, &actions, &prev, &adv, 0.2, None))
-                / (2.0 * h);
-            assert!(
-                (fd - g[j]).abs() < 1e-5 * (1.0 + fd.abs()),
-                "column {j}: fd {fd} vs {}",
-                g[j]
-            );
-        }
         // at the old outputs r = 1 and the gradient is the plain policy gradient
         continuous_surrogate(&z_old, &actions, &prev, &adv, 0.2, Some(&mut g));
         let d = f64::from(actions[0]) - z_old[0];
@@ -282,22 +295,7 @@ mod tests {
             .map(|i| diag_gaussian_logp(&actions[2 * i..2 * i + 2], &z_old[4 * i..4 * i + 4]))
             .collect();
         let adv = [1.0, -0.7, 0.4];
-        let mut g = [0.0; 12];
-        continuous_surrogate(&z, &actions, &prev, &adv, 0.2, Some(&mut g));
-        for j in 0..12 {
-            let h = 1e-6;
-            let (mut zp, mut zm) = (z, z);
-            zp[j] += h;
-            zm[j] -= h;
-            let fd = (continuous_surrogate(&zp, &actions, &prev, &adv, 0.2, None)
-                - continuous_surrogate(&zm, &actions, &prev, &adv, 0.2, None))
-                / (2.0 * h);
-            assert!(
-                (fd - g[j]).abs() < 1e-5 * (1.0 + fd.abs()),
-                "column {j}: fd {fd} vs {}",
-                g[j]
-            );
-        }
+        let g = assert_continuous_gradient_matches_finite_differences(&z, &actions, &prev, &adv);
         // per-dimension bounds in the targets
         let t = continuous_targets(&z, &g, 100.0, &[-1.0, -0.5], &[1.0, 0.5]);
         for row in t.chunks_exact(4) {
