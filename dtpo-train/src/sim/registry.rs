@@ -22,12 +22,17 @@ pub struct Registered {
 }
 
 impl Registered {
-    /// The tree algorithm for the plant's actions: DTPO-c on a box, DTPO on discrete actions.
+    /// The tree algorithm for the plant's actions (see [`tree_algo_for`]).
     pub fn natural_algo(&self) -> Algo {
-        match (self.make)().actions() {
-            Actions::Box { .. } => Algo::DtpoC,
-            Actions::Discrete(_) => Algo::Dtpo,
-        }
+        tree_algo_for(&(self.make)().actions())
+    }
+}
+
+/// The tree algorithm for an action space: DTPO-c on a box, DTPO on discrete actions.
+pub fn tree_algo_for(actions: &Actions) -> Algo {
+    match actions {
+        Actions::Box { .. } => Algo::DtpoC,
+        Actions::Discrete(_) => Algo::Dtpo,
     }
 }
 

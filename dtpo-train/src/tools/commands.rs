@@ -50,48 +50,45 @@ fn pendulum_states(starts: &[PlantState]) -> Result<Vec<PendulumState>> {
 /// `dtpo-train envs`: every registered plant with its spaces, episode length, gymnasium's solve
 /// threshold and the return the first-reach figures measure.
 pub fn envs(as_json: bool) -> String {
-    let rows: Vec<serde_json::Value> = crate::registry::registered()
-        .iter()
-        .map(|r| {
-            let plant = (r.make)();
-            let (lo, hi) = plant.observation_bounds();
-            json!({
-                "id": r.id,
-                "features": plant.features(),
-                "observation_low": lo,
-                "observation_high": hi,
-                "actions": plant.actions().describe(),
-                "algo": r.natural_algo(),
-                "max_episode_steps": plant.max_episode_steps(),
-                "reward_threshold": plant.reward_threshold(),
-                "target_return": r.target_return,
-                "summary": r.summary,
-            })
-        })
-        .collect();
-    if as_json {
-        return format!("{}\n", serde_json::Value::Array(rows));
-    }
-    let mut out = String::from("env | observation | actions | algo | steps | solved at | summary\n");
-    for (r, row) in crate::registry::registered().iter().zip(&rows) {
+    let mut rows = Vec::new();
+    let mut table = String::from("env | observation | actions | algo | steps | solved at | summary\n");
+    for r in crate::registry::registered() {
         let plant = (r.make)();
+        let (lo, hi) = plant.observation_bounds();
+        let actions = plant.actions();
+        let algo = json!(crate::registry::tree_algo_for(&actions));
+        let algo_name = algo.as_str().unwrap_or("?");
         let threshold = plant
             .reward_threshold()
             .map_or_else(|| format!("none (target {})", r.target_return), |t| t.to_string());
         let _ = writeln!(
-            out,
-            "{} | {} × f32 ({}) | {} | {} | {} | {} | {}",
+            table,
+            "{} | {} × f32 ({}) | {} | {algo_name} | {} | {threshold} | {}",
             r.id,
             plant.obs_dim(),
             plant.features().join(", "),
-            plant.actions().describe(),
-            row["algo"].as_str().unwrap_or("?"),
+            actions.describe(),
             plant.max_episode_steps(),
-            threshold,
             r.summary
         );
+        rows.push(json!({
+            "id": r.id,
+            "features": plant.features(),
+            "observation_low": lo,
+            "observation_high": hi,
+            "actions": actions.describe(),
+            "algo": algo,
+            "max_episode_steps": plant.max_episode_steps(),
+            "reward_threshold": plant.reward_threshold(),
+            "target_return": r.target_return,
+            "summary": r.summary,
+        }));
     }
-    out
+    if as_json {
+        format!("{}\n", serde_json::Value::Array(rows))
+    } else {
+        table
+    }
 }
 
 /// The JSON object `dtpo-train eval` prints.
