@@ -4,7 +4,7 @@
 //! lists its functions.
 
 use dtpo_codegen::synth::{RandomTree, random_tree};
-use dtpo_codegen::{ObsBounds, Options, Precision, generate_file};
+use dtpo_codegen::{Code, Layout, ObsBounds, Options, Precision, generate_file};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::{ActionKind, Leaf, Node, TreePolicy};
@@ -36,6 +36,7 @@ fn options(precision: Precision) -> Options {
 fn relaid(precision: Precision, bounds: &str) -> Options {
     Options {
         obs_bounds: Some(ObsBounds::parse(bounds).unwrap()),
+        layout: Layout::MinExpected,
         ..options(precision)
     }
 }
@@ -130,6 +131,17 @@ fn cases() -> Vec<Case> {
             name: "fixture",
             doc: fixture.clone(),
             options: options(Precision::Both),
+            random_inputs: MILLION,
+        },
+        // The shape for x86-64 speed: f32 comparisons, leaf constants, min-expected layout.
+        Case {
+            name: "fixture_speed",
+            doc: fixture.clone(),
+            options: Options {
+                code: Code::Speed,
+                layout: Layout::MinExpected,
+                ..options(Precision::Both)
+            },
             random_inputs: MILLION,
         },
         Case {

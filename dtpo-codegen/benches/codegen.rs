@@ -9,13 +9,14 @@
 //! [-1,1]×[-1,1]×[-8,8] (the fixture) or [-8,8]³ (the random tree, whose thresholds span that).
 //! Instructions per call are callgrind's count inside that function (call, body and return) over
 //! N calls; the whole-program difference between N and 0 inputs, divided by N, is printed too (it
-//! adds the driver's loop). The fixture is measured with the default min-expected layout and,
-//! for comparison, with `--layout trained`; the random tree's environment has no known
-//! observation box, so it keeps its trained layout. Needs rustc and `size` on PATH; valgrind is
+//! adds the driver's loop). The fixture is measured with the defaults (min-size layout, code
+//! for size) and, for comparison, with `--code speed` and with `--code speed --layout
+//! min-expected` (the fastest on x86-64); the random tree's environment has no known observation
+//! box, so it keeps its trained layout. Needs rustc and `size` on PATH; valgrind is
 //! optional.
 
 use dtpo_codegen::synth::{RandomTree, SplitMix64, random_tree};
-use dtpo_codegen::{Layout, Options, Precision, generate};
+use dtpo_codegen::{Code, Layout, Options, Precision, generate};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::{Leaf, Node};
@@ -43,17 +44,18 @@ fn random(leaves: usize) -> TreeDocument {
     })
 }
 
-fn options(precision: Precision, layout: Layout) -> Options {
+fn options(precision: Precision, layout: Layout, code: Code) -> Options {
     Options {
         precision: Some(precision),
         layout,
+        code,
         ..Options::default()
     }
 }
 
 /// Median wall time of `generate`, in microseconds.
 fn codegen_micros(doc: &TreeDocument, layout: Layout) -> f64 {
-    let opts = options(Precision::Both, layout);
+    let opts = options(Precision::Both, layout, Code::Size);
     let reps = if doc.tree.n_leaves() > 1000 { 15 } else { 200 };
     let mut times: Vec<f64> = (0..reps)
         .map(|_| {
@@ -239,13 +241,19 @@ fn next_up(x: f32) -> f32 {
 }
 
 /// Measures one generated function (`act` in f32, or `act_fixed` in Q16) of `doc`.
-fn measure(dir: &Path, doc: &TreeDocument, bounds: &[(f32, f32)], fixed: bool, layout: Layout) -> Figures {
+fn measure(
+    dir: &Path,
+    doc: &TreeDocument,
+    bounds: &[(f32, f32)],
+    fixed: bool,
+    (layout, shape): (Layout, Code),
+) -> Figures {
     let (precision, fn_name, ty, module) = if fixed {
         (Precision::Fixed, "act_fixed", "i32", "policy_fixed")
     } else {
         (Precision::F32, "act", "f32", "policy")
     };
-    let code = generate(doc, &options(precision, layout)).unwrap();
+    let code = generate(doc, &options(precision, layout, shape)).unwrap();
     std::fs::write(dir.join(format!("{module}.rs")), code).unwrap();
     let (code_bytes, data_bytes) = object_size(dir, module);
     let driver = format!("{module}_driver.rs");
@@ -349,10 +357,15 @@ fn main() {
     println!("| tree | codegen (`generate`, both precisions) |");
     println!("|---|---:|");
     for (name, doc, layout) in [
-        ("fixture, 32 leaves", &fixture, Layout::MinExpected),
+        ("fixture, 32 leaves", &fixture, Layout::MinSize),
+        (
+            "fixture, 32 leaves, `--layout min-expected`",
+            &fixture,
+            Layout::MinExpected,
+        ),
         ("fixture, 32 leaves, `--layout trained`", &fixture, Layout::Trained),
-        ("random, 256 leaves", &r256, Layout::MinExpected),
-        ("random, 4096 leaves", &r4096, Layout::MinExpected),
+        ("random, 256 leaves", &r256, Layout::MinSize),
+        ("random, 4096 leaves", &r4096, Layout::MinSize),
     ] {
         println!("| {name} | {:.0} µs |", codegen_micros(doc, layout));
     }
@@ -364,18 +377,25 @@ fn main() {
     println!("|---|---|---:|---:|---:|---:|---:|");
     let pendulum_box = [(-1.0, 1.0), (-1.0, 1.0), (-8.0, 8.0)];
     let random_box = [(-8.0, 8.0); 3];
-    for (name, doc, bounds, layout) in [
-        ("fixture", &fixture, &pendulum_box[..], Layout::MinExpected),
+    let default = (Layout::MinSize, Code::Size);
+    for (name, doc, bounds, shape) in [
+        ("fixture", &fixture, &pendulum_box[..], default),
         (
-            "fixture, `--layout trained`",
+            "fixture, `--code speed`",
             &fixture,
             &pendulum_box[..],
-            Layout::Trained,
+            (Layout::MinSize, Code::Speed),
         ),
-        ("random 256", &r256, &random_box[..], Layout::MinExpected),
+        (
+            "fixture, `--code speed --layout min-expected`",
+            &fixture,
+            &pendulum_box[..],
+            (Layout::MinExpected, Code::Speed),
+        ),
+        ("random 256", &r256, &random_box[..], default),
     ] {
         for fixed in [false, true] {
-            let f = measure(&dir, doc, bounds, fixed, layout);
+            let f = measure(&dir, doc, bounds, fixed, shape);
             let show = |x: Option<f64>| x.map_or("n/a (no valgrind)".to_owned(), |v| format!("{v:.1}"));
             println!(
                 "| {name} | {} | {} B ({} + {}) | {:.2} | {} | {} | {} of {} |",

@@ -4,7 +4,7 @@
 use crate::ir::Stats;
 use crate::layout::Chosen;
 use crate::lit::{comment_text, decimal};
-use crate::options::{Emit, Layout, Options};
+use crate::options::{Code, Emit, Layout, Options};
 use crate::plan::{Body, Plan};
 use dtpo_core::format::{ActionSpace, ObsEncoding};
 use serde_json::{Map, Value};
@@ -67,12 +67,10 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
         };
         any_expected |= info.expected.is_some();
         match info.chosen {
-            Chosen::MinExpected => {
+            Chosen::Relaid => {
                 any_relaid = true;
-                out.push(format!(
-                    "{name}: {}",
-                    stats_text(s, info.expected, "layout min-expected")
-                ));
+                let note = format!("layout {}", plan.options.layout.name());
+                out.push(format!("{name}: {}", stats_text(s, info.expected, &note)));
                 out.push(format!(
                     "{name} as trained: {}",
                     stats_text(info.trained, info.trained_expected, "")
@@ -81,7 +79,11 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
             Chosen::Trained => out.push(format!("{name}: {}", stats_text(s, info.expected, "layout trained"))),
             Chosen::TrainedIsBest => out.push(format!(
                 "{name}: {}",
-                stats_text(s, info.expected, "layout trained: already min-expected")
+                stats_text(
+                    s,
+                    info.expected,
+                    &format!("layout trained: already {}", plan.options.layout.name())
+                )
             )),
             Chosen::NoModel => {
                 let note = format!(
@@ -91,8 +93,10 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
                 out.push(format!("{name}: {}", stats_text(s, None, &note)));
             }
             Chosen::TooLarge(regions) => {
-                let note =
-                    format!("layout trained: a min-expected search over {regions:.1e} regions is beyond its limits");
+                let note = format!(
+                    "layout trained: a {} search over {regions:.1e} regions is beyond its limits",
+                    plan.options.layout.name()
+                );
                 out.push(format!("{name}: {}", stats_text(s, info.expected, &note)));
             }
         }
@@ -117,13 +121,37 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
         });
     }
     if any_relaid {
-        out.push(
-            "Layout min-expected: the trained comparisons rearranged so that fewer are made on average;".to_owned(),
-        );
+        out.push(match plan.options.layout {
+            Layout::MinExpected => {
+                "Layout min-expected: the trained comparisons rearranged so that fewer are made on average;".to_owned()
+            }
+            _ => "Layout min-size: the trained comparisons rearranged into the fewest, then the fewest on average;"
+                .to_owned(),
+        });
         out.push("every input is decided as by the trained tree, and a leaf may appear more than once.".to_owned());
     }
     out.push("A split sends obs[f] <= t left and anything else (NaN included) right, in f32, exactly as".to_owned());
     out.push("dtpo-core's interpreter (TreePolicy::leaf_id) does.".to_owned());
+    if plan.options.emit == Emit::Rust && plan.options.code == Code::Size {
+        let bits = float.is_some_and(|s| s.comparisons > 0);
+        let tables = matches!(doc.action, ActionSpace::Continuous { .. }) && fixed.is_some_and(|s| s.comparisons > 0);
+        if bits || tables {
+            out.push(
+                "Shaped for size (--code speed: f32 comparisons and leaf constants in the code instead):".to_owned(),
+            );
+        }
+        if bits {
+            out.push(format!(
+                "`{float_name}` compares the bits of each f32 feature as integers, deciding the same on every input{}",
+                if tables { ";" } else { "." }
+            ));
+        }
+        if tables {
+            out.push(format!(
+                "`{fixed_name}` reads its leaf values from two small tables, (HIGH << 16) | LOW."
+            ));
+        }
+    }
     if let Some((fp, own)) = plan.fixed {
         let decider = if index { &names.index_fixed } else { &names.fixed };
         out.push(format!(
@@ -210,6 +238,9 @@ pub(crate) fn command(options: &Options) -> String {
     }
     if options.emit != Emit::Rust {
         words.push(format!("--emit {}", options.emit.name()));
+    }
+    if options.code != Code::default() && options.emit == Emit::Rust {
+        words.push(format!("--code {}", options.code.name()));
     }
     if options.layout != Layout::default() {
         words.push(format!("--layout {}", options.layout.name()));

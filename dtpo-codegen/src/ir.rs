@@ -419,6 +419,25 @@ impl<L> Ir<L> {
         places
     }
 
+    /// The features the emitted code compares, ascending.
+    pub fn features(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut stack = vec![self.root];
+        while let Some(i) = stack.pop() {
+            if let IrNode::Split {
+                feature, left, right, ..
+            } = &self.nodes[i]
+            {
+                out.push(*feature);
+                stack.push(*right);
+                stack.push(*left);
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
     /// Every test of the emitted code.
     pub fn tests(&self) -> Vec<Test> {
         let mut out = Vec::new();

@@ -270,13 +270,14 @@ impl<'a, L: Clone + Eq + Hash> Grid<'a, L> {
         (regions, work)
     }
 
-    /// The min-expected tree, or how many regions it would have taken.
-    pub fn search(&self) -> Search<L> {
+    /// The min-expected tree (`size_first`: the min-size tree, of those the min-expected one), or
+    /// how many regions it would have taken.
+    pub fn search(&self, size_first: bool) -> Search<L> {
         let (regions, work) = self.search_size();
         if regions > MAX_REGIONS as f64 || work > MAX_WORK {
             return Search::TooLarge(regions);
         }
-        let table = Table::fill(self);
+        let table = Table::fill(self, size_first);
         let (ir, cost) = table.tree(self);
         Search::Found(ir, cost)
     }
@@ -306,6 +307,8 @@ impl Dim {
 /// Every region's probability, output (or [`MIXED`]), and best cost and size. A region is one
 /// range per active feature, numbered in mixed radix; its sub-regions have smaller numbers.
 struct Table<L> {
+    /// What the best tree minimizes first.
+    size_first: bool,
     dims: Vec<Dim>,
     prob: Vec<f64>,
     entries: Vec<Entry>,
@@ -316,7 +319,7 @@ struct Table<L> {
 }
 
 impl<L: Clone + Eq + Hash> Table<L> {
-    fn fill(grid: &Grid<'_, L>) -> Self {
+    fn fill(grid: &Grid<'_, L>, size_first: bool) -> Self {
         let mut dims = Vec::new();
         let (mut stride, mut cell_stride) = (1usize, 1usize);
         for f in grid.active() {
@@ -372,6 +375,7 @@ impl<L: Clone + Eq + Hash> Table<L> {
             });
         }
         let mut table = Table {
+            size_first,
             dims,
             prob: vec![0.0; n_regions],
             entries: vec![
@@ -445,15 +449,21 @@ impl<L: Clone + Eq + Hash> Table<L> {
             let first_left = base + dim.range(lo, 0) * dim.stride;
             for j in 0..len {
                 let left = &self.entries[first_left + j as usize * dim.stride];
-                // The left part only grows with j, and a region costs at least as much as any
-                // part of it: once the left part alone is too expensive, so is every later split.
-                if left.cost > best.0 + TIE {
+                // The left part only grows with j, and a region costs (and needs) at least as
+                // much as any part of it: once the left part alone is too expensive (or too
+                // large), so is every later split.
+                if (!self.size_first && left.cost > best.0 + TIE) || (self.size_first && left.nodes >= best.1) {
                     break;
                 }
                 let right = &self.entries[base + dim.range(lo + j + 1, len - 1 - j) * dim.stride];
                 let cost = left.cost + right.cost;
                 let nodes = 1 + left.nodes + right.nodes;
-                if cost < best.0 - TIE || (cost <= best.0 + TIE && nodes < best.1) {
+                let better = if self.size_first {
+                    nodes < best.1 || (nodes == best.1 && cost < best.0 - TIE)
+                } else {
+                    cost < best.0 - TIE || (cost <= best.0 + TIE && nodes < best.1)
+                };
+                if better {
                     best = (cost, nodes, (d, j));
                 }
             }
@@ -577,12 +587,13 @@ fn for_each_cell(lo: &[u32], hi: &[u32], mut f: impl FnMut(&[u32])) {
 pub(crate) enum Chosen {
     /// The trained shape, as asked (or the function makes no comparison at all).
     Trained,
-    /// The min-expected tree.
-    MinExpected,
-    /// The trained shape, since no tree has fewer expected comparisons, or as many with fewer
-    /// comparisons in all.
+    /// The tree the search found (min-expected or min-size, as asked).
+    Relaid,
+    /// The trained shape, since no tree is better by the layout's measure (min-expected: fewer
+    /// expected comparisons, or as many with fewer comparisons in all; min-size: fewer
+    /// comparisons, or as many with fewer expected).
     TrainedIsBest,
-    /// The trained shape: min-expected was asked, but no observation bounds are known.
+    /// The trained shape: a search was asked, but no observation bounds are known.
     NoModel,
     /// The trained shape: the search would tabulate this many regions, or evaluate too many splits.
     TooLarge(f64),
@@ -614,7 +625,7 @@ pub(crate) fn arrange<L: Clone + Eq + Hash>(
         trained_expected: None,
     };
     let Some(model) = model else {
-        if layout == Layout::MinExpected && ir.stats.comparisons > 0 {
+        if layout != Layout::Trained && ir.stats.comparisons > 0 {
             info.chosen = Chosen::NoModel;
         }
         return (ir, info);
@@ -626,7 +637,7 @@ pub(crate) fn arrange<L: Clone + Eq + Hash>(
         if layout == Layout::Trained || ir.stats.comparisons == 0 {
             None
         } else {
-            Some(grid.search())
+            Some(grid.search(layout == Layout::MinSize))
         }
     };
     match found {
@@ -637,11 +648,17 @@ pub(crate) fn arrange<L: Clone + Eq + Hash>(
         }
         Some(Search::Found(relaid, cost)) => {
             let trained_cost = info.trained_expected.unwrap_or(f64::INFINITY);
-            if trained_cost <= cost + 1e-9 && ir.stats.comparisons <= relaid.stats.comparisons {
+            let (trained_n, relaid_n) = (ir.stats.comparisons, relaid.stats.comparisons);
+            let trained_is_best = if layout == Layout::MinSize {
+                trained_n < relaid_n || (trained_n == relaid_n && trained_cost <= cost + 1e-9)
+            } else {
+                trained_cost <= cost + 1e-9 && trained_n <= relaid_n
+            };
+            if trained_is_best {
                 info.chosen = Chosen::TrainedIsBest;
                 return (ir, info);
             }
-            info.chosen = Chosen::MinExpected;
+            info.chosen = Chosen::Relaid;
             info.expected = Some(cost);
             (relaid, info)
         }
@@ -783,13 +800,13 @@ mod tests {
 
     #[test]
     fn relaid_f32_trees_decide_as_the_interpreter_everywhere() {
-        let mut changed = 0;
-        for seed in 0..80 {
+        let (mut changed, mut smaller) = (0, 0);
+        for (seed, size_first) in (0..80).flat_map(|s| [(s, false), (s, true)]) {
             let doc = small_tree(seed, None);
             let b = bounds(doc.features.len());
             let trained = Ir::build(doc.tree.nodes(), mean_bits(&doc), decide_f32);
             let grid = Grid::new(&trained, doc.features.len(), &model(&doc, &b));
-            let Search::Found(relaid, cost) = grid.search() else {
+            let Search::Found(relaid, cost) = grid.search(size_first) else {
                 panic!("seed {seed}: too large")
             };
             let want = |obs: &[f32]| mean_bits(&doc)(doc.tree.leaf_id(obs).unwrap());
@@ -831,6 +848,20 @@ mod tests {
                 assert_eq!(eval(&relaid, f32_test(&obs)), want(&obs), "seed {seed}: {obs:?}");
             }
             let trained_cost = grid.expected_cost();
+            let (n_relaid, n_trained) = (relaid.stats.comparisons, trained.stats.comparisons);
+            if size_first {
+                // Min-size: never more comparisons, and as few expected as any tree that small.
+                assert!(
+                    n_relaid <= n_trained,
+                    "seed {seed}: {n_relaid} > {n_trained} comparisons"
+                );
+                if n_relaid == n_trained {
+                    assert!(cost <= trained_cost + 1e-9, "seed {seed}: {cost} > {trained_cost}");
+                } else {
+                    smaller += 1;
+                }
+                continue;
+            }
             assert!(cost <= trained_cost + 1e-9, "seed {seed}: {cost} > {trained_cost}");
             if doc.samples.is_none() {
                 // Under the uniform model the relaid tree's own pieces give the same expectation.
@@ -842,6 +873,7 @@ mod tests {
             }
         }
         assert!(changed >= 40, "only {changed} of 80 trees re-laid");
+        assert!(smaller >= 1, "min-size never found fewer comparisons than trained");
     }
 
     #[test]
@@ -858,7 +890,7 @@ mod tests {
             };
             let trained = Ir::build(doc.tree.nodes(), value, decide_fixed(fp));
             let grid = Grid::new(&trained, doc.features.len(), &model(&doc, &b));
-            let Search::Found(relaid, cost) = grid.search() else {
+            let Search::Found(relaid, cost) = grid.search(false) else {
                 panic!("seed {seed}: too large")
             };
             assert!(cost <= grid.expected_cost() + 1e-9, "seed {seed}");
@@ -898,7 +930,7 @@ mod tests {
             let b = bounds(doc.features.len());
             let run = || {
                 let trained = Ir::build(doc.tree.nodes(), mean_bits(&doc), decide_f32);
-                match Grid::new(&trained, doc.features.len(), &model(&doc, &b)).search() {
+                match Grid::new(&trained, doc.features.len(), &model(&doc, &b)).search(false) {
                     Search::Found(ir, cost) => (shape(&ir), cost.to_bits()),
                     Search::TooLarge(_) => unreachable!(),
                 }
@@ -949,7 +981,7 @@ mod tests {
         };
         let grid = Grid::new(&trained, 1, &uniform);
         assert!((grid.expected_cost() - 2.25).abs() < 1e-12);
-        let Search::Found(relaid, cost) = grid.search() else {
+        let Search::Found(relaid, cost) = grid.search(false) else {
             panic!()
         };
         assert!((cost - 2.0).abs() < 1e-12, "{cost}");
@@ -966,7 +998,7 @@ mod tests {
         };
         let grid = Grid::new(&trained, 1, &weighted);
         assert!((grid.expected_cost() - (1.0 + 0.99 + 0.98)).abs() < 1e-12);
-        let Search::Found(relaid, cost) = grid.search() else {
+        let Search::Found(relaid, cost) = grid.search(false) else {
             panic!()
         };
         assert!((cost - (1.0 + 0.03 + 0.02)).abs() < 1e-12, "{cost}");
@@ -984,7 +1016,7 @@ mod tests {
         let trained = Ir::build(doc.tree.nodes(), mean_bits(&doc), decide_f32);
         let b = vec![(-8.0f32, 8.0f32); 4];
         let grid = Grid::new(&trained, 4, &model(&doc, &b));
-        assert!(matches!(grid.search(), Search::TooLarge(r) if r > MAX_REGIONS as f64));
+        assert!(matches!(grid.search(false), Search::TooLarge(r) if r > MAX_REGIONS as f64));
         assert!(grid.expected_cost() > 1.0);
     }
 }

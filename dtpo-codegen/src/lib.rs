@@ -6,24 +6,29 @@
 //!   `tree.json` first (with dtpo-core's reader, [`read_tree_json`]) and names the file in every
 //!   error. The `dtpo-codegen` binary is a thin CLI over the latter.
 //! - [`Options`] are the command-line flags: function name, precision (`f32`, `fixed`, `both`),
-//!   fraction bits, `--clamp`, output language, [`Layout`] and [`ObsBounds`].
+//!   fraction bits, `--clamp`, output language, [`Layout`], [`Code`] and [`ObsBounds`].
 //! - [`synth`] makes deterministic random trees, for tests and benchmarks.
 //!
 //! # What the generated Rust looks like
 //! Items only (so that `include!` works anywhere), `OBS_DIM`, `ACT_DIM`, `FEATURES`, the action
 //! bounds or command table, and `pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM]` as a nested
-//! `if`/`else` chain: `if obs[2] <= -0.4312_f32 { // theta_dot`. Every threshold is the
-//! shortest decimal that reads back to the same `f32`, so a split decides exactly as
-//! `x[f] <= t` in the interpreter, including at `t`, its neighbours, `±0.0`, NaN (right) and
-//! `±∞`. Equal sibling subtrees are merged; the decisions do not change. By default the
-//! comparisons are then rearranged into the tree with the fewest expected comparisons per call
-//! over the observation box ([`Layout::MinExpected`]), which decides every input as the trained
-//! one does (the argument is in the `layout` module). Discrete trees add
-//! `act_index`. With fixed-point precision, `act_fixed(obs: &[i32; OBS_DIM])` is integer-only:
-//! it compares `q <= FixedPoint::threshold(t)` (no comparison at all where the threshold lies
-//! outside the `i32` range) and returns quantized leaf values. For a fixed-point tree those are
-//! exact; for an `f32` tree compiled with `--precision fixed|both` the leaf means are rounded to
-//! the grid, and the decisions are exact for dequantized inputs.
+//! `if`/`else` chain. By default ([`Code::Size`]) the chain compares the bits of each feature as
+//! an integer, `if (b1 as i32) <= 0x3dac_9c00 { // sin_theta <= 0.08428192`, after replacing a
+//! negative NaN by a positive one: that decides exactly as `x[f] <= t` in `f32` in the
+//! interpreter, including at `t`, its neighbours, `±0.0`, NaN (right) and `±∞`, with no
+//! floating-point compare (a library call on a core without an FPU). With [`Code::Speed`] it is
+//! `if obs[2] <= -0.4312_f32 { // theta_dot`, every threshold the shortest decimal that reads back
+//! to the same `f32`. Equal sibling subtrees are merged; the decisions do not change. By default
+//! the comparisons are then rearranged into the tree with the fewest comparisons and, of those,
+//! the fewest expected per call over the observation box ([`Layout::MinSize`];
+//! [`Layout::MinExpected`] drops the first criterion), which decides every input as the trained
+//! one does (the argument is in the `layout` module). Discrete trees add `act_index`. With
+//! fixed-point precision, `act_fixed(obs: &[i32; OBS_DIM])` is integer-only: it compares
+//! `q <= FixedPoint::threshold(t)` (no comparison at all where the threshold lies outside the `i32`
+//! range) and returns quantized leaf values, by default read from two function-local tables
+//! (`(HIGH[leaf] << 16) | LOW[leaf]`, indexed by the leaf number the chain yields). For a
+//! fixed-point tree those are exact; for an `f32` tree compiled with `--precision fixed|both` the
+//! leaf means are rounded to the grid, and the decisions are exact for dequantized inputs.
 //!
 //! The output is a pure function of the tree, the options and the generator version.
 #![forbid(unsafe_code)]
@@ -43,7 +48,7 @@ pub mod synth;
 
 pub use error::{CodegenError, OptionError};
 pub use header::GENERATOR;
-pub use options::{Emit, Layout, ObsBounds, Options, Precision, Source};
+pub use options::{Code, Emit, Layout, ObsBounds, Options, Precision, Source};
 
 use dtpo_core::format::{ReadOptions, TreeDocument, read_tree_json};
 

@@ -7,7 +7,7 @@
 #![forbid(unsafe_code)]
 
 use clap::{Parser, ValueEnum};
-use dtpo_codegen::{CodegenError, Emit, Layout, ObsBounds, Options, Precision, generate_file};
+use dtpo_codegen::{Code, CodegenError, Emit, Layout, ObsBounds, Options, Precision, generate_file};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -23,6 +23,13 @@ enum PrecisionArg {
 enum LayoutArg {
     Trained,
     MinExpected,
+    MinSize,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum CodeArg {
+    Size,
+    Speed,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -59,10 +66,17 @@ struct Cli {
     #[arg(long, value_enum, default_value = "rust")]
     emit: EmitArg,
     /// How the comparisons are arranged: as trained, or rearranged (deciding every input the
-    /// same) for the fewest comparisons per call on average over the observation box.
-    #[arg(long, value_enum, default_value = "min-expected")]
+    /// same) for the fewest comparisons in all, then per call on average over the observation
+    /// box (min-size), or for the fewest per call on average (min-expected).
+    #[arg(long, value_enum, default_value = "min-size")]
     layout: LayoutArg,
-    /// The observation box of min-expected, LOW:HIGH per observation dimension, comma-separated
+    /// What the Rust code is shaped for: the least code and constant bytes on a microcontroller
+    /// (integer comparisons of the f32 bits, leaf tables), or the fewest instructions per call on
+    /// x86-64 (f32 comparisons, leaf constants in the code; with --layout min-expected, the
+    /// fastest there).
+    #[arg(long, value_enum, default_value = "size")]
+    code: CodeArg,
+    /// The observation box of min-size and min-expected, LOW:HIGH per observation dimension, comma-separated
     /// [default: the environment's, if dtpo-core knows it and it is finite].
     #[arg(long, value_name = "LOW:HIGH,...", allow_hyphen_values = true)]
     obs_bounds: Option<String>,
@@ -138,6 +152,11 @@ fn run(cli: &Cli) -> Result<(), String> {
         layout: match cli.layout {
             LayoutArg::Trained => Layout::Trained,
             LayoutArg::MinExpected => Layout::MinExpected,
+            LayoutArg::MinSize => Layout::MinSize,
+        },
+        code: match cli.code {
+            CodeArg::Size => Code::Size,
+            CodeArg::Speed => Code::Speed,
         },
         obs_bounds,
         source: None,

@@ -63,8 +63,13 @@ pub enum Layout {
     /// samples, when the tree records them); it decides every input as the trained shape does.
     /// Falls back to the trained shape when no observation bounds are known (give
     /// [`Options::obs_bounds`]) or the tree is too large for the search.
-    #[default]
     MinExpected,
+    /// The same comparisons rearranged into the tree with the fewest comparisons (so the least
+    /// code), and of those the one with the fewest comparisons per call on average (the input
+    /// model of [`Layout::MinExpected`]); never more comparisons than the trained shape. Same
+    /// fallbacks as [`Layout::MinExpected`].
+    #[default]
+    MinSize,
 }
 
 impl Layout {
@@ -73,6 +78,31 @@ impl Layout {
         match self {
             Layout::Trained => "trained",
             Layout::MinExpected => "min-expected",
+            Layout::MinSize => "min-size",
+        }
+    }
+}
+
+/// What the Rust code is shaped for (the C header always has the speed shape).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Code {
+    /// The least code and constant bytes on a microcontroller: `f32` splits compare the bits of
+    /// each feature as integers (no floating-point compare, so no library call on a core without
+    /// an FPU), and the integer functions of a continuous tree read their leaf values from
+    /// 3-byte table rows instead of building each one in the code.
+    #[default]
+    Size,
+    /// The fewest instructions per call on a core with fast floating point and 32-bit
+    /// immediates (x86-64): `f32` splits compare in `f32`, leaf values are constants in the code.
+    Speed,
+}
+
+impl Code {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Code::Size => "size",
+            Code::Speed => "speed",
         }
     }
 }
@@ -176,6 +206,8 @@ pub struct Options {
     pub emit: Emit,
     /// How the comparisons are arranged.
     pub layout: Layout,
+    /// What the Rust code's shape optimizes.
+    pub code: Code,
     /// The observation box for [`Layout::MinExpected`]; `None`: the environment's, when
     /// dtpo-core knows it and its box is finite (every classic-control plant but CartPole-v1).
     pub obs_bounds: Option<ObsBounds>,
@@ -195,7 +227,8 @@ impl Default for Options {
             frac_bits: None,
             clamp: false,
             emit: Emit::Rust,
-            layout: Layout::MinExpected,
+            layout: Layout::MinSize,
+            code: Code::Size,
             obs_bounds: None,
             source: None,
             strict: false,

@@ -1,11 +1,23 @@
 //! The Rust emitter: items only (no inner attributes, no `use`), so that the output can be
 //! `include!`d into any module of a `#![no_std]`, `#![forbid(unsafe_code)]` crate. No loops, no
-//! recursion, no allocation; the only indexing is `obs[i]` and `TABLE[i]` with constant `i` on
-//! fixed-size arrays, and no arithmetic at all, so nothing can panic.
+//! recursion, no allocation, no arithmetic that can overflow; the only indexing is `obs[i]` and
+//! `TABLE[i]` with constant `i` on fixed-size arrays, and the leaf tables of the integer functions
+//! indexed by the leaf number their chain yields (one of the constants `0..N` of an `N`-row
+//! table, which the compiler sees: no bounds check remains), so nothing can panic.
+//!
+//! The code is shaped for size on microcontrollers (Thumb-2 at `opt-level = "s"` builds every
+//! 32-bit constant from two 4-byte instructions, Thumb-1 loads it from a literal pool):
+//! - an `f32` function compares the bits of each feature as an integer ([`f32_cond`]), which
+//!   needs no floating-point compare at all (a library call per comparison on a core without an
+//!   FPU, `vcmp` + `vmrs` with one);
+//! - an integer function of a continuous tree picks a leaf number and reads the leaf value from
+//!   two small tables, its high half (`i8` when every value fits) and its low 16 bits, so a value
+//!   costs 3 bytes instead of a `movw` + `movt` pair.
 
 use crate::chain::{Spelling, write_chain};
-use crate::ir::{Ir, Test};
+use crate::ir::{Ir, IrNode, Test};
 use crate::lit::{comment_text, decimal, may_look_like_a_constant, rust_f32, rust_i32, rust_str};
+use crate::options::Code;
 use crate::plan::{Body, Plan};
 use dtpo_core::format::{ActionSpace, ObsEncoding};
 use std::fmt::Write as _;
@@ -33,18 +45,10 @@ pub(crate) fn module(plan: &Plan<'_>) -> String {
     match &plan.body {
         Body::Continuous { float, fixed } => {
             if let Some(ir) = float {
-                let text = |bits: &Vec<u32>| f32_array(&bits.iter().map(|b| f32::from_bits(*b)).collect::<Vec<_>>());
-                continuous_fn(plan, ir, &names.act, Number::F32, text, &mut out);
+                continuous_fn(plan, ir, &names.act, &mut out);
             }
             if let Some(ir) = fixed {
-                continuous_fn(
-                    plan,
-                    ir,
-                    &names.fixed,
-                    Number::I32,
-                    |q: &Vec<i32>| i32_array(q),
-                    &mut out,
-                );
+                continuous_fixed_fn(plan, ir, &names.fixed, &mut out);
             }
         }
         Body::Discrete { float, fixed } => {
@@ -185,35 +189,79 @@ fn consts(plan: &Plan<'_>, out: &mut String) {
     out.push('\n');
 }
 
-fn cond(feature: usize, test: Test) -> String {
-    match test {
+/// A split's condition: [`f32_cond`] for an `f32` test in the size shape, `obs[f] <= t` as is
+/// otherwise.
+fn cond(code: Code) -> impl Fn(usize, Test) -> String {
+    move |feature, test| match test {
+        Test::F32Le(t) if code == Code::Size => f32_cond(feature, t),
         Test::F32Le(t) => format!("obs[{feature}] <= {}", rust_f32(t)),
         Test::I32Le(t) => format!("obs[{feature}] <= {}", rust_i32(t)),
         Test::I32EqMin => format!("obs[{feature}] == i32::MIN"),
     }
 }
 
-/// The feature name after each `if`; integer code also gets the `f32` threshold, since its
-/// integer is not readable.
-fn cond_comment<'a>(plan: &'a Plan<'a>, number: Number) -> impl Fn(usize, f32) -> String + 'a {
+/// `obs[f] <= t` in `f32` as a comparison of `b{f}`, the bits of `obs[f]` with a negative NaN
+/// replaced by `0x7fff_ffff` ([`f32_keys`]). As a signed integer, the bits order every
+/// non-negative `f32` (and put every negative one below `0`); as an unsigned one, they order
+/// the negative ones (above every non-negative one). So for `t >= 0`, `x <= t` is
+/// `(b as i32) <= bits(t)`: a negative `x` is below, a positive NaN above. For `t < 0` it is
+/// `b >= bits(t)` unsigned: the magnitude at least `|t|`; no replaced NaN, non-negative number
+/// or `-0.0` gets there, and `-∞` is the top at `0xff80_0000`. `t = -0.0` decides as `t = 0.0`.
+/// Every case is checked input by input against `x <= t` in this module's tests.
+pub(crate) fn f32_cond(feature: usize, t: f32) -> String {
+    let bits = t.to_bits();
+    if t == 0.0 {
+        format!("(b{feature} as i32) <= 0")
+    } else if bits >> 31 == 0 {
+        format!("(b{feature} as i32) <= {}", hex(bits))
+    } else {
+        format!("b{feature} >= {}", hex(bits))
+    }
+}
+
+/// `0x3dac_9c00`.
+fn hex(bits: u32) -> String {
+    format!("0x{:04x}_{:04x}", bits >> 16, bits & 0xffff)
+}
+
+/// The lines that make `b{f}` for every compared feature of an `f32` function.
+fn f32_keys(features: &[usize]) -> String {
+    let mut out = String::new();
+    if !features.is_empty() {
+        out.push_str(
+            "    // Each split compares the bits of obs[f] as an integer, deciding exactly as obs[f] <= t in f32\n\
+             \x20   // (NaN right, -0.0 as 0.0); a negative NaN becomes the positive 0x7fff_ffff first.\n",
+        );
+    }
+    for f in features {
+        let _ = writeln!(
+            out,
+            "    let b{f} = obs[{f}].to_bits();
+    let b{f} = if b{f} > 0xff80_0000 {{ 0x7fff_ffff }} else {{ b{f} }};"
+        );
+    }
+    out
+}
+
+/// The comment after each `if`: the feature name and the `f32` threshold (the code's constant is
+/// its bits, or its integer threshold).
+fn cond_comment<'a>(plan: &'a Plan<'a>) -> impl Fn(usize, f32) -> String + 'a {
     move |feature, t| {
         let name = plan
             .doc
             .features
             .get(feature)
             .map_or(String::new(), |n| comment_text(n));
-        match number {
-            Number::F32 => name,
-            Number::I32 => format!("{name} <= {}", decimal(t)),
-        }
+        format!("{name} <= {}", decimal(t))
     }
 }
 
-/// The attributes a function's body needs for clippy to stay quiet.
-fn allows<L>(ir: &Ir<L>, leaf_floats: &[f32]) -> String {
+/// The attributes a function's body needs for clippy to stay quiet (`f32` thresholds are
+/// literals only in the speed shape).
+fn allows<L>(ir: &Ir<L>, code: Code, leaf_floats: &[f32]) -> String {
     let mut text = String::new();
     let floats = ir.tests().into_iter().filter_map(|t| match t {
-        Test::F32Le(v) => Some(v),
+        Test::F32Le(v) if code == Code::Speed => Some(v),
         _ => None,
     });
     if floats.chain(leaf_floats.iter().copied()).any(may_look_like_a_constant) {
@@ -225,10 +273,13 @@ fn allows<L>(ir: &Ir<L>, leaf_floats: &[f32]) -> String {
     text
 }
 
-/// Opens a function body and writes its chain; an empty chain (one leaf) only ignores `obs`.
-fn body<L>(ir: &Ir<L>, spell: &Spelling<'_, L>, bind: Option<&str>, out: &mut String) {
+/// Opens a function body and writes its chain (after the bits of the features, for an `f32`
+/// function); an empty chain (one leaf) only ignores `obs`.
+fn body<L>(ir: &Ir<L>, keys: bool, spell: &Spelling<'_, L>, bind: Option<&str>, out: &mut String) {
     if ir.stats.comparisons == 0 {
         out.push_str("    let _ = obs;\n");
+    } else if keys {
+        out.push_str(&f32_keys(&ir.features()));
     }
     let mut chain = String::new();
     write_chain(&mut chain, ir, 1, spell);
@@ -247,74 +298,163 @@ fn body<L>(ir: &Ir<L>, spell: &Spelling<'_, L>, bind: Option<&str>, out: &mut St
     }
 }
 
-/// `act` / `act_fixed` of a continuous tree: the leaf mean, optionally saturated.
-fn continuous_fn<L>(
-    plan: &Plan<'_>,
-    ir: &Ir<L>,
-    name: &str,
-    number: Number,
-    leaf_text: impl Fn(&L) -> String,
-    out: &mut String,
-) {
-    let ty = number.ty();
+/// The distinct leaf values of `ir` in the order the chain prints them (left before right).
+fn leaf_values_in_order(ir: &Ir<Vec<i32>>) -> Vec<Vec<i32>> {
+    let mut values: Vec<Vec<i32>> = Vec::new();
+    let mut stack = vec![ir.root];
+    while let Some(i) = stack.pop() {
+        match &ir.nodes[i] {
+            IrNode::Leaf { value, .. } => {
+                if !values.contains(value) {
+                    values.push(value.clone());
+                }
+            }
+            IrNode::Split { left, right, .. } => {
+                stack.push(*right);
+                stack.push(*left);
+            }
+        }
+    }
+    values
+}
+
+/// The leaf tables of an integer function: `HIGH` (each value's high half, `i8` when every one
+/// fits) and `LOW` (its low 16 bits), one row per distinct leaf value.
+fn leaf_tables(values: &[Vec<i32>]) -> String {
+    let (high_ty, bytes) = if values.iter().flatten().all(|v| i8::try_from(v >> 16).is_ok()) {
+        ("i8", 3)
+    } else {
+        ("i16", 4)
+    };
+    let rows = |part: &dyn Fn(i32) -> String| -> String {
+        let rows: Vec<String> = values
+            .iter()
+            .map(|row| format!("[{}]", row.iter().map(|v| part(*v)).collect::<Vec<_>>().join(", ")))
+            .collect();
+        rows.join(", ")
+    };
+    let n = values.len();
+    format!(
+        "    // The chain picks a leaf; its value is (HIGH[leaf][d] << 16) | LOW[leaf][d], {bytes} bytes a value.\n\
+         \x20   static HIGH: [[{high_ty}; ACT_DIM]; {n}] = [{}];\n\
+         \x20   static LOW: [[u16; ACT_DIM]; {n}] = [{}];\n",
+        rows(&|v| (v >> 16).to_string()),
+        rows(&|v| (v & 0xffff).to_string()),
+    )
+}
+
+/// `act` of a continuous tree: the leaf mean, optionally saturated.
+fn continuous_fn(plan: &Plan<'_>, ir: &Ir<Vec<u32>>, name: &str, out: &mut String) {
     let places = ir.leaf_places();
-    let leaf = |value: &L, sources: &[usize]| {
+    let leaf = |value: &Vec<u32>, sources: &[usize]| {
+        let floats: Vec<f32> = value.iter().map(|b| f32::from_bits(*b)).collect();
         vec![format!(
             "{} // {}",
-            leaf_text(value),
+            f32_array(&floats),
             plan.leaf_comment(sources, &places)
         )]
     };
-    let comment = cond_comment(plan, number);
+    let comment = cond_comment(plan);
+    let cond = cond(plan.options.code);
     let spell = Spelling {
         cond: &cond,
         cond_comment: &comment,
         leaf: &leaf,
     };
-    match number {
-        Number::F32 => out.push_str(
-            "/// The policy: the mean of the leaf that `obs` falls into (`obs[f] <= t` goes left, NaN right).\n",
-        ),
-        Number::I32 => {
-            let mean = if plan.fixed.is_some_and(|(_, own)| own) {
-                "the leaf mean quantized (exactly: it lies on the grid)"
-            } else {
-                "the leaf mean rounded to the nearest step"
-            };
-            let _ = writeln!(
-                out,
-                "/// The policy in integers only: `obs` quantized with `FRAC_BITS` fraction bits\n\
-                 /// (`dtpo_core::fixed::FixedPoint::quantize`); returns {mean}."
-            );
-        }
+    out.push_str("/// The policy: the mean of the leaf that `obs` falls into (`obs[f] <= t` goes left, NaN right).\n");
+    let leaf_floats: Vec<f32> = plan.leaf_means().into_iter().flatten().collect();
+    out.push_str(&allows(ir, plan.options.code, &leaf_floats));
+    open_continuous(plan, name, Number::F32, out);
+    let keys = plan.options.code == Code::Size;
+    if plan.options.clamp {
+        body(ir, keys, &spell, Some("mean"), out);
+        clamp_line(plan, Number::F32, out);
+    } else {
+        body(ir, keys, &spell, None, out);
     }
-    let leaf_floats: Vec<f32> = match number {
-        Number::F32 => plan.leaf_means().into_iter().flatten().collect(),
-        Number::I32 => Vec::new(),
+    out.push_str("}\n\n");
+}
+
+/// `act_fixed` of a continuous tree: the leaf mean, quantized, optionally saturated. With
+/// comparisons, the chain yields a leaf number and the value comes from [`leaf_tables`].
+fn continuous_fixed_fn(plan: &Plan<'_>, ir: &Ir<Vec<i32>>, name: &str, out: &mut String) {
+    let places = ir.leaf_places();
+    let values = leaf_values_in_order(ir);
+    let table = ir.stats.comparisons > 0 && plan.options.code == Code::Size;
+    let leaf = |value: &Vec<i32>, sources: &[usize]| {
+        let text = if table {
+            values.iter().position(|v| v == value).unwrap_or(0).to_string()
+        } else {
+            i32_array(value)
+        };
+        vec![format!("{text} // {}", plan.leaf_comment(sources, &places))]
     };
-    out.push_str(&allows(ir, &leaf_floats));
+    let comment = cond_comment(plan);
+    let cond = cond(plan.options.code);
+    let spell = Spelling {
+        cond: &cond,
+        cond_comment: &comment,
+        leaf: &leaf,
+    };
+    let mean = if plan.fixed.is_some_and(|(_, own)| own) {
+        "the leaf mean quantized (exactly: it lies on the grid)"
+    } else {
+        "the leaf mean rounded to the nearest step"
+    };
+    let _ = writeln!(
+        out,
+        "/// The policy in integers only: `obs` quantized with `FRAC_BITS` fraction bits\n\
+         /// (`dtpo_core::fixed::FixedPoint::quantize`); returns {mean}."
+    );
+    out.push_str(&allows(ir, plan.options.code, &[]));
+    open_continuous(plan, name, Number::I32, out);
+    let bind = if plan.options.clamp { Some("mean") } else { None };
+    if table {
+        out.push_str(&leaf_tables(&values));
+        body(ir, false, &spell, Some("leaf"), out);
+        let items: Vec<String> = (0..plan.act_dim)
+            .map(|d| format!("(i32::from(HIGH[leaf][{d}]) << 16) | i32::from(LOW[leaf][{d}])"))
+            .collect();
+        match bind {
+            Some(var) => {
+                let _ = writeln!(out, "    let {var} = [{}];", items.join(", "));
+            }
+            None => {
+                let _ = writeln!(out, "    [{}]", items.join(", "));
+            }
+        }
+    } else {
+        body(ir, false, &spell, bind, out);
+    }
+    if plan.options.clamp {
+        clamp_line(plan, Number::I32, out);
+    }
+    out.push_str("}\n\n");
+}
+
+/// The `--clamp` allowance and the signature of a continuous function.
+fn open_continuous(plan: &Plan<'_>, name: &str, number: Number, out: &mut String) {
+    let ty = number.ty();
     if plan.options.clamp {
         out.push_str("#[allow(clippy::manual_clamp)] // clamp() has a panicking path, max/min have none\n");
     }
     let _ = writeln!(out, "pub fn {name}(obs: &[{ty}; OBS_DIM]) -> [{ty}; ACT_DIM] {{");
-    if plan.options.clamp {
-        body(ir, &spell, Some("mean"), out);
-        let (low, high) = match number {
-            Number::F32 => ("ACTION_LOW", "ACTION_HIGH"),
-            Number::I32 => ("ACTION_LOW_FIXED", "ACTION_HIGH_FIXED"),
-        };
-        let items: Vec<String> = (0..plan.act_dim)
-            .map(|d| format!("mean[{d}].max({low}[{d}]).min({high}[{d}])"))
-            .collect();
-        let _ = writeln!(
-            out,
-            "    // --clamp: saturate to the bounds.\n    [{}]",
-            items.join(", ")
-        );
-    } else {
-        body(ir, &spell, None, out);
-    }
-    out.push_str("}\n\n");
+}
+
+/// `--clamp`: the output, `mean` saturated to the action bounds.
+fn clamp_line(plan: &Plan<'_>, number: Number, out: &mut String) {
+    let (low, high) = match number {
+        Number::F32 => ("ACTION_LOW", "ACTION_HIGH"),
+        Number::I32 => ("ACTION_LOW_FIXED", "ACTION_HIGH_FIXED"),
+    };
+    let items: Vec<String> = (0..plan.act_dim)
+        .map(|d| format!("mean[{d}].max({low}[{d}]).min({high}[{d}])"))
+        .collect();
+    let _ = writeln!(
+        out,
+        "    // --clamp: saturate to the bounds.\n    [{}]",
+        items.join(", ")
+    );
 }
 
 /// `act_index` / `act_index_fixed` of a discrete tree.
@@ -322,7 +462,8 @@ fn index_fn(plan: &Plan<'_>, ir: &Ir<usize>, name: &str, number: Number, out: &m
     let ty = number.ty();
     let places = ir.leaf_places();
     let leaf = |value: &usize, sources: &[usize]| vec![format!("{value} // {}", plan.leaf_comment(sources, &places))];
-    let comment = cond_comment(plan, number);
+    let comment = cond_comment(plan);
+    let cond = cond(plan.options.code);
     let spell = Spelling {
         cond: &cond,
         cond_comment: &comment,
@@ -336,9 +477,15 @@ fn index_fn(plan: &Plan<'_>, ir: &Ir<usize>, name: &str, number: Number, out: &m
             out.push_str("/// The action index in integers only, `obs` quantized with `FRAC_BITS` fraction bits.\n")
         }
     }
-    out.push_str(&allows(ir, &[]));
+    out.push_str(&allows(ir, plan.options.code, &[]));
     let _ = writeln!(out, "pub fn {name}(obs: &[{ty}; OBS_DIM]) -> usize {{");
-    body(ir, &spell, None, out);
+    body(
+        ir,
+        number == Number::F32 && plan.options.code == Code::Size,
+        &spell,
+        None,
+        out,
+    );
     out.push_str("}\n\n");
 }
 
@@ -369,4 +516,80 @@ fn command_fn(plan: &Plan<'_>, name: &str, index: &str, number: Number, out: &mu
         let _ = writeln!(out, "        _ => {table}[{}],\n    }}", n - 1);
     }
     out.push_str("}\n\n");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::f32_cond;
+
+    /// What the emitted condition `text` decides for feature bits `b` (after the NaN step).
+    fn run(text: &str, x: f32) -> bool {
+        let b = x.to_bits();
+        let b = if b > 0xff80_0000 { 0x7fff_ffff } else { b };
+        let parse = |hex: &str| u32::from_str_radix(&hex.trim_start_matches("0x").replace('_', ""), 16).unwrap();
+        if let Some(rest) = text.strip_prefix("(b0 as i32) <= ") {
+            (b as i32) <= parse(rest) as i32
+        } else if let Some(rest) = text.strip_prefix("b0 >= ") {
+            b >= parse(rest)
+        } else {
+            panic!("unexpected condition {text}")
+        }
+    }
+
+    #[test]
+    fn bit_comparisons_decide_as_f32() {
+        let mut specials: Vec<f32> = vec![
+            0.0,
+            f32::MIN_POSITIVE,
+            1e-40,
+            f32::from_bits(1),
+            0.5,
+            1.0,
+            1.5,
+            8.0,
+            1e30,
+            f32::MAX,
+            f32::INFINITY,
+        ];
+        specials.extend(specials.clone().iter().map(|v| -v));
+        let mut thresholds = specials.clone();
+        thresholds.retain(|t| t.is_finite());
+        let mut inputs = specials.clone();
+        for t in &specials {
+            inputs.extend([t.next_up(), t.next_down()]);
+        }
+        // NaNs of both signs, quiet and signalling, with payloads.
+        for bits in [
+            0x7fc0_0000u32,
+            0x7f80_0001,
+            0x7fff_ffff,
+            0xffc0_0000,
+            0xff80_0001,
+            0xffff_ffff,
+        ] {
+            inputs.push(f32::from_bits(bits));
+        }
+        let mut state = 0x1234_5678_9abc_def0u64;
+        for i in 0..4000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            inputs.push(f32::from_bits(state as u32));
+            if i % 10 == 0 {
+                thresholds.push(f32::from_bits((state >> 32) as u32));
+            }
+        }
+        thresholds.retain(|t| t.is_finite());
+        for t in &thresholds {
+            let text = f32_cond(0, *t);
+            for x in &inputs {
+                assert_eq!(
+                    run(&text, *x),
+                    *x <= *t,
+                    "x = {x:?} ({:#x}), t = {t:?}: {text}",
+                    x.to_bits()
+                );
+            }
+        }
+    }
 }

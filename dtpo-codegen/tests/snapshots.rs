@@ -3,7 +3,7 @@
 mod common;
 
 use common::{generate_data, options};
-use dtpo_codegen::{Emit, Layout, ObsBounds, Options, Precision};
+use dtpo_codegen::{Code, Emit, Layout, ObsBounds, Options, Precision};
 
 #[test]
 fn continuous_f32() {
@@ -61,13 +61,23 @@ fn output_is_deterministic() {
 }
 
 /// A tree that min-expected re-lays (one leaf then appears twice), with --obs-bounds since
-/// dtpo-core does not know the environment; and the same with `--layout trained`.
+/// dtpo-core does not know the environment; and the same with `--layout trained` (which is what
+/// the default min-size keeps: re-laying costs a comparison here).
 #[test]
 fn relaid() {
     let opts = Options {
         obs_bounds: Some(ObsBounds::parse("-1:3,-1:3").unwrap()),
+        layout: Layout::MinExpected,
         ..options(Some(Precision::Both), Emit::Rust)
     };
+    let min_size = generate_data(
+        "small-relaid.tree.json",
+        &Options {
+            layout: Layout::MinSize,
+            ..opts.clone()
+        },
+    );
+    assert!(min_size.contains("(layout trained: already min-size)"), "{min_size}");
     insta::assert_snapshot!(generate_data("small-relaid.tree.json", &opts));
     let trained = Options {
         layout: Layout::Trained,
@@ -90,4 +100,19 @@ fn relaid() {
         unknown.contains("(layout trained: no observation bounds known for Toy-v0, see --obs-bounds)"),
         "{unknown}"
     );
+}
+
+/// `--code speed`: `f32` comparisons and leaf constants in the code, the header says so.
+#[test]
+fn speed_shape() {
+    let opts = Options {
+        code: Code::Speed,
+        ..options(Some(Precision::Both), Emit::Rust)
+    };
+    let code = generate_data("small.tree.json", &opts);
+    assert!(code.contains("--code speed"), "{code}");
+    assert!(!code.contains("to_bits") && !code.contains("static HIGH"), "{code}");
+    assert!(code.contains("_f32 { //"), "{code}");
+    let size = generate_data("small.tree.json", &options(Some(Precision::Both), Emit::Rust));
+    assert!(size.contains("to_bits") && size.contains("static HIGH"), "{size}");
 }

@@ -3,15 +3,18 @@
 // Source: firmware-example/tree.json (SHA-256 f5ab3d9d7e15fa52dd3355c8a12bb84014dc883b790098b1eab5ae17ba2bd6e3)
 // Tree: Pendulum-v1, 63 nodes (32 leaves, depth 11), fixed-point observations (frac_bits 16), continuous action in [-2.0, 2.0]
 // Training: algorithm dtpo-c, seed 3, iterations 600, timesteps 6000000, wall_seconds 43.224, final evaluation: 1000 episodes, mean return -162.68735809915842 ± 3.047167492969898 (s.e.m.)
-// act: 38 comparisons, 39 outputs, 3.94 expected per call (layout min-expected)
+// act: 31 comparisons, 32 outputs, 3.99 expected per call (layout min-size)
 // act as trained: 31 comparisons, 32 outputs, 4.22 expected per call
-// act_fixed: 38 comparisons, 39 outputs, 3.94 expected per call (layout min-expected)
+// act_fixed: 31 comparisons, 32 outputs, 3.99 expected per call (layout min-size)
 // act_fixed as trained: 31 comparisons, 32 outputs, 4.22 expected per call
 // Expected comparisons: inputs distributed as the training samples (uniform within each leaf) over the observation box [-1.0, 1.0] × [-1.0, 1.0] × [-8.0, 8.0] (Pendulum-v1's).
-// Layout min-expected: the trained comparisons rearranged so that fewer are made on average;
+// Layout min-size: the trained comparisons rearranged into the fewest, then the fewest on average;
 // every input is decided as by the trained tree, and a leaf may appear more than once.
 // A split sends obs[f] <= t left and anything else (NaN included) right, in f32, exactly as
 // dtpo-core's interpreter (TreePolicy::leaf_id) does.
+// Shaped for size (--code speed: f32 comparisons and leaf constants in the code instead):
+// `act` compares the bits of each f32 feature as integers, deciding the same on every input;
+// `act_fixed` reads its leaf values from two small tables, (HIGH << 16) | LOW.
 // Fixed point: i32 with 16 fraction bits, as dtpo_core::fixed::FixedPoint::quantize makes them;
 // `act_fixed` compares q <= FixedPoint::threshold(t): it decides as the f32 tree on dequantize(q).
 
@@ -38,103 +41,91 @@ pub const ACTION_HIGH_FIXED: [i32; ACT_DIM] = [131072];
 
 /// The policy: the mean of the leaf that `obs` falls into (`obs[f] <= t` goes left, NaN right).
 pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
-    if obs[1] <= 0.08428192_f32 { // sin_theta
-        if obs[2] <= -0.022918701_f32 { // theta_dot
-            if obs[0] <= 0.9700165_f32 { // cos_theta
+    // Each split compares the bits of obs[f] as an integer, deciding exactly as obs[f] <= t in f32
+    // (NaN right, -0.0 as 0.0); a negative NaN becomes the positive 0x7fff_ffff first.
+    let b0 = obs[0].to_bits();
+    let b0 = if b0 > 0xff80_0000 { 0x7fff_ffff } else { b0 };
+    let b1 = obs[1].to_bits();
+    let b1 = if b1 > 0xff80_0000 { 0x7fff_ffff } else { b1 };
+    let b2 = obs[2].to_bits();
+    let b2 = if b2 > 0xff80_0000 { 0x7fff_ffff } else { b2 };
+    if (b1 as i32) <= 0x3dac_9c00 { // sin_theta <= 0.08428192
+        if b2 >= 0xbcbb_c000 { // theta_dot <= -0.022918701
+            if (b0 as i32) <= 0x3f78_5300 { // cos_theta <= 0.9700165
                 [-2.0_f32] // node 3, σ 1.0, 4.8% of samples
             } else {
                 [1.3097229_f32] // node 4, σ 1.0, 17.2% of samples
             }
-        } else if obs[0] <= 0.9958267_f32 { // cos_theta
-            if obs[0] <= -0.47436523_f32 { // cos_theta
-                if obs[2] <= 6.909813_f32 { // theta_dot
+        } else if (b0 as i32) <= 0x3f7e_ee80 { // cos_theta <= 0.9958267
+            if (b2 as i32) <= 0x40dd_1d30 { // theta_dot <= 6.909813
+                if b0 >= 0xbef2_e000 { // cos_theta <= -0.47436523
                     [1.9799957_f32] // node 9, σ 1.0, 2.3% of samples
-                } else {
-                    [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples over its 2 places
-                }
-            } else if obs[2] <= 2.8402023_f32 { // theta_dot
-                if obs[0] <= 0.92046356_f32 { // cos_theta
-                    [1.8999939_f32] // node 11, σ 1.0, 2.4% of samples
-                } else if obs[2] <= 1.2699661_f32 { // theta_dot
-                    [1.4797363_f32] // node 22, σ 1.0, 1.6% of samples
-                } else {
-                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples over its 3 places
-                }
-            } else if obs[2] <= 5.2549286_f32 { // theta_dot
-                if obs[0] <= 0.6837387_f32 { // cos_theta
-                    if obs[2] <= 2.9138947_f32 { // theta_dot
-                        if obs[1] <= -0.8205795_f32 { // sin_theta
-                            [-0.16517639_f32] // node 16, σ 1.0, 0.0% of samples
+                } else if (b0 as i32) <= 0x3f6b_a380 { // cos_theta <= 0.92046356
+                    if (b2 as i32) <= 0x4035_c5e0 { // theta_dot <= 2.8402023
+                        [1.8999939_f32] // node 11, σ 1.0, 2.4% of samples
+                    } else if (b0 as i32) <= 0x3f2f_0980 { // cos_theta <= 0.6837387
+                        if (b2 as i32) <= 0x40a8_2860 { // theta_dot <= 5.2549286
+                            if (b2 as i32) <= 0x403a_7d40 { // theta_dot <= 2.9138947
+                                if b1 >= 0xbf52_1180 { // sin_theta <= -0.8205795
+                                    [-0.16517639_f32] // node 16, σ 1.0, 0.0% of samples
+                                } else {
+                                    [0.6499939_f32] // node 17, σ 1.0, 0.0% of samples
+                                }
+                            } else {
+                                [1.8453369_f32] // node 18, σ 1.0, 1.6% of samples
+                            }
                         } else {
-                            [0.6499939_f32] // node 17, σ 1.0, 0.0% of samples
+                            [-1.0371094_f32] // node 19, σ 1.0, 0.7% of samples
                         }
                     } else {
-                        [1.8453369_f32] // node 18, σ 1.0, 1.6% of samples
+                        [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples
                     }
-                } else if obs[0] <= 0.92046356_f32 { // cos_theta
-                    [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples over its 2 places
+                } else if (b2 as i32) <= 0x3fa2_8e40 { // theta_dot <= 1.2699661
+                    [1.4797363_f32] // node 22, σ 1.0, 1.6% of samples
                 } else {
-                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples over its 3 places
-                }
-            } else if obs[2] <= 6.909813_f32 { // theta_dot
-                if obs[0] <= 0.6837387_f32 { // cos_theta
-                    [-1.0371094_f32] // node 19, σ 1.0, 0.7% of samples
-                } else if obs[0] <= 0.92046356_f32 { // cos_theta
-                    [-1.949997_f32] // node 20, σ 1.0, 0.3% of samples over its 2 places
-                } else {
-                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples over its 3 places
+                    [-2.0_f32] // node 23, σ 1.0, 0.6% of samples
                 }
             } else {
-                [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples over its 2 places
+                [-0.34085083_f32] // node 24, σ 1.0, 0.6% of samples
             }
-        } else if obs[2] <= 0.52021027_f32 { // theta_dot
+        } else if (b2 as i32) <= 0x3f05_2c80 { // theta_dot <= 0.52021027
             [-0.42951965_f32] // node 26, σ 1.0, 16.5% of samples
         } else {
             [-2.0_f32] // node 27, σ 1.0, 0.9% of samples
         }
-    } else if obs[2] <= -0.051116943_f32 { // theta_dot
-        if obs[1] <= 0.10015869_f32 { // sin_theta
+    } else if b2 >= 0xbd51_6000 { // theta_dot <= -0.051116943
+        if (b1 as i32) <= 0x3dcd_2000 { // sin_theta <= 0.10015869
             [0.2895813_f32] // node 30, σ 1.0, 7.5% of samples
-        } else if obs[2] <= -1.2575684_f32 { // theta_dot
-            if obs[0] <= 0.37229156_f32 { // cos_theta
-                if obs[2] <= -6.5767517_f32 { // theta_dot
-                    if obs[2] <= -7.4524536_f32 { // theta_dot
-                        if obs[0] <= -0.7774887_f32 { // cos_theta
+        } else if b2 >= 0xbfa0_f800 { // theta_dot <= -1.2575684
+            if (b0 as i32) <= 0x3f2c_5180 { // cos_theta <= 0.6731186
+                if b2 >= 0xc0d2_74c0 { // theta_dot <= -6.5767517
+                    if b2 >= 0xc0ee_7a80 { // theta_dot <= -7.4524536
+                        if b0 >= 0xbf47_0980 { // cos_theta <= -0.7774887
                             [1.7391205_f32] // node 36, σ 1.0, 0.3% of samples
-                        } else if obs[0] <= -0.7549057_f32 { // cos_theta
+                        } else if b0 >= 0xbf41_4180 { // cos_theta <= -0.7549057
                             [1.4799957_f32] // node 38, σ 1.0, 0.0% of samples
                         } else {
-                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples over its 2 places
+                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples
                         }
-                    } else if obs[1] <= 0.6476364_f32 { // sin_theta
-                        [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples over its 2 places
+                    } else if (b1 as i32) <= 0x3f25_cb80 { // sin_theta <= 0.6476364
+                        [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples
                     } else {
-                        [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples over its 2 places
+                        [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples
                     }
-                } else if obs[1] <= 0.99276733_f32 { // sin_theta
-                    [-2.0_f32] // node 45, σ 1.0, 1.9% of samples
-                } else if obs[2] <= -5.7913666_f32 { // theta_dot
-                    [1.3109436_f32] // node 47, σ 1.0, 0.1% of samples
-                } else {
-                    [-1.3867798_f32] // node 48, σ 1.0, 0.3% of samples
-                }
-            } else if obs[0] <= 0.6731186_f32 { // cos_theta
-                if obs[2] <= -4.173683_f32 { // theta_dot
-                    if obs[2] <= -6.5767517_f32 { // theta_dot
-                        if obs[2] <= -7.4524536_f32 { // theta_dot
-                            [1.4437714_f32] // node 39, σ 1.0, 0.1% of samples over its 2 places
-                        } else if obs[1] <= 0.6476364_f32 { // sin_theta
-                            [-1.024765_f32] // node 41, σ 1.0, 0.2% of samples over its 2 places
-                        } else {
-                            [0.44023132_f32] // node 42, σ 1.0, 0.4% of samples over its 2 places
-                        }
+                } else if (b0 as i32) <= 0x3ebe_9d00 { // cos_theta <= 0.37229156
+                    if (b1 as i32) <= 0x3f7e_2600 { // sin_theta <= 0.99276733
+                        [-2.0_f32] // node 45, σ 1.0, 1.9% of samples
+                    } else if b2 >= 0xc0b9_52e0 { // theta_dot <= -5.7913666
+                        [1.3109436_f32] // node 47, σ 1.0, 0.1% of samples
                     } else {
-                        [1.5056458_f32] // node 50, σ 1.0, 0.3% of samples
+                        [-1.3867798_f32] // node 48, σ 1.0, 0.3% of samples
                     }
+                } else if b2 >= 0xc085_8ed0 { // theta_dot <= -4.173683
+                    [1.5056458_f32] // node 50, σ 1.0, 0.3% of samples
                 } else {
                     [-1.8056183_f32] // node 51, σ 1.0, 0.5% of samples
                 }
-            } else if obs[2] <= -3.4418182_f32 { // theta_dot
+            } else if b2 >= 0xc05c_46c0 { // theta_dot <= -3.4418182
                 [1.1819458_f32] // node 53, σ 1.0, 0.2% of samples
             } else {
                 [0.82048035_f32] // node 54, σ 1.0, 1.6% of samples
@@ -142,9 +133,9 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
         } else {
             [-1.5014038_f32] // node 55, σ 1.0, 5.8% of samples
         }
-    } else if obs[0] <= 0.8887024_f32 { // cos_theta
-        if obs[0] <= -0.18190765_f32 { // cos_theta
-            if obs[2] <= 6.9431686_f32 { // theta_dot
+    } else if (b0 as i32) <= 0x3f63_8200 { // cos_theta <= 0.8887024
+        if b0 >= 0xbe3a_4600 { // cos_theta <= -0.18190765
+            if (b2 as i32) <= 0x40de_2e70 { // theta_dot <= 6.9431686
                 [2.0_f32] // node 58, σ 1.0, 2.6% of samples
             } else {
                 [0.8045654_f32] // node 59, σ 1.0, 0.3% of samples
@@ -160,121 +151,105 @@ pub fn act(obs: &[f32; OBS_DIM]) -> [f32; ACT_DIM] {
 /// The policy in integers only: `obs` quantized with `FRAC_BITS` fraction bits
 /// (`dtpo_core::fixed::FixedPoint::quantize`); returns the leaf mean quantized (exactly: it lies on the grid).
 pub fn act_fixed(obs: &[i32; OBS_DIM]) -> [i32; ACT_DIM] {
-    if obs[1] <= 5523 { // sin_theta <= 0.08428192
+    // The chain picks a leaf; its value is (HIGH[leaf][d] << 16) | LOW[leaf][d], 3 bytes a value.
+    static HIGH: [[i8; ACT_DIM]; 28] = [[-2], [1], [1], [1], [-1], [0], [1], [-2], [-2], [1], [-1], [-1], [0], [1], [1], [1], [-2], [0], [1], [-2], [1], [-2], [1], [0], [-2], [2], [0], [1]];
+    static LOW: [[u16; ACT_DIM]; 28] = [[0], [20298], [64225], [58982], [54711], [42598], [55400], [63104], [3277], [31440], [43198], [37387], [18978], [48439], [31457], [29083], [63913], [28851], [20378], [40188], [33138], [12739], [11924], [53771], [32676], [0], [52728], [57018]];
+    let leaf = if obs[1] <= 5523 { // sin_theta <= 0.08428192
         if obs[2] <= -1502 { // theta_dot <= -0.022918701
             if obs[0] <= 63571 { // cos_theta <= 0.9700165
-                [-131072] // node 3, σ 1.0, 4.8% of samples
+                0 // node 3, σ 1.0, 4.8% of samples
             } else {
-                [85834] // node 4, σ 1.0, 17.2% of samples
+                1 // node 4, σ 1.0, 17.2% of samples
             }
         } else if obs[0] <= 65262 { // cos_theta <= 0.9958267
-            if obs[0] <= -31088 { // cos_theta <= -0.47436523
-                if obs[2] <= 452841 { // theta_dot <= 6.909813
-                    [129761] // node 9, σ 1.0, 2.3% of samples
-                } else {
-                    [-22338] // node 24, σ 1.0, 0.6% of samples over its 2 places
-                }
-            } else if obs[2] <= 186135 { // theta_dot <= 2.8402023
-                if obs[0] <= 60323 { // cos_theta <= 0.92046356
-                    [124518] // node 11, σ 1.0, 2.4% of samples
-                } else if obs[2] <= 83228 { // theta_dot <= 1.2699661
-                    [96976] // node 22, σ 1.0, 1.6% of samples
-                } else {
-                    [-131072] // node 23, σ 1.0, 0.6% of samples over its 3 places
-                }
-            } else if obs[2] <= 344387 { // theta_dot <= 5.2549286
-                if obs[0] <= 44809 { // cos_theta <= 0.6837387
-                    if obs[2] <= 190965 { // theta_dot <= 2.9138947
-                        if obs[1] <= -53778 { // sin_theta <= -0.8205795
-                            [-10825] // node 16, σ 1.0, 0.0% of samples
+            if obs[2] <= 452841 { // theta_dot <= 6.909813
+                if obs[0] <= -31088 { // cos_theta <= -0.47436523
+                    2 // node 9, σ 1.0, 2.3% of samples
+                } else if obs[0] <= 60323 { // cos_theta <= 0.92046356
+                    if obs[2] <= 186135 { // theta_dot <= 2.8402023
+                        3 // node 11, σ 1.0, 2.4% of samples
+                    } else if obs[0] <= 44809 { // cos_theta <= 0.6837387
+                        if obs[2] <= 344387 { // theta_dot <= 5.2549286
+                            if obs[2] <= 190965 { // theta_dot <= 2.9138947
+                                if obs[1] <= -53778 { // sin_theta <= -0.8205795
+                                    4 // node 16, σ 1.0, 0.0% of samples
+                                } else {
+                                    5 // node 17, σ 1.0, 0.0% of samples
+                                }
+                            } else {
+                                6 // node 18, σ 1.0, 1.6% of samples
+                            }
                         } else {
-                            [42598] // node 17, σ 1.0, 0.0% of samples
+                            7 // node 19, σ 1.0, 0.7% of samples
                         }
                     } else {
-                        [120936] // node 18, σ 1.0, 1.6% of samples
+                        8 // node 20, σ 1.0, 0.3% of samples
                     }
-                } else if obs[0] <= 60323 { // cos_theta <= 0.92046356
-                    [-127795] // node 20, σ 1.0, 0.3% of samples over its 2 places
+                } else if obs[2] <= 83228 { // theta_dot <= 1.2699661
+                    9 // node 22, σ 1.0, 1.6% of samples
                 } else {
-                    [-131072] // node 23, σ 1.0, 0.6% of samples over its 3 places
-                }
-            } else if obs[2] <= 452841 { // theta_dot <= 6.909813
-                if obs[0] <= 44809 { // cos_theta <= 0.6837387
-                    [-67968] // node 19, σ 1.0, 0.7% of samples
-                } else if obs[0] <= 60323 { // cos_theta <= 0.92046356
-                    [-127795] // node 20, σ 1.0, 0.3% of samples over its 2 places
-                } else {
-                    [-131072] // node 23, σ 1.0, 0.6% of samples over its 3 places
+                    0 // node 23, σ 1.0, 0.6% of samples
                 }
             } else {
-                [-22338] // node 24, σ 1.0, 0.6% of samples over its 2 places
+                10 // node 24, σ 1.0, 0.6% of samples
             }
         } else if obs[2] <= 34092 { // theta_dot <= 0.52021027
-            [-28149] // node 26, σ 1.0, 16.5% of samples
+            11 // node 26, σ 1.0, 16.5% of samples
         } else {
-            [-131072] // node 27, σ 1.0, 0.9% of samples
+            0 // node 27, σ 1.0, 0.9% of samples
         }
     } else if obs[2] <= -3350 { // theta_dot <= -0.051116943
         if obs[1] <= 6564 { // sin_theta <= 0.10015869
-            [18978] // node 30, σ 1.0, 7.5% of samples
+            12 // node 30, σ 1.0, 7.5% of samples
         } else if obs[2] <= -82416 { // theta_dot <= -1.2575684
-            if obs[0] <= 24398 { // cos_theta <= 0.37229156
+            if obs[0] <= 44113 { // cos_theta <= 0.6731186
                 if obs[2] <= -431014 { // theta_dot <= -6.5767517
                     if obs[2] <= -488404 { // theta_dot <= -7.4524536
                         if obs[0] <= -50954 { // cos_theta <= -0.7774887
-                            [113975] // node 36, σ 1.0, 0.3% of samples
+                            13 // node 36, σ 1.0, 0.3% of samples
                         } else if obs[0] <= -49474 { // cos_theta <= -0.7549057
-                            [96993] // node 38, σ 1.0, 0.0% of samples
+                            14 // node 38, σ 1.0, 0.0% of samples
                         } else {
-                            [94619] // node 39, σ 1.0, 0.1% of samples over its 2 places
+                            15 // node 39, σ 1.0, 0.1% of samples
                         }
                     } else if obs[1] <= 42443 { // sin_theta <= 0.6476364
-                        [-67159] // node 41, σ 1.0, 0.2% of samples over its 2 places
+                        16 // node 41, σ 1.0, 0.2% of samples
                     } else {
-                        [28851] // node 42, σ 1.0, 0.4% of samples over its 2 places
+                        17 // node 42, σ 1.0, 0.4% of samples
                     }
-                } else if obs[1] <= 65062 { // sin_theta <= 0.99276733
-                    [-131072] // node 45, σ 1.0, 1.9% of samples
-                } else if obs[2] <= -379543 { // theta_dot <= -5.7913666
-                    [85914] // node 47, σ 1.0, 0.1% of samples
-                } else {
-                    [-90884] // node 48, σ 1.0, 0.3% of samples
-                }
-            } else if obs[0] <= 44113 { // cos_theta <= 0.6731186
-                if obs[2] <= -273527 { // theta_dot <= -4.173683
-                    if obs[2] <= -431014 { // theta_dot <= -6.5767517
-                        if obs[2] <= -488404 { // theta_dot <= -7.4524536
-                            [94619] // node 39, σ 1.0, 0.1% of samples over its 2 places
-                        } else if obs[1] <= 42443 { // sin_theta <= 0.6476364
-                            [-67159] // node 41, σ 1.0, 0.2% of samples over its 2 places
-                        } else {
-                            [28851] // node 42, σ 1.0, 0.4% of samples over its 2 places
-                        }
+                } else if obs[0] <= 24398 { // cos_theta <= 0.37229156
+                    if obs[1] <= 65062 { // sin_theta <= 0.99276733
+                        0 // node 45, σ 1.0, 1.9% of samples
+                    } else if obs[2] <= -379543 { // theta_dot <= -5.7913666
+                        18 // node 47, σ 1.0, 0.1% of samples
                     } else {
-                        [98674] // node 50, σ 1.0, 0.3% of samples
+                        19 // node 48, σ 1.0, 0.3% of samples
                     }
+                } else if obs[2] <= -273527 { // theta_dot <= -4.173683
+                    20 // node 50, σ 1.0, 0.3% of samples
                 } else {
-                    [-118333] // node 51, σ 1.0, 0.5% of samples
+                    21 // node 51, σ 1.0, 0.5% of samples
                 }
             } else if obs[2] <= -225563 { // theta_dot <= -3.4418182
-                [77460] // node 53, σ 1.0, 0.2% of samples
+                22 // node 53, σ 1.0, 0.2% of samples
             } else {
-                [53771] // node 54, σ 1.0, 1.6% of samples
+                23 // node 54, σ 1.0, 1.6% of samples
             }
         } else {
-            [-98396] // node 55, σ 1.0, 5.8% of samples
+            24 // node 55, σ 1.0, 5.8% of samples
         }
     } else if obs[0] <= 58242 { // cos_theta <= 0.8887024
         if obs[0] <= -11922 { // cos_theta <= -0.18190765
             if obs[2] <= 455027 { // theta_dot <= 6.9431686
-                [131072] // node 58, σ 1.0, 2.6% of samples
+                25 // node 58, σ 1.0, 2.6% of samples
             } else {
-                [52728] // node 59, σ 1.0, 0.3% of samples
+                26 // node 59, σ 1.0, 0.3% of samples
             }
         } else {
-            [122554] // node 61, σ 1.0, 2.9% of samples
+            27 // node 61, σ 1.0, 2.9% of samples
         }
     } else {
-        [-131072] // node 62, σ 1.0, 25.4% of samples
-    }
+        0 // node 62, σ 1.0, 25.4% of samples
+    };
+    [(i32::from(HIGH[leaf][0]) << 16) | i32::from(LOW[leaf][0])]
 }

@@ -73,19 +73,20 @@ const fn v(dir: &'static str, kind: Kind, input: &'static str, outputs: Outputs)
     }
 }
 
-const DEFAULT: Kind = Kind::Ours(Layout::MinExpected, "s");
-const SMALL: Kind = Kind::Ours(Layout::MinExpected, "z");
-const SMALLEST: Kind = Kind::Ours(Layout::Trained, "z");
+const DEFAULT: Kind = Kind::Ours(Layout::MinSize, "s");
+const SMALL: Kind = Kind::Ours(Layout::MinSize, "z");
+/// The layout for the fewest comparisons per call instead (the default before min-size).
+const FEWEST_PER_CALL: Kind = Kind::Ours(Layout::MinExpected, "s");
 
 /// In table order, then the ones the table reads from.
 const VARIANTS: [Variant; 18] = [
     v("act", DEFAULT, "f32", Outputs::Values),
     v("act_z", SMALL, "f32", Outputs::Values),
-    v("act_trained_z", SMALLEST, "f32", Outputs::Values),
+    v("act_min_expected", FEWEST_PER_CALL, "f32", Outputs::Values),
     v("emlearn_float", Kind::Emlearn, "f32", Outputs::Values),
     v("act_fixed", DEFAULT, "fixed", Outputs::Values),
     v("act_fixed_z", SMALL, "fixed", Outputs::Values),
-    v("act_fixed_trained_z", SMALLEST, "fixed", Outputs::Values),
+    v("act_fixed_min_expected", FEWEST_PER_CALL, "fixed", Outputs::Values),
     v("emlearn_int16", Kind::Emlearn, "int16", Outputs::Values),
     v("emlearn_float_ids", Kind::Emlearn, "f32", Outputs::Ids),
     v("emlearn_int16_ids", Kind::Emlearn, "int16", Outputs::Ids),
@@ -93,8 +94,13 @@ const VARIANTS: [Variant; 18] = [
     v("act_fixed_trivial", DEFAULT, "fixed", Outputs::Trivial),
     v("act_z_trivial", SMALL, "f32", Outputs::Trivial),
     v("act_fixed_z_trivial", SMALL, "fixed", Outputs::Trivial),
-    v("act_trained_z_trivial", SMALLEST, "f32", Outputs::Trivial),
-    v("act_fixed_trained_z_trivial", SMALLEST, "fixed", Outputs::Trivial),
+    v("act_min_expected_trivial", FEWEST_PER_CALL, "f32", Outputs::Trivial),
+    v(
+        "act_fixed_min_expected_trivial",
+        FEWEST_PER_CALL,
+        "fixed",
+        Outputs::Trivial,
+    ),
     v("emlearn_float_trivial", Kind::Emlearn, "f32", Outputs::Trivial),
     v("emlearn_int16_trivial", Kind::Emlearn, "int16", Outputs::Trivial),
 ];
@@ -118,9 +124,10 @@ impl Variant {
 
     fn label(self, frac_bits: u8) -> String {
         let build = match self.kind {
-            Kind::Ours(Layout::MinExpected, "s") => "",
-            Kind::Ours(Layout::MinExpected, _) => ", opt-level z",
-            Kind::Ours(..) => ", `--layout trained`, opt-level z",
+            Kind::Ours(Layout::MinSize, "s") => "",
+            Kind::Ours(Layout::MinSize, _) => ", opt-level z",
+            Kind::Ours(Layout::MinExpected, "s") => ", `--layout min-expected`",
+            Kind::Ours(..) => ", other layout",
             Kind::Emlearn => "",
         };
         match (self.kind, self.input) {
