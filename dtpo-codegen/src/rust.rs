@@ -243,16 +243,21 @@ fn f32_keys(features: &[usize]) -> String {
     out
 }
 
-/// The comment after each `if`: the feature name and the `f32` threshold (the code's constant is
-/// its bits, or its integer threshold).
-fn cond_comment<'a>(plan: &'a Plan<'a>) -> impl Fn(usize, f32) -> String + 'a {
+/// The comment after each `if`: the feature name, and the `f32` threshold where the code's
+/// constant is not that threshold (its bits, or its integer threshold).
+fn cond_comment<'a>(plan: &'a Plan<'a>, number: Number) -> impl Fn(usize, f32) -> String + 'a {
+    let literal = number == Number::F32 && plan.options.code == Code::Speed;
     move |feature, t| {
         let name = plan
             .doc
             .features
             .get(feature)
             .map_or(String::new(), |n| comment_text(n));
-        format!("{name} <= {}", decimal(t))
+        if literal {
+            name
+        } else {
+            format!("{name} <= {}", decimal(t))
+        }
     }
 }
 
@@ -354,7 +359,7 @@ fn continuous_fn(plan: &Plan<'_>, ir: &Ir<Vec<u32>>, name: &str, out: &mut Strin
             plan.leaf_comment(sources, &places)
         )]
     };
-    let comment = cond_comment(plan);
+    let comment = cond_comment(plan, Number::F32);
     let cond = cond(plan.options.code);
     let spell = Spelling {
         cond: &cond,
@@ -389,7 +394,7 @@ fn continuous_fixed_fn(plan: &Plan<'_>, ir: &Ir<Vec<i32>>, name: &str, out: &mut
         };
         vec![format!("{text} // {}", plan.leaf_comment(sources, &places))]
     };
-    let comment = cond_comment(plan);
+    let comment = cond_comment(plan, Number::I32);
     let cond = cond(plan.options.code);
     let spell = Spelling {
         cond: &cond,
@@ -462,7 +467,7 @@ fn index_fn(plan: &Plan<'_>, ir: &Ir<usize>, name: &str, number: Number, out: &m
     let ty = number.ty();
     let places = ir.leaf_places();
     let leaf = |value: &usize, sources: &[usize]| vec![format!("{value} // {}", plan.leaf_comment(sources, &places))];
-    let comment = cond_comment(plan);
+    let comment = cond_comment(plan, number);
     let cond = cond(plan.options.code);
     let spell = Spelling {
         cond: &cond,
