@@ -269,6 +269,17 @@ impl Env<6, 1> for Acrobot {
         acrobot_observation(&self.state)
     }
 
+    /// The two angles and their velocities, `[θ1, θ2, θ̇1, θ̇2]`: four sensors for six features.
+    const MEASUREMENTS: usize = 4;
+
+    fn measure(&self, out: &mut [f64]) {
+        out.copy_from_slice(&self.state.to_array());
+    }
+
+    fn observe(m: &[f64]) -> [f32; 6] {
+        acrobot_observation(&AcrobotState::from_array([m[0], m[1], m[2], m[3]]))
+    }
+
     /// Applies torque −1 (`[0.0]`), 0 (`[1.0]`) or +1 (`[2.0]`).
     fn step(&mut self, action: &[f32; 1]) -> Step<6> {
         let p = self.params;

@@ -199,6 +199,23 @@ impl Env<4, 1> for CartPole {
         cartpole_observation(&self.state)
     }
 
+    /// The state in `f64`: `[x, ẋ, θ, θ̇]`.
+    const MEASUREMENTS: usize = 4;
+
+    fn measure(&self, out: &mut [f64]) {
+        let s = &self.state;
+        out.copy_from_slice(&[s.x, s.x_dot, s.theta, s.theta_dot]);
+    }
+
+    fn observe(m: &[f64]) -> [f32; 4] {
+        cartpole_observation(&CartPoleState {
+            x: m[0],
+            x_dot: m[1],
+            theta: m[2],
+            theta_dot: m[3],
+        })
+    }
+
     /// Pushes left (`[0.0]`) or right (`[1.0]`).
     fn step(&mut self, action: &[f32; 1]) -> Step<4> {
         let push_right = discrete_index(Self::ID, self.action_space(), action) == 1;

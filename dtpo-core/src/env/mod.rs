@@ -133,6 +133,30 @@ pub trait Env<const OBS: usize, const ACT: usize> {
     fn restore(&mut self, state: Self::State, elapsed_steps: u32);
     /// The observation of the current state.
     fn observation(&self) -> [f32; OBS];
+    /// Values a device measures per step, [`measure`](Env::measure)'s length: the sensor
+    /// frame's size in the firmware loop. By default the observation itself.
+    const MEASUREMENTS: usize = OBS;
+    /// Writes what a device would measure of the current state into `out`
+    /// ([`MEASUREMENTS`](Env::MEASUREMENTS) values): by default the observation, widened to
+    /// `f64` (exact). A plant overrides it with its sensors' readings (Pendulum: θ, θ̇) and
+    /// [`observe`](Env::observe) with the observation function of them.
+    ///
+    /// Invariant: `Self::observe(measured)` is [`observation`](Env::observation) bit for bit.
+    fn measure(&self, out: &mut [f64]) {
+        for (m, o) in out.iter_mut().zip(self.observation()) {
+            *m = f64::from(o);
+        }
+    }
+    /// The observation of [`measure`](Env::measure)'s values: what the firmware computes on the
+    /// device, so it takes no `self`. By default the measurements narrowed back to `f32`
+    /// (exact for the default `measure`).
+    ///
+    /// # Panics
+    /// When `measured` holds fewer than [`MEASUREMENTS`](Env::MEASUREMENTS) values (a
+    /// fixed-size caller's bound checks fold away).
+    fn observe(measured: &[f64]) -> [f32; OBS] {
+        core::array::from_fn(|i| measured[i] as f32)
+    }
     /// Applies `action` for one time step.
     ///
     /// # Panics
@@ -200,6 +224,108 @@ pub(crate) mod testing {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand_core::SeedableRng;
+
+    /// `observe(measure(s))` is `observation()` bit for bit, on random resets and the states of
+    /// random actions after them, and `measure` writes exactly `MEASUREMENTS` values.
+    fn assert_observe_inverts_measure<E: Env<OBS, ACT>, const OBS: usize, const ACT: usize>(mut env: E, seed: u64) {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        let space = env.action_space();
+        let mut checked = 0;
+        for _ in 0..50 {
+            env.reset(&mut rng);
+            loop {
+                let mut measured = std::vec![f64::NAN; E::MEASUREMENTS + 1];
+                env.measure(&mut measured[..E::MEASUREMENTS]);
+                assert!(measured[E::MEASUREMENTS].is_nan(), "{}: wrote past MEASUREMENTS", E::ID);
+                let observed = E::observe(&measured[..E::MEASUREMENTS]);
+                assert_eq!(
+                    observed.map(f32::to_bits),
+                    env.observation().map(f32::to_bits),
+                    "{}: {measured:?}",
+                    E::ID
+                );
+                checked += 1;
+                let action = match space {
+                    ActionSpace::Box { low, high } => {
+                        core::array::from_fn(|i| low[i] + (high[i] - low[i]) * uniform01(&mut rng) as f32)
+                    }
+                    ActionSpace::Discrete(n) => [(rng.next_u32() % n) as f32; ACT],
+                };
+                if env.step(&action).done() || checked % 97 == 0 {
+                    break;
+                }
+            }
+        }
+        assert!(checked > 500, "{}: {checked}", E::ID);
+    }
+
+    #[test]
+    fn every_plant_observes_its_measurements_as_its_observation() {
+        assert_observe_inverts_measure(Pendulum::default(), 1);
+        assert_observe_inverts_measure(CartPole::default(), 2);
+        assert_observe_inverts_measure(Acrobot::default(), 3);
+        assert_observe_inverts_measure(MountainCar::default(), 4);
+        assert_observe_inverts_measure(MountainCarContinuous::default(), 5);
+        assert_observe_inverts_measure(Widened(Pendulum::default()), 6);
+        assert_eq!(
+            (Pendulum::MEASUREMENTS, Acrobot::MEASUREMENTS, Widened::MEASUREMENTS),
+            (2, 4, 3)
+        );
+    }
+
+    #[test]
+    fn the_default_measurements_are_the_observation_widened_exactly() {
+        let mut env = Widened(Pendulum::default());
+        env.reset_to(PendulumState {
+            theta: 0.3,
+            theta_dot: -7.9,
+        });
+        let mut m = [0.0; 3];
+        env.measure(&mut m);
+        assert_eq!(m, env.observation().map(f64::from));
+        // special values survive the round trip
+        let special = [f64::from(f32::MIN_POSITIVE / 4.0), -0.0, f64::from(f32::MAX)];
+        assert_eq!(Widened::observe(&special).map(f64::from), special);
+        assert!(Widened::observe(&[f64::NAN, 0.0, f64::INFINITY])[0].is_nan());
+    }
+
+    /// Pendulum with the default measurements: the observation itself.
+    struct Widened(Pendulum);
+
+    impl Env<3, 1> for Widened {
+        type State = PendulumState;
+        const FEATURES: [&'static str; 3] = Pendulum::FEATURES;
+        const ID: &'static str = "Widened";
+        const REWARD_THRESHOLD: Option<f64> = None;
+        fn observation_bounds(&self) -> ([f32; 3], [f32; 3]) {
+            self.0.observation_bounds()
+        }
+        fn action_space(&self) -> ActionSpace<1> {
+            self.0.action_space()
+        }
+        fn max_episode_steps(&self) -> u32 {
+            self.0.max_episode_steps()
+        }
+        fn reset<R: Rng + ?Sized>(&mut self, rng: &mut R) -> [f32; 3] {
+            self.0.reset(rng)
+        }
+        fn state(&self) -> PendulumState {
+            self.0.state()
+        }
+        fn elapsed_steps(&self) -> u32 {
+            self.0.elapsed_steps()
+        }
+        fn restore(&mut self, state: PendulumState, elapsed_steps: u32) {
+            self.0.restore(state, elapsed_steps);
+        }
+        fn observation(&self) -> [f32; 3] {
+            self.0.observation()
+        }
+        fn step(&mut self, action: &[f32; 1]) -> Step<3> {
+            self.0.step(action)
+        }
+    }
 
     #[test]
     fn discrete_index_is_an_exact_in_range_integer() {

@@ -207,6 +207,20 @@ impl Env<2, 1> for MountainCarContinuous {
         mountain_car_observation(&self.state)
     }
 
+    /// The state in `f64`: `[position, velocity]`.
+    const MEASUREMENTS: usize = 2;
+
+    fn measure(&self, out: &mut [f64]) {
+        out.copy_from_slice(&[self.state.position, self.state.velocity]);
+    }
+
+    fn observe(m: &[f64]) -> [f32; 2] {
+        mountain_car_observation(&MountainCarState {
+            position: m[0],
+            velocity: m[1],
+        })
+    }
+
     fn step(&mut self, action: &[f32; 1]) -> Step<2> {
         let p = self.params;
         let (position, velocity, terminated) = self.advance(self.state, action[0]);

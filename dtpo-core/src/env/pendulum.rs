@@ -198,6 +198,17 @@ impl Env<3, 1> for Pendulum {
         pendulum_observation(self.state.theta, self.state.theta_dot)
     }
 
+    /// An encoder and a gyro: `[θ, θ̇]`.
+    const MEASUREMENTS: usize = 2;
+
+    fn measure(&self, out: &mut [f64]) {
+        out.copy_from_slice(&[self.state.theta, self.state.theta_dot]);
+    }
+
+    fn observe(measured: &[f64]) -> [f32; 3] {
+        pendulum_observation(measured[0], measured[1])
+    }
+
     fn step(&mut self, action: &[f32; 1]) -> Step<3> {
         let (next, reward) = self.transition(self.state, action[0]);
         self.state = next;
