@@ -109,6 +109,41 @@ impl FixedPoint {
     }
 }
 
+/// The format a generated policy's `TRAINED_OBS_FRAC_BITS` names: `None` for a tree trained on
+/// raw `f32` observations. In a `const`, an out-of-range value fails the build.
+pub const fn trained_format(frac_bits: Option<u32>) -> Option<FixedPoint> {
+    match frac_bits {
+        None => None,
+        Some(bits) if bits <= FixedPoint::MAX_FRAC_BITS as u32 => FixedPoint::new(bits as u8),
+        Some(_) => panic!("TRAINED_OBS_FRAC_BITS out of range"),
+    }
+}
+
+/// A generated policy's `f32` `act`, fed what its tree was trained on: `obs` itself for an `f32`
+/// tree (`format` `None`), `dequantize(quantize(obs))` for a fixed-point one, so that it decides
+/// exactly as the trainer's evaluation did.
+pub fn act_as_trained<const OBS: usize, const M: usize>(
+    format: Option<FixedPoint>,
+    act: impl FnOnce(&[f32; OBS]) -> [f32; M],
+    obs: &[f32; OBS],
+) -> [f32; M] {
+    match format {
+        None => act(obs),
+        Some(f) => act(&obs.map(|x| f.quantize(x)).map(|q| f.dequantize(q))),
+    }
+}
+
+/// A generated policy's integer-only `act_fixed` (a fixed-point tree compiled with `--precision
+/// fixed` or `both`, whose `FRAC_BITS` is `format`'s) on `obs` quantized, its outputs
+/// dequantized: the same decisions as [`act_as_trained`], in integers.
+pub fn act_fixed_as_trained<const OBS: usize, const M: usize>(
+    format: FixedPoint,
+    act_fixed: impl FnOnce(&[i32; OBS]) -> [i32; M],
+    obs: &[f32; OBS],
+) -> [f32; M] {
+    act_fixed(&obs.map(|x| format.quantize(x))).map(|q| format.dequantize(q))
+}
+
 impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     /// The leaf that quantized observation `obs` falls into, deciding every split with integers
     /// only. Equal to `leaf_id` on the dequantized observation, for every input.
@@ -133,6 +168,22 @@ mod tests {
     use proptest::prelude::*;
 
     const Q16: FixedPoint = FixedPoint { frac_bits: 16 };
+
+    #[test]
+    fn a_policy_is_fed_what_its_tree_was_trained_on() {
+        assert_eq!(trained_format(None), None);
+        assert_eq!(trained_format(Some(16)), Some(Q16));
+        let obs = [0.1f32, -3.3, 1e-7];
+        // an f32 tree gets the observation itself, a fixed-point one its quantized values
+        let echo = |o: &[f32; 3]| *o;
+        assert_eq!(act_as_trained(None, echo, &obs), obs);
+        let quantized = obs.map(|x| Q16.dequantize(Q16.quantize(x)));
+        assert_ne!(quantized, obs);
+        assert_eq!(act_as_trained(Some(Q16), echo, &obs), quantized);
+        // act_fixed sees the integers and its outputs come back dequantized
+        let first_two = |q: &[i32; 3]| [q[0], q[1]];
+        assert_eq!(act_fixed_as_trained(Q16, first_two, &obs), [quantized[0], quantized[1]]);
+    }
 
     fn next_up(x: f32) -> f32 {
         if x.is_nan() || x == f32::INFINITY {
