@@ -127,13 +127,16 @@ struct FlyArgs {
     /// A tree.json to compare with: every episode's return must equal `dtpo-train eval`'s.
     #[arg(long)]
     tree: Option<PathBuf>,
+    /// The plant to fly (`dtpo-train envs`): the tree's by default, else Pendulum-v1.
+    #[arg(long)]
+    env: Option<String>,
     /// Episodes (start states drawn from --seed like `eval`).
     #[arg(long, default_value_t = 20)]
     episodes: usize,
     /// Seed of the start states.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// A JSON list of [θ, θ̇] start states instead.
+    /// A JSON list of the plant's start states instead (Pendulum-v1: [θ, θ̇] pairs).
     #[arg(long, conflicts_with_all = ["episodes", "seed"])]
     initial_states: Option<PathBuf>,
     /// Corrupt this share of the sensor frames.
@@ -490,6 +493,7 @@ fn main() -> ExitCode {
         Command::Fly(a) => commands::fly(&commands::FlyRequest {
             firmware: &a.firmware,
             tree: a.tree.as_deref(),
+            env: a.env.as_deref(),
             episodes: a.episodes,
             seed: a.seed,
             initial_states: a.initial_states.as_deref(),

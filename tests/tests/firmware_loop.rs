@@ -4,11 +4,11 @@
 //! uses 1 000).
 
 use crate::util::{fixture_path, workspace_root};
-use dtpo_core::env::{Pendulum, PendulumState};
+use dtpo_core::env::Pendulum;
 use dtpo_train::artifacts::{LoadedTree, read_policy};
 use dtpo_train::dtpo::final_start_states;
 use dtpo_train::hil::{Noise, fly};
-use dtpo_train::plant::{EnvPlant, PlantState};
+use dtpo_train::plant::EnvPlant;
 use dtpo_train::rollout::evaluate;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -181,11 +181,6 @@ firmware_test! {
     }
 }
 
-/// The rig flies Pendulum states.
-fn pendulum(starts: &[PlantState]) -> Vec<PendulumState> {
-    starts.iter().map(|s| s.decode().unwrap()).collect()
-}
-
 /// Flies `build`'s tree through its firmware and checks every return against `eval`.
 fn check_flight(build: Build) {
     let LoadedTree {
@@ -199,7 +194,7 @@ fn check_flight(build: Build) {
     let recorded = doc.training.get("final_evaluation").cloned().unwrap_or_default();
     let starts = final_start_states(plant.as_ref(), recorded["seed"].as_u64().unwrap_or(1), episodes());
     let expected = evaluate(plant.as_ref(), &policy, encoding, &starts, 0.99);
-    let report = fly(&firmware(build), &pendulum(&starts), None).unwrap();
+    let report = fly(&firmware(build), plant.as_ref(), &starts, None).unwrap();
     assert_eq!(report.returns.len(), starts.len());
     for (i, (a, b)) in expected.returns.iter().zip(&report.returns).enumerate() {
         assert_eq!(
@@ -259,8 +254,9 @@ fn recorded_final_return_is_reproduced_by_eval() {
 firmware_test! {
     fn corrupted_frames_get_the_safe_action_and_control_resumes() {
         for build in [Build::CheckedInF32, Build::CheckedInFixed] {
-            let starts = final_start_states(&EnvPlant::new(Pendulum::default()), 3, 5);
-            let report = fly(&firmware(build), &pendulum(&starts), Some(Noise { rate: 0.1, seed: 11 })).unwrap();
+            let plant = EnvPlant::new(Pendulum::default());
+            let starts = final_start_states(&plant, 3, 5);
+            let report = fly(&firmware(build), &plant, &starts, Some(Noise { rate: 0.1, seed: 11 })).unwrap();
             assert!(
                 report.corrupted > 50,
                 "too little noise to mean anything: {}",

@@ -1,15 +1,17 @@
-//! The hardware-in-the-loop rig, simulated: dtpo-core's Pendulum on this side, the firmware on the
-//! other end of a byte stream (its stdin and stdout), talking in `dtpo_core::wire` frames.
+//! The hardware-in-the-loop rig, simulated: any [`Plant`] on this side (a registered one or the
+//! caller's), the firmware on the other end of a byte stream (its stdin and stdout), talking in
+//! `dtpo_core::wire` frames.
 //!
-//! Each control step sends one [`SensorFrame`] with the plant's exact state and waits for the
-//! answer to every chunk it sent; the torque of an `Ok` answer for the frame's sequence number is
-//! applied, anything else means the safe action (zero torque). With [`Noise`], frames are corrupted
-//! on the way, the way a bad cable would, to check that the firmware recovers.
+//! Each control step sends one sensor frame with the plant's measurements
+//! ([`Plant::measure`]: Pendulum's exact θ and θ̇) and waits for the answer to every chunk it
+//! sent; the commands of an `Ok` answer for the frame's sequence number are applied, anything else
+//! means the safe action (all commands zero). With [`Noise`], frames are corrupted on the way, the
+//! way a bad cable would, to check that the firmware recovers.
 
+use crate::plant::{Actions, Plant, PlantState};
 use crate::rng::TrainRng;
 use anyhow::{Context, Result, bail};
-use dtpo_core::env::{Env, Pendulum, PendulumState};
-use dtpo_core::wire::{self, ActuatorFrame, MAX_FRAME, SensorFrame, Status};
+use dtpo_core::wire::{self, Answer, MAX_FRAME, Sensors, Status};
 use rand_core::{Rng, SeedableRng};
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
@@ -93,13 +95,19 @@ impl Link {
         stdin.flush().context("writing to the firmware")
     }
 
-    fn answer(&mut self) -> Result<ActuatorFrame> {
+    /// The next answer, its commands written into `commands`.
+    fn answer(&mut self, commands: &mut [f32]) -> Result<Answer> {
         let mut chunk = match self.answers.recv_timeout(ANSWER_TIMEOUT) {
             Ok(c) => c,
             Err(RecvTimeoutError::Timeout) => bail!("the firmware did not answer within {ANSWER_TIMEOUT:?}"),
             Err(RecvTimeoutError::Disconnected) => bail!("the firmware closed its output (crashed?)"),
         };
-        wire::decode(&mut chunk).map_err(|e| anyhow::anyhow!("undecodable answer from the firmware: {e:?}"))
+        wire::decode_commands(&mut chunk, commands).map_err(|e| {
+            anyhow::anyhow!(
+                "undecodable answer from the firmware ({e:?}): not an actuator frame of {} command(s); built for another plant?",
+                commands.len()
+            )
+        })
     }
 
     fn finish(mut self) -> Result<()> {
@@ -112,8 +120,9 @@ impl Link {
     }
 }
 
-/// Corrupts one encoded frame in one of four ways; returns the bytes to send.
-fn corrupt(frame: &[u8], rng: &mut TrainRng) -> Vec<u8> {
+/// Corrupts one encoded frame in one of four ways; returns the bytes to send. `oversized` is the
+/// length of the oversized chunk (longer than any controller's buffer for this frame).
+fn corrupt(frame: &[u8], oversized: usize, rng: &mut TrainRng) -> Vec<u8> {
     let body = &frame[..frame.len() - 1];
     let nonzero = |rng: &mut TrainRng| (rng.next_u32() % 255 + 1) as u8;
     match rng.next_u32() % 4 {
@@ -145,7 +154,7 @@ fn corrupt(frame: &[u8], rng: &mut TrainRng) -> Vec<u8> {
         }
         // an oversized chunk in front of the real frame
         _ => {
-            let mut b: Vec<u8> = (0..MAX_FRAME * 3).map(|_| nonzero(rng)).collect();
+            let mut b: Vec<u8> = (0..oversized).map(|_| nonzero(rng)).collect();
             b.push(0);
             b.extend_from_slice(frame);
             b
@@ -153,32 +162,52 @@ fn corrupt(frame: &[u8], rng: &mut TrainRng) -> Vec<u8> {
     }
 }
 
-/// Flies one episode per start state through the firmware at `firmware`.
-pub fn fly(firmware: &Path, starts: &[PendulumState], noise: Option<Noise>) -> Result<FlightReport> {
+/// The command of a discrete plant must be an action index: anything else would panic the
+/// plant, so it is the firmware's error.
+fn check_command(actions: &Actions, commands: &[f32]) -> Result<()> {
+    if let (Actions::Discrete(n), [c]) = (actions, commands)
+        && !(c.fract() == 0.0 && (0.0..*n as f32).contains(c))
+    {
+        bail!("the firmware answered action {c}, not an index below {n}");
+    }
+    Ok(())
+}
+
+/// Flies one episode per start state of `plant` through the firmware at `firmware`, which must
+/// read `plant.measurement_dim()` measurements and answer `plant.actions().dim()` commands.
+pub fn fly(firmware: &Path, plant: &dyn Plant, starts: &[PlantState], noise: Option<Noise>) -> Result<FlightReport> {
+    let mut env = plant.clone_box();
+    let actions = plant.actions();
+    let mut measured = vec![0.0f64; plant.measurement_dim()];
+    let mut commands = vec![0.0f32; actions.dim()];
+    let mut obs = vec![0.0f32; plant.obs_dim()];
+    let frame_len = wire::sensor_frame_len(measured.len());
+    // Longer than the Pendulum firmware's 64-byte buffer (as before), and than any buffer a
+    // controller for these sizes may choose up to 3 times what it needs.
+    let oversized = 3 * MAX_FRAME.max(wire::frame_len(measured.len(), commands.len()));
+    let (mut scratch, mut buf) = (vec![0u8; frame_len], vec![0u8; frame_len]);
     let mut link = Link::spawn(firmware)?;
     let mut report = FlightReport::default();
     let mut noise_rng = TrainRng::seed_from_u64(noise.map_or(0, |n| n.seed));
     let clock = Instant::now();
-    let mut env = Pendulum::default();
     let mut seq = 0u32;
     for start in starts {
-        env.reset_to(*start);
+        env.restore(start)
+            .map_err(|e| anyhow::anyhow!("a start state of {}: {e}", plant.id()))?;
         let mut ret = 0.0;
         loop {
             seq = seq.wrapping_add(1);
-            let state = env.state();
-            let frame = SensorFrame {
+            env.measure(&mut measured);
+            let frame = Sensors {
                 seq,
-                theta: state.theta,
-                theta_dot: state.theta_dot,
+                measured: &measured,
             };
-            let mut buf = [0u8; MAX_FRAME];
-            let encoded = wire::encode(&frame, &mut buf)
+            let encoded = wire::encode_with(&frame, &mut scratch, &mut buf)
                 .context("encoding a sensor frame")?
                 .to_vec();
             let corrupted = noise.is_some_and(|n| ((noise_rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64) < n.rate);
             let bytes = if corrupted {
-                corrupt(&encoded, &mut noise_rng)
+                corrupt(&encoded, oversized, &mut noise_rng)
             } else {
                 encoded.clone()
             };
@@ -186,20 +215,17 @@ pub fn fly(firmware: &Path, starts: &[PendulumState], noise: Option<Noise>) -> R
             link.send(&bytes)?;
             report.sent.extend_from_slice(&bytes);
             // One answer per delimiter sent.
-            let mut torque = 0.0f32;
-            let mut good_answer = false;
+            let mut action = None;
             for _ in 0..bytes.iter().filter(|b| **b == 0).count() {
-                let answer = link.answer()?;
+                let answer = link.answer(&mut commands)?;
                 if answer.status == Status::Ok && answer.seq == seq {
-                    torque = answer.torque;
-                    good_answer = true;
+                    action = Some(commands.clone());
                 } else {
                     report.safe_answers += 1;
-                    if answer.torque != 0.0 {
+                    if commands.iter().any(|c| *c != 0.0) {
                         bail!(
-                            "a {:?} answer carried torque {}, not the safe action",
-                            answer.status,
-                            answer.torque
+                            "a {:?} answer carried commands {commands:?}, not the safe action",
+                            answer.status
                         );
                     }
                 }
@@ -207,10 +233,19 @@ pub fn fly(firmware: &Path, starts: &[PendulumState], noise: Option<Noise>) -> R
             }
             // An intact frame (possibly behind injected garbage) must be answered normally.
             let frame_intact = bytes.ends_with(&encoded);
-            if frame_intact && !good_answer {
+            if frame_intact && action.is_none() {
                 report.missed_good_frames += 1;
+                if report.steps == 0 && !corrupted {
+                    bail!(
+                        "the firmware refused the first sensor frame of {} ({} measurement(s)); built for another plant?",
+                        plant.id(),
+                        measured.len()
+                    );
+                }
             }
-            let step = env.step(&[torque]);
+            let action = action.unwrap_or_else(|| vec![0.0; commands.len()]);
+            check_command(&actions, &action)?;
+            let step = env.step(&action, &mut obs);
             ret += step.reward;
             report.steps += 1;
             if step.done() {

@@ -122,6 +122,20 @@ pub trait Plant: std::fmt::Debug + Send {
     fn restore(&mut self, state: &PlantState) -> Result<(), String>;
     /// Writes the observation of the current state.
     fn observation(&self, obs: &mut [f32]);
+    /// Values a device measures per step: the firmware's sensor frame size
+    /// ([`Env::MEASUREMENTS`] for an `Env`; by default the observation's).
+    fn measurement_dim(&self) -> usize {
+        self.obs_dim()
+    }
+    /// Writes what a device measures of the current state (`measurement_dim()` values,
+    /// [`Env::measure`] for an `Env`; by default the observation widened to `f64`, exact).
+    fn measure(&self, out: &mut [f64]) {
+        let mut obs = vec![0.0f32; self.obs_dim()];
+        self.observation(&mut obs);
+        for (m, o) in out.iter_mut().zip(obs) {
+            *m = f64::from(o);
+        }
+    }
     /// Applies `action` (`actions().dim()` values) and writes the next observation.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition;
     /// A start state (elapsed 0) from JSON: the plant's state type as serde reads it, e.g.
@@ -220,6 +234,14 @@ where
         obs.copy_from_slice(&self.env.observation());
     }
 
+    fn measurement_dim(&self) -> usize {
+        E::MEASUREMENTS
+    }
+
+    fn measure(&self, out: &mut [f64]) {
+        self.env.measure(out);
+    }
+
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition {
         let action: &[f32; ACT] = action
             .try_into()
@@ -288,6 +310,19 @@ mod tests {
             elapsed: 0,
         };
         assert!(other.restore(&truncated).is_err());
+    }
+
+    #[test]
+    fn a_wrapped_env_measures_what_the_env_measures() {
+        let mut plant = EnvPlant::new(Pendulum::default());
+        let mut obs = [0.0f32; 3];
+        plant.reset(&mut stream(2, Stream::Rollout, 0), &mut obs);
+        plant.step(&[1.0], &mut obs);
+        assert_eq!(plant.measurement_dim(), 2);
+        let mut measured = [0.0; 2];
+        plant.measure(&mut measured);
+        let s = plant.env().state();
+        assert_eq!(measured, [s.theta, s.theta_dot]);
     }
 
     #[test]

@@ -7,7 +7,6 @@ use crate::policy::{Policy, tree_input};
 use crate::rollout::{self, Evaluation};
 use crate::run::Progress;
 use anyhow::{Context, Result, bail};
-use dtpo_core::env::PendulumState;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::TreeDocument;
 use dtpo_core::tree::{Leaf, Node};
@@ -40,11 +39,6 @@ pub fn read_initial_states(path: &Path, plant: &dyn Plant) -> Result<Vec<PlantSt
             Ok(state)
         })
         .collect()
-}
-
-/// The Pendulum states of `starts` (the firmware rig flies Pendulum-v1).
-fn pendulum_states(starts: &[PlantState]) -> Result<Vec<PendulumState>> {
-    starts.iter().map(|s| s.decode().map_err(anyhow::Error::msg)).collect()
 }
 
 /// `dtpo-train envs`: every registered plant with its spaces, episode length, gymnasium's solve
@@ -353,6 +347,8 @@ pub struct FlyRequest<'a> {
     pub firmware: &'a Path,
     /// Tree to compare with.
     pub tree: Option<&'a Path>,
+    /// The registered plant to fly without a tree (a tree names its own).
+    pub env: Option<&'a str>,
     /// Episodes.
     pub episodes: usize,
     /// Start-state seed.
@@ -371,18 +367,18 @@ pub struct FlyRequest<'a> {
 
 /// `dtpo-train fly`: the firmware in the loop; with a tree, the returns must equal `eval`'s bit for bit.
 pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
-    // The rig's frames carry Pendulum-v1's measurements; a tree must be one of its trees.
+    // The plant is the tree's (its `env`), else --env's, else Pendulum-v1; the rig's frames
+    // carry its measurements and commands, whatever their number.
     let loaded = req.tree.map(read_policy).transpose()?;
-    let plant = crate::registry::make("Pendulum-v1").map_err(anyhow::Error::msg)?;
-    if let (Some(l), Some(tree)) = (&loaded, req.tree)
-        && l.plant.id() != plant.id()
-    {
-        bail!(
-            "{}: a {} tree; the firmware rig flies Pendulum-v1 trees only",
-            tree.display(),
+    let plant = match (&loaded, req.env) {
+        (Some(l), Some(env)) if l.plant.id() != env => bail!(
+            "{}: a {} tree, not a {env} one (--env)",
+            req.tree.map_or_else(String::new, |t| t.display().to_string()),
             l.plant.id()
-        );
-    }
+        ),
+        (Some(l), _) => l.plant.clone(),
+        (None, env) => crate::registry::make(env.unwrap_or("Pendulum-v1")).map_err(anyhow::Error::msg)?,
+    };
     let starts = match req.initial_states {
         Some(file) => read_initial_states(file, plant.as_ref())?,
         None => final_start_states(plant.as_ref(), req.seed, req.episodes),
@@ -391,7 +387,7 @@ pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
         rate,
         seed: req.noise_seed,
     });
-    let report = crate::hil::fly(req.firmware, &pendulum_states(&starts)?, noise)?;
+    let report = crate::hil::fly(req.firmware, plant.as_ref(), &starts, noise)?;
     if let Some(path) = req.record {
         crate::artifacts::write_atomic(path, &report.sent).with_context(|| format!("{}", path.display()))?;
     }
