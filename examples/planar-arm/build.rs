@@ -1,6 +1,7 @@
 //! Compiles the checked-in `tree.json` (the default run of `src/main.rs`) into `policy.rs` in
 //! OUT_DIR, which `src/lib.rs` includes: the crate then always holds the code of the tree beside
-//! it, and the tests compare the two.
+//! it, and the tests compare the two. With feature `freestanding`, also links the firmware
+//! binary freestanding.
 
 #[path = "src/spec.rs"]
 #[allow(dead_code)] // build.rs reads the observation box only
@@ -27,4 +28,18 @@ fn main() {
     let code = generate_file("tree.json", &bytes, &options).unwrap_or_else(|e| panic!("dtpo-codegen: {e}"));
     let out = PathBuf::from(std::env::var_os("OUT_DIR").unwrap()).join("policy.rs");
     std::fs::write(&out, code).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+    // The freestanding firmware links without C start-up files and libc, as firmware-example's.
+    if std::env::var_os("CARGO_FEATURE_FREESTANDING").is_some()
+        && std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux")
+    {
+        for arg in [
+            "-nostartfiles",
+            "-nostdlib",
+            "-static",
+            "-Wl,--gc-sections",
+            "-Wl,--build-id=none",
+        ] {
+            println!("cargo::rustc-link-arg-bin=planar-arm-firmware={arg}");
+        }
+    }
 }

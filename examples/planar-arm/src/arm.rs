@@ -16,8 +16,8 @@
 //! [`TORQUE_COST`] times the sum of the squared (clipped) torques.
 
 use crate::spec::{
-    DAMPING, DT, FEATURES, ID, LINK1, LINK2, MASS1, MASS2, MAX_EPISODE_STEPS, MAX_SPEED, MAX_TORQUE, OBS, OBS_HIGH,
-    OBS_LOW, START_ANGLE, TARGET, TARGET_JITTER, TORQUE_COST,
+    DAMPING, DT, FEATURES, ID, LINK1, LINK2, MASS1, MASS2, MAX_EPISODE_STEPS, MAX_SPEED, MAX_TORQUE, MEASUREMENTS, OBS,
+    OBS_HIGH, OBS_LOW, START_ANGLE, TARGET, TARGET_JITTER, TORQUE_COST,
 };
 use dtpo_core::env::{ActionSpace, Env, Step};
 use rand_core::Rng;
@@ -159,6 +159,28 @@ impl Env<OBS, 2> for PlanarArm {
         arm_observation(&self.state)
     }
 
+    /// `[q1, q2, q̇1, q̇2, target_x, target_y]`: the state, as the joints' encoders and the
+    /// target's tracker would read it.
+    const MEASUREMENTS: usize = MEASUREMENTS;
+
+    fn measure(&self, out: &mut [f64]) {
+        let s = &self.state;
+        out.copy_from_slice(&[s.q1, s.q2, s.q1_dot, s.q2_dot, s.target_x, s.target_y]);
+    }
+
+    /// [`arm_observation`] of the measured state: cos/sin and the tip's position computed on the
+    /// device, as in training.
+    fn observe(m: &[f64]) -> [f32; OBS] {
+        arm_observation(&ArmState {
+            q1: m[0],
+            q2: m[1],
+            q1_dot: m[2],
+            q2_dot: m[3],
+            target_x: m[4],
+            target_y: m[5],
+        })
+    }
+
     /// Torques outside ±[`MAX_TORQUE`] are clipped (NaN counts as 0, so that a broken
     /// controller cannot poison the state); the penalty is on the clipped torques, the ones the
     /// motors apply.
@@ -251,6 +273,23 @@ mod tests {
         assert_eq!(again.observation(), arm_observation(&saved));
         assert_eq!(rest(&mut again), original);
         assert!(original.last().unwrap().truncated);
+    }
+
+    #[test]
+    fn the_device_observes_its_measurements_exactly_as_the_plant_observes() {
+        let mut r = rng(5);
+        let mut arm = PlanarArm::default();
+        for episode in 0..20u32 {
+            arm.reset(&mut r);
+            for t in 0..MAX_EPISODE_STEPS {
+                let mut m = [f64::NAN; MEASUREMENTS];
+                arm.measure(&mut m);
+                let observed = PlanarArm::observe(&m);
+                assert_eq!(observed.map(f32::to_bits), arm.observation().map(f32::to_bits), "{m:?}");
+                let phase = (episode * MAX_EPISODE_STEPS + t) as f32;
+                arm.step(&[libm::sinf(phase * 0.3) * 1.5, libm::cosf(phase * 0.11)]);
+            }
+        }
     }
 
     #[test]

@@ -13,10 +13,37 @@
 pub mod arm;
 pub mod spec;
 
+use dtpo_core::fixed::{self, FixedPoint};
+use firmware_example::{Controller, plant_observation};
+
 /// The policy compiled from the checked-in `tree.json` by `build.rs` (dtpo-codegen, laid out
 /// over [`spec::OBS_LOW`]..[`spec::OBS_HIGH`]): `act(&[f32; 8]) -> [f32; 2]`, the tree's leaf
 /// means, deciding bit for bit as dtpo-core's interpreter.
 pub mod policy {
     #![allow(missing_docs)] // generated: its items carry their own comments
     include!(concat!(env!("OUT_DIR"), "/policy.rs"));
+}
+
+/// The format the checked-in tree was trained on (`None`: raw `f32` observations).
+pub const TRAINED_FORMAT: Option<FixedPoint> = fixed::trained_format(policy::TRAINED_OBS_FRAC_BITS);
+
+/// The arm's frame buffer: exactly what its frames need (6 measurements, 2 commands).
+pub const FRAME_BUFFER: usize = dtpo_core::wire::frame_len(spec::MEASUREMENTS, 2);
+
+/// The arm's controller: 6 measurements in, [`arm::PlanarArm`]'s observation function on the
+/// device, the compiled [`policy`] fed as its tree was trained, 2 torques out. The freestanding
+/// binary (`src/bin/firmware.rs`) runs it; a Cortex-M firmware would feed it its UART's bytes.
+#[allow(clippy::type_complexity)] // the sizes are the type
+pub fn controller() -> Controller<
+    impl Fn(&[f64; spec::MEASUREMENTS]) -> [f32; spec::OBS],
+    impl Fn(&[f32; spec::OBS]) -> [f32; 2],
+    { spec::MEASUREMENTS },
+    { spec::OBS },
+    2,
+    FRAME_BUFFER,
+> {
+    Controller::new(
+        plant_observation::<arm::PlanarArm, { spec::MEASUREMENTS }, { spec::OBS }, 2>(),
+        |obs| fixed::act_as_trained(TRAINED_FORMAT, policy::act, obs),
+    )
 }

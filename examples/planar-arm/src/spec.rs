@@ -36,6 +36,11 @@ pub const START_ANGLE: f64 = 0.1;
 /// Observation dimensions.
 pub const OBS: usize = 8;
 
+/// What the arm's device measures per step: two joint encoders, two joint speeds and the
+/// target's position, `[q1, q2, q̇1, q̇2, target_x, target_y]`; the device computes the eight
+/// observations from them.
+pub const MEASUREMENTS: usize = 6;
+
 /// One name per observation dimension.
 pub const FEATURES: [&str; OBS] = ["cos_q1", "sin_q1", "cos_q2", "sin_q2", "q1_dot", "q2_dot", "dx", "dy"];
 
