@@ -372,7 +372,7 @@ pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
     let loaded = req.tree.map(read_policy).transpose()?;
     let plant = match (&loaded, req.env) {
         (Some(l), Some(env)) if l.plant.id() != env => bail!(
-            "{}: a {} tree, not a {env} one (--env)",
+            "{}: a tree for {}, not for --env {env}",
             req.tree.map_or_else(String::new, |t| t.display().to_string()),
             l.plant.id()
         ),
