@@ -4,6 +4,10 @@
 //!
 //! `planar-arm [--resume] [DIR]` (default `runs/planar-arm`): `--resume` continues a run that
 //! was stopped, from its checkpoint.
+//!
+//! `planar-arm fly FIRMWARE [TREE]`: flies the arm's freestanding firmware (`src/bin/firmware.rs`)
+//! in the emulated control loop on the 20 start states of seed 1, and checks every return
+//! against the evaluation of TREE (default: the checked-in `tree.json`, the firmware's policy).
 
 use anyhow::{Context, Result, bail};
 use dtpo_codegen::{ObsBounds, Options, generate_file};
@@ -47,7 +51,61 @@ fn compile(tree: &Path) -> Result<String> {
     Ok(generate_file(&tree.display().to_string(), &bytes, &options)?)
 }
 
+/// `planar-arm fly FIRMWARE [TREE]`.
+fn fly(firmware: &Path, tree: &Path) -> Result<()> {
+    let doc = read_tree_json(
+        &std::fs::read(tree).with_context(|| format!("{}", tree.display()))?,
+        ReadOptions::default(),
+    )?;
+    let dtpo_core::format::ActionSpace::Continuous { low, high } = doc.action else {
+        bail!("{}: not a continuous tree", tree.display())
+    };
+    let policy = dtpo_train::policy::Policy::Continuous {
+        tree: doc.tree,
+        low,
+        high,
+    };
+    let plant = plant();
+    let starts = final_start_states(plant.as_ref(), 1, 20);
+    let eval = rollout::evaluate(plant.as_ref(), &policy, None, &starts, 0.99);
+    let flight = dtpo_train::hil::fly(firmware, plant.as_ref(), &starts, None)?;
+    let same = eval
+        .returns
+        .iter()
+        .map(|r| r.to_bits())
+        .eq(flight.returns.iter().map(|r| r.to_bits()));
+    let mean = flight.returns.iter().sum::<f64>() / flight.returns.len() as f64;
+    println!(
+        "flew {} episodes ({} steps, {} measurements and {} torques per frame): mean return {mean:.2}, \
+         eval {:.2}, bit for bit: {same}; safe answers {}, firmware errors {}",
+        flight.returns.len(),
+        flight.steps,
+        plant.measurement_dim(),
+        plant.actions().dim(),
+        eval.mean_return(),
+        flight.safe_answers,
+        flight.firmware_errors
+    );
+    if !same {
+        bail!("the firmware's returns differ from the evaluation's");
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if let Some((cmd, rest)) = args.split_first()
+        && cmd == "fly"
+    {
+        let [firmware, tree @ ..] = rest else {
+            bail!("usage: planar-arm fly FIRMWARE [TREE]");
+        };
+        let default_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join("tree.json");
+        return fly(
+            Path::new(firmware),
+            tree.first().map_or(default_tree.as_path(), Path::new),
+        );
+    }
     let mut resume = false;
     let mut dir = PathBuf::from("runs/planar-arm");
     for arg in std::env::args().skip(1) {
