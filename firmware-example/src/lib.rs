@@ -20,8 +20,9 @@
 //! does the same with [`dtpo_core::fixed::act_as_trained`] or
 //! [`act_fixed_as_trained`](dtpo_core::fixed::act_fixed_as_trained).
 //!
-//! Feature `freestanding` adds [`freestanding_main!`], the x86-64 Linux start-up code (no std, no
-//! libc) that runs a controller over stdin and stdout: the only `unsafe` in the project.
+//! Feature `freestanding` adds `freestanding` and its `freestanding_main!` macro, the x86-64
+//! Linux start-up code (no std, no libc) that runs a controller over stdin and stdout: the only
+//! `unsafe` in the project.
 #![no_std]
 
 /// The generated policy (`src/policy.rs`, or `$DTPO_POLICY` at build time).
@@ -196,5 +197,80 @@ where
                 ActuatorFrame::safe(self.last_seq, status, self.errors)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use dtpo_core::wire::{Answer, decode_commands};
+    use std::vec::Vec;
+
+    /// Feeds `bytes`, returns every answer with its commands.
+    fn answers<O, A, const N: usize, const OBS: usize, const M: usize, const BUF: usize>(
+        c: &mut Controller<O, A, N, OBS, M, BUF>,
+        bytes: &[u8],
+    ) -> Vec<(Answer, [f32; M])>
+    where
+        O: Fn(&[f64; N]) -> [f32; OBS],
+        A: Fn(&[f32; OBS]) -> [f32; M],
+    {
+        let mut out = Vec::new();
+        c.feed(bytes, &mut |frame| {
+            let mut commands = [f32::NAN; M];
+            let answer = decode_commands(&mut frame.to_vec(), &mut commands).unwrap();
+            out.push((answer, commands));
+        });
+        out
+    }
+
+    fn sensor<const N: usize>(seq: u32, measured: [f64; N]) -> Vec<u8> {
+        let mut buf = [0u8; 128];
+        wire::encode(&SensorFrame { seq, measured }, &mut buf).unwrap().to_vec()
+    }
+
+    #[test]
+    fn frames_of_another_size_or_a_bad_crc_get_the_safe_action_and_are_counted() {
+        let mut c = pendulum_controller();
+        let good = answers(&mut c, &sensor(1, [0.5, -1.0]));
+        assert_eq!(good.len(), 1);
+        assert_eq!((good[0].0.seq, good[0].0.status, good[0].0.errors), (1, Status::Ok, 0));
+        assert_eq!(good[0].1, [torque(0.5, -1.0)]);
+        let mut bad_crc = sensor(2, [1.1, 2.3]);
+        bad_crc[5] ^= 0x01; // inside θ's mantissa (1.1 has no zero byte: no COBS code there)
+        let cases: [(Vec<u8>, Status); 4] = [
+            (sensor(3, [0.5, -1.0, 2.0]), Status::WrongSize),
+            (sensor(4, [0.5]), Status::BadFrame),
+            (bad_crc, Status::BadCrc),
+            (sensor(5, [f64::NAN, 0.0]), Status::NotFinite),
+        ];
+        for (i, (bytes, status)) in cases.into_iter().enumerate() {
+            let got = answers(&mut c, &bytes);
+            assert_eq!(got.len(), 1, "{status:?}");
+            let (answer, commands) = got[0];
+            // the safe action, for the last good frame, counted
+            assert_eq!((answer.seq, answer.status, answer.errors), (1, status, i as u32 + 1));
+            assert_eq!(commands, [0.0]);
+        }
+        let again = answers(&mut c, &sensor(6, [0.5, -1.0]));
+        assert_eq!(
+            (again[0].0.seq, again[0].0.status, again[0].0.errors),
+            (6, Status::Ok, 4)
+        );
+        assert_eq!(c.errors(), 4);
+    }
+
+    #[test]
+    fn a_controller_of_other_sizes_reads_and_answers_its_own() {
+        // 4 measurements, observed as their sum and difference, answered with 3 commands
+        let observe = |m: &[f64; 4]| [(m[0] + m[1]) as f32, (m[2] - m[3]) as f32];
+        let act = |o: &[f32; 2]| [o[0], o[1], o[0] * o[1]];
+        let mut c: Controller<_, _, 4, 2, 3, { wire::frame_len(4, 3) }> = Controller::new(observe, act);
+        let got = answers(&mut c, &sensor(9, [1.0, 2.0, 5.0, 1.5]));
+        assert_eq!((got[0].0.status, got[0].1), (Status::Ok, [3.0, 3.5, 10.5]));
+        // Pendulum's frames are not its own
+        let got = answers(&mut c, &sensor(10, [1.0, 2.0]));
+        assert_eq!((got[0].0.status, got[0].1), (Status::BadFrame, [0.0; 3]));
     }
 }
