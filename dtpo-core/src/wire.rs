@@ -154,12 +154,23 @@ pub struct Answer {
 }
 
 /// Values as a postcard tuple: one after another, no length prefix.
+///
+/// The loops here and in [`Fill`] take two values at a time: opt-level `s` (the firmware's)
+/// unrolls no loop, and a loop that runs at most once is none, so the common sizes (1 to 3)
+/// compile to the straight-line code of a struct with named fields.
 struct Tuple<'a, T>(&'a [T]);
 
 impl<T: Serialize> Serialize for Tuple<'_, T> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut t = s.serialize_tuple(self.0.len())?;
-        for v in self.0 {
+        let mut pairs = self.0.chunks_exact(2);
+        for pair in &mut pairs {
+            if let [a, b] = pair {
+                t.serialize_element(a)?;
+                t.serialize_element(b)?;
+            }
+        }
+        for v in pairs.remainder() {
             t.serialize_element(v)?;
         }
         t.end()
@@ -216,10 +227,21 @@ impl<'de, T: Deserialize<'de>> Visitor<'de> for Fill<'_, T> {
         write!(f, "{} values", self.0.len())
     }
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
-        for (i, slot) in self.0.iter_mut().enumerate() {
+        let mut next = |slot: &mut T| -> Result<(), A::Error> {
             *slot = seq
                 .next_element()?
-                .ok_or_else(|| de::Error::invalid_length(i, &"one value per slot"))?;
+                .ok_or_else(|| de::Error::invalid_length(0, &"one value per slot"))?;
+            Ok(())
+        };
+        let mut pairs = self.0.chunks_exact_mut(2);
+        for pair in &mut pairs {
+            if let [a, b] = pair {
+                next(a)?;
+                next(b)?;
+            }
+        }
+        for slot in pairs.into_remainder() {
+            next(slot)?;
         }
         Ok(())
     }
