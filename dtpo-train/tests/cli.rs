@@ -1,5 +1,6 @@
 //! The binary refuses bad input with exit code 2 and one line naming the file and what is wrong:
-//! damaged or foreign checkpoints on `--resume`, and trees made for another plant on `eval`.
+//! damaged or foreign checkpoints on `--resume`, trees made for another plant on `eval`, and
+//! what `fly` cannot fly.
 
 use dtpo_train::checkpoint_file;
 use dtpo_train::dtpo::Checkpoint;
@@ -230,4 +231,27 @@ fn eval_refuses_a_tree_made_for_another_plant() {
     let pendulum = firmware_tree_with(tmp.path(), |_| {});
     let out = eval(&pendulum);
     assert!(out.status.success(), "{}", stderr(&out));
+}
+
+#[test]
+fn fly_refuses_what_it_cannot_fly_in_one_line() {
+    let tree = Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware-example/tree.json");
+    let tree = tree.to_str().unwrap();
+    // A tree names its plant; --env cannot contradict it.
+    let out = dtpo_train(&[
+        "fly",
+        "--firmware",
+        "/nonexistent",
+        "--tree",
+        tree,
+        "--env",
+        "Acrobot-v1",
+    ]);
+    refused(&out, &["tree.json", "a tree for Pendulum-v1", "--env Acrobot-v1"]);
+    // A plant nobody registered.
+    let out = dtpo_train(&["fly", "--firmware", "/nonexistent", "--env", "CartPoleSwingup-v0"]);
+    refused(&out, &["unknown environment", "CartPoleSwingup-v0"]);
+    // A registered plant whose firmware cannot be started.
+    let out = dtpo_train(&["fly", "--firmware", "/nonexistent", "--env", "CartPole-v1"]);
+    refused(&out, &["/nonexistent", "cannot start the firmware"]);
 }
