@@ -255,14 +255,23 @@ impl TrainConfig {
     /// `Env`) gets those of the classic-control plants under `default` and `best` (a 16-leaf
     /// tree, 20 selection episodes, 500 or 300 iterations), which suit episodes of a few hundred
     /// steps; `paper` stays the reference's settings. Set any field afterwards.
+    ///
+    /// A bridged id (`gym:ID`) whose gymnasium id is registered natively gets the native plant's
+    /// adjustments, so the two runs differ only in who steps the plant; LunarLander gets its own
+    /// (`registry::bridged_tune`).
     pub fn for_env(id: &str, preset: Preset, algo: Algo) -> Self {
         if let Ok(plant) = crate::registry::lookup(id) {
             return Self::for_plant(plant, preset, algo);
         }
+        if let Some(native) = crate::registry::native_of(id) {
+            let mut c = Self::for_plant(native, preset, algo);
+            c.env_name = id.to_owned();
+            return c;
+        }
         let mut c = Self::preset(preset, algo);
         c.env_name = id.to_owned();
         if preset != Preset::Paper {
-            crate::registry::classic_control_tune(&mut c, preset);
+            crate::registry::bridged_tune(id).unwrap_or(crate::registry::classic_control_tune)(&mut c, preset);
         }
         c
     }

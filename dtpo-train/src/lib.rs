@@ -135,7 +135,7 @@ pub use algo::{dtpo, polish, rpo, surrogate};
 pub use learn::{cart, convert, gae, mlp};
 #[cfg(feature = "cli")]
 pub use paper::{report, sweep};
-pub use sim::{hil, plant, policy, registry, rollout};
+pub use sim::{gym, hil, plant, policy, registry, rollout};
 pub use store::{artifacts, checkpoint_file, rpo_run, run};
 #[cfg(feature = "cli")]
 pub use tools::commands;

@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, TrainConfig};
+use dtpo_train::plant::PlantFailure;
 use dtpo_train::rpo::{RpoConfig, Variant};
 use dtpo_train::{commands, rpo_run, run, sweep};
 use std::path::PathBuf;
@@ -36,6 +37,21 @@ enum Command {
     Report(ReportArgs),
     /// List the plants `--env` knows: spaces, episode length, solve threshold.
     Envs(EnvsArgs),
+    /// Steps per second of a gymnasium env through the bridge against gymnasium's own vector env.
+    BenchBridge(BenchBridgeArgs),
+}
+
+#[derive(Debug, Args)]
+struct BenchBridgeArgs {
+    /// The bridged environment.
+    #[arg(long = "env", default_value = "gym:CartPole-v1")]
+    env_name: String,
+    /// Environments stepped per message (and in gymnasium's vector env).
+    #[arg(long, default_value_t = 16)]
+    envs: usize,
+    /// Environment steps to time, in all.
+    #[arg(long, default_value_t = 200_000)]
+    steps: usize,
 }
 
 #[derive(Debug, Args)]
@@ -358,14 +374,28 @@ impl TrainArgs {
     }
 
     fn config(&self) -> Result<TrainConfig> {
-        let plant = dtpo_train::registry::lookup(&self.env_name)
-            .map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_name))?;
-        let algo = match self.algo {
-            Some(AlgoArg::Dtpo) => Algo::Dtpo,
-            Some(_) => Algo::DtpoC,
-            None => plant.natural_algo(),
+        let preset = self.preset.unwrap_or(Preset::Best);
+        let mut c = if dtpo_train::gym::gym_id(&self.env_name).is_some() {
+            // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
+            let algo = match self.algo {
+                Some(AlgoArg::Dtpo) => Algo::Dtpo,
+                Some(_) => Algo::DtpoC,
+                None => {
+                    let plant = dtpo_train::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
+                    dtpo_train::registry::tree_algo_for(&plant.actions())
+                }
+            };
+            TrainConfig::for_env(&self.env_name, preset, algo)
+        } else {
+            let plant = dtpo_train::registry::lookup(&self.env_name)
+                .map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_name))?;
+            let algo = match self.algo {
+                Some(AlgoArg::Dtpo) => Algo::Dtpo,
+                Some(_) => Algo::DtpoC,
+                None => plant.natural_algo(),
+            };
+            TrainConfig::for_plant(plant, preset, algo)
         };
-        let mut c = TrainConfig::for_plant(plant, self.preset.unwrap_or(Preset::Best), algo);
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
         }
@@ -475,7 +505,43 @@ struct CheckArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    // A plant in another process (the gymnasium bridge) that dies mid-run panics with a
+    // `PlantFailure` (its `step` cannot return an error); that is reported like any other error,
+    // in one line with exit code 2, and a training run's last checkpoint is intact.
+    let resume_hint = match &cli.command {
+        Command::Train(a) => a.resume.clone().or_else(|| a.out.clone()),
+        _ => None,
+    };
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if info.payload().downcast_ref::<PlantFailure>().is_none() {
+            default_hook(info);
+        }
+    }));
+    let result = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dispatch(cli))) {
+        Ok(result) => result,
+        Err(payload) => match payload.downcast::<PlantFailure>() {
+            Ok(failure) => Err(match resume_hint {
+                Some(dir) => anyhow::anyhow!(
+                    "{failure}; the run is kept at its last checkpoint: dtpo-train train --resume {}",
+                    dir.display()
+                ),
+                None => anyhow::anyhow!("{failure}"),
+            }),
+            Err(other) => std::panic::resume_unwind(other),
+        },
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dtpo-train: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
         Command::Train(args) => train(*args),
         Command::Eval(a) => commands::eval(&a.tree, a.episodes, a.seed, a.initial_states.as_deref(), a.per_episode),
         Command::Show(a) => commands::show(&a.tree, a.dot),
@@ -498,13 +564,7 @@ fn main() -> ExitCode {
             per_episode: a.per_episode,
             record: a.record.as_deref(),
         }),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("dtpo-train: {e:#}");
-            ExitCode::from(2)
-        }
+        Command::BenchBridge(a) => commands::bench_bridge(&a.env_name, a.envs, a.steps),
     }
 }
 

@@ -2,6 +2,7 @@
 //! named plants of the command line ([`registry`]), the tree [`policy`], rollouts and the one
 //! evaluation protocol ([`rollout`]), and the firmware-in-the-loop rig ([`hil`]).
 
+pub mod gym;
 pub mod hil;
 pub mod plant;
 pub mod policy;

@@ -127,8 +127,51 @@ pub trait Plant: std::fmt::Debug + Send {
     /// A start state (elapsed 0) from JSON: the plant's state type as serde reads it, e.g.
     /// `[θ, θ̇]` or `{"theta": …, "theta_dot": …}` for Pendulum.
     fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String>;
+    /// Environments of this plant in `states` that step together, one message for all of them,
+    /// when the plant lives in another process (the gymnasium bridge); `None` (the default) for
+    /// an in-process plant, which `rollout` steps one environment at a time as it always has.
+    fn lockstep(&self, _states: &[PlantState]) -> Option<Box<dyn Lockstep>> {
+        None
+    }
     /// A copy of this plant (same parameters and state).
     fn clone_box(&self) -> Box<dyn Plant>;
+}
+
+/// Several environments of one plant stepped together (see [`Plant::lockstep`]): environment
+/// `i` starts in the `i`-th state it was made from. Observations are `n × obs_dim` row-major,
+/// actions `n × actions().dim()`, in the order of `which`.
+///
+/// A plant in another process cannot return an error from a step (the [`Plant`] methods are
+/// infallible because an in-process plant cannot fail); if that process dies, these methods
+/// panic with a [`PlantFailure`] payload, before anything is written, so that the command
+/// line reports it in one line and the last checkpoint is still the run's.
+pub trait Lockstep {
+    /// Environments.
+    fn len(&self) -> usize;
+    /// True when there are none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Writes environment `i`'s current observation.
+    fn observation(&self, i: usize, obs: &mut [f32]);
+    /// Steps the environments `which` with one action row each.
+    fn step(&mut self, which: &[usize], actions: &[f32], obs: &mut [f32], out: &mut [Transition]);
+    /// Starts new episodes in `which` from the plant's reset distribution, drawing from `rng`
+    /// in the order of `which` (so the draws do not depend on how messages are grouped).
+    fn reset(&mut self, which: &[usize], rng: &mut TrainRng, obs: &mut [f32]);
+    /// Environment `i`'s state.
+    fn save(&self, i: usize) -> PlantState;
+}
+
+/// The panic payload of a plant whose process died or answered nonsense mid-run: one line
+/// saying what happened (`dtpo-train` prints it and exits with code 2).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlantFailure(pub String);
+
+impl std::fmt::Display for PlantFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
 }
 
 impl Clone for Box<dyn Plant> {

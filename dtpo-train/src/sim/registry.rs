@@ -117,16 +117,50 @@ pub fn lookup(id: &str) -> Result<&'static Registered, String> {
     })
 }
 
-/// A fresh plant registered as `id`.
+/// A fresh plant registered as `id`, or for `gym:ID` a gymnasium environment stepped by the
+/// bridge ([`crate::gym`]; the error says why it cannot start: no Python, no gymnasium, an
+/// unknown id, an unsupported space).
 pub fn make(id: &str) -> Result<Box<dyn Plant>, String> {
+    if crate::gym::gym_id(id).is_some() {
+        return crate::gym::GymPlant::boxed(id).map_err(|e| format!("{id}: {e}"));
+    }
     lookup(id).map(|p| (p.make)())
 }
 
-/// The return that counts as reaching the goal on `plant`: the registry's, else gymnasium's
-/// threshold the plant declares.
+/// The registered plant a bridged id steps in Python (`gym:CartPole-v1` → CartPole-v1), so that
+/// the bridged run gets the native plant's preset and target and differs only in who steps it.
+pub fn native_of(id: &str) -> Option<&'static Registered> {
+    crate::gym::gym_id(id).and_then(|g| lookup(g).ok())
+}
+
+/// The preset adjustments of a bridged plant that has no native port: LunarLander, whose
+/// episodes run up to 1000 steps and which the issue asks for with at most 32 leaves. `None`
+/// for any other id (they get the classic-control adjustments, as a user's own plant does).
+pub fn bridged_tune(id: &str) -> Option<fn(&mut TrainConfig, Preset)> {
+    match crate::gym::gym_id(id)? {
+        "LunarLander-v3" | "LunarLanderContinuous-v3" => Some(lunar_lander_tune),
+        _ => None,
+    }
+}
+
+/// LunarLander (bridged): 32 leaves; 16 environments per rollout, so that each message to the
+/// bridge carries 16 steps; 20 selection episodes; a budget of 150 iterations × 10 000 steps.
+fn lunar_lander_tune(c: &mut TrainConfig, preset: Preset) {
+    classic_control_tune(c, preset);
+    c.max_leaf_nodes = 32;
+    c.num_envs = 16;
+    if preset == Preset::Best {
+        c.max_iterations = 150;
+    }
+}
+
+/// The return that counts as reaching the goal on `plant`: the registry's (a bridged plant's
+/// native twin's), else gymnasium's threshold the plant declares.
 pub fn target_return(plant: &dyn Plant) -> Option<f64> {
-    lookup(&plant.id())
+    let id = plant.id();
+    lookup(&id)
         .ok()
+        .or_else(|| native_of(&id))
         .map(|p| p.target_return)
         .or_else(|| plant.reward_threshold())
 }

@@ -1,7 +1,7 @@
 //! Stochastic rollouts that carry episodes across iterations, and deterministic evaluation, on
 //! any [`Plant`].
 
-use crate::plant::{Plant, PlantState};
+use crate::plant::{Lockstep, Plant, PlantState, Transition};
 use crate::policy::{Policy, tree_input};
 use crate::rng::TrainRng;
 use dtpo_core::fixed::FixedPoint;
@@ -104,6 +104,11 @@ pub fn collect(
         dones: Vec::with_capacity(n),
         ..Batch::default()
     };
+    let states: Vec<PlantState> = slots.iter().map(|s| s.state.clone()).collect();
+    if let Some(envs) = plant.lockstep(&states) {
+        collect_lockstep(envs, slots, policy, encoding, n_steps, rng, &mut batch);
+        return batch;
+    }
     let mut envs: Vec<Box<dyn Plant>> = slots
         .iter()
         .map(|s| {
@@ -146,6 +151,84 @@ pub fn collect(
         slot.state = env.save();
     }
     batch
+}
+
+/// [`collect`] on a plant that steps its environments together ([`Plant::lockstep`]): at each
+/// step every environment's action is drawn from `rng` in environment order, all of them are
+/// stepped in one call, and then the finished ones are reset in environment order from `rng`.
+/// The batch has the same layout as the one-at-a-time path's, but the draws come in another
+/// order, so the two paths do not give the same batch (native plants keep the other path).
+fn collect_lockstep(
+    mut envs: Box<dyn Lockstep>,
+    slots: &mut [EnvSlot],
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    n_steps: usize,
+    rng: &mut TrainRng,
+    batch: &mut Batch,
+) {
+    let n_envs = slots.len();
+    let obs_dim = batch.obs_dim;
+    let act_dim = policy.action_dim();
+    let which: Vec<usize> = (0..n_envs).collect();
+    let mut cur = vec![0.0f32; n_envs * obs_dim];
+    for (e, row) in cur.chunks_exact_mut(obs_dim).enumerate() {
+        envs.observation(e, row);
+    }
+    let mut next = vec![0.0f32; n_envs * obs_dim];
+    let mut actions = vec![0.0f32; n_envs * act_dim];
+    let mut stored = vec![0.0f32; policy.stored_dim()];
+    let mut x = vec![0.0f32; obs_dim];
+    let blank = Transition {
+        reward: 0.0,
+        terminated: false,
+        truncated: false,
+    };
+    let mut steps = vec![blank; n_envs];
+    let mut done = Vec::with_capacity(n_envs);
+    let mut reset_obs = vec![0.0f32; n_envs * obs_dim];
+    for t in 0..n_steps {
+        let first = batch.rewards.len();
+        for (e, action) in actions.chunks_exact_mut(act_dim).enumerate() {
+            x.copy_from_slice(&cur[e * obs_dim..(e + 1) * obs_dim]);
+            tree_input(&mut x, encoding);
+            policy.sample(&x, rng, &mut stored, action);
+            batch.obs.extend_from_slice(&x);
+            batch.actions.extend_from_slice(&stored);
+        }
+        envs.step(&which, &actions, &mut next, &mut steps);
+        done.clear();
+        for (e, (step, slot)) in steps.iter().zip(slots.iter_mut()).enumerate() {
+            let row = &mut next[e * obs_dim..(e + 1) * obs_dim];
+            batch.rewards.push(step.reward);
+            batch.dones.push(step.done());
+            slot.episode_return += step.reward;
+            if step.done() {
+                if step.truncated && !step.terminated {
+                    let mut last = row.to_vec();
+                    tree_input(&mut last, encoding);
+                    batch.truncations.push((first + e, last));
+                }
+                batch.episode_returns.push(slot.episode_return);
+                slot.episode_return = 0.0;
+                done.push(e);
+            } else if t + 1 == n_steps {
+                let mut last = row.to_vec();
+                tree_input(&mut last, encoding);
+                batch.unfinished.push((e, last));
+            }
+        }
+        if !done.is_empty() {
+            envs.reset(&done, rng, &mut reset_obs);
+            for (j, &e) in done.iter().enumerate() {
+                next[e * obs_dim..(e + 1) * obs_dim].copy_from_slice(&reset_obs[j * obs_dim..(j + 1) * obs_dim]);
+            }
+        }
+        std::mem::swap(&mut cur, &mut next);
+    }
+    for (e, slot) in slots.iter_mut().enumerate() {
+        slot.state = envs.save(e);
+    }
 }
 
 /// Results of a deterministic evaluation.
@@ -227,6 +310,10 @@ pub fn evaluate_with(
         returns: Vec::with_capacity(starts.len()),
         discounted: Vec::with_capacity(starts.len()),
     };
+    if let Some(envs) = plant.lockstep(&starts[..starts.len().min(LOCKSTEP_EPISODES)]) {
+        evaluate_lockstep(plant, envs, starts, gamma, &mut act, LOCKSTEP_EPISODES, &mut out);
+        return out;
+    }
     let mut env = plant.clone_box();
     let mut obs = vec![0.0f32; plant.obs_dim()];
     let mut action = vec![0.0f32; plant.actions().dim()];
@@ -248,6 +335,76 @@ pub fn evaluate_with(
         out.discounted.push(disc);
     }
     out
+}
+
+/// Episodes an evaluation on a lockstep plant flies at once (each is one environment in the
+/// plant's process; more per message amortizes the pipe, fewer bound the process's memory).
+pub const LOCKSTEP_EPISODES: usize = 64;
+
+/// [`evaluate_with`] on a lockstep plant: `group` episodes at a time, every unfinished one
+/// stepped by one call. A deterministic controller's returns are the same as one episode at a
+/// time, bit for bit, whatever `group` is: each episode sees only its own observations.
+fn evaluate_lockstep(
+    plant: &dyn Plant,
+    first: Box<dyn Lockstep>,
+    starts: &[PlantState],
+    gamma: f64,
+    act: &mut dyn FnMut(&[f32], &mut [f32]),
+    group: usize,
+    out: &mut Evaluation,
+) {
+    let (obs_dim, act_dim) = (plant.obs_dim(), plant.actions().dim());
+    let mut first = Some(first);
+    for chunk in starts.chunks(group.max(1)) {
+        let mut envs = match first.take() {
+            Some(envs) if envs.len() == chunk.len() => envs,
+            _ => plant.lockstep(chunk).expect("a lockstep plant stays one"),
+        };
+        let n = chunk.len();
+        let mut obs = vec![0.0f32; n * obs_dim];
+        for (i, row) in obs.chunks_exact_mut(obs_dim).enumerate() {
+            envs.observation(i, row);
+        }
+        let (mut ret, mut disc, mut g) = (vec![0.0; n], vec![0.0; n], vec![1.0; n]);
+        let mut active: Vec<usize> = (0..n).collect();
+        let mut actions = vec![0.0f32; n * act_dim];
+        let mut next = vec![0.0f32; n * obs_dim];
+        let blank = Transition {
+            reward: 0.0,
+            terminated: false,
+            truncated: false,
+        };
+        let mut steps = vec![blank; n];
+        while !active.is_empty() {
+            for (j, &i) in active.iter().enumerate() {
+                act(
+                    &obs[i * obs_dim..(i + 1) * obs_dim],
+                    &mut actions[j * act_dim..(j + 1) * act_dim],
+                );
+            }
+            let m = active.len();
+            envs.step(
+                &active,
+                &actions[..m * act_dim],
+                &mut next[..m * obs_dim],
+                &mut steps[..m],
+            );
+            let mut still = Vec::with_capacity(m);
+            for (j, &i) in active.iter().enumerate() {
+                let step = steps[j];
+                ret[i] += step.reward;
+                disc[i] += g[i] * step.reward;
+                g[i] *= gamma;
+                obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&next[j * obs_dim..(j + 1) * obs_dim]);
+                if !step.done() {
+                    still.push(i);
+                }
+            }
+            active = still;
+        }
+        out.returns.extend(ret);
+        out.discounted.extend(disc);
+    }
 }
 
 #[cfg(test)]

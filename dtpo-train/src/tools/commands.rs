@@ -470,3 +470,120 @@ impl Progress for ProgressBar {
         let _ = m;
     }
 }
+
+/// gymnasium's own vector env, timed in Python (`bridge/vector_bench.py`).
+const VECTOR_BENCH: &str = include_str!("../../bridge/vector_bench.py");
+
+/// Environment steps per second of `plant` stepped `n` environments per call through
+/// [`Plant::lockstep`] (the bridge: one message per call), or one after the other for a native
+/// plant, with uniformly random actions drawn before the clock starts, finished episodes reset.
+fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
+    use rand_core::Rng as _;
+    let mut rng = crate::rng::stream(0, crate::rng::Stream::Rollout, 0);
+    let starts: Vec<PlantState> = (0..n)
+        .map(|_| rollout::draw_start_state(plant.clone_box().as_mut(), &mut rng))
+        .collect();
+    let dim = plant.actions().dim();
+    let rounds = (steps / n).max(1);
+    let table: Vec<f32> = (0..rounds.min(1000) * n * dim)
+        .map(|k| {
+            let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            match plant.actions() {
+                crate::plant::Actions::Discrete(m) => (u * f64::from(m)).floor() as f32,
+                crate::plant::Actions::Box { low, high } => {
+                    let (l, h) = (f64::from(low[k % dim]), f64::from(high[k % dim]));
+                    (l + u * (h - l)) as f32
+                }
+            }
+        })
+        .collect();
+    let obs_dim = plant.obs_dim();
+    let (mut obs, mut reset_obs) = (vec![0.0f32; n * obs_dim], vec![0.0f32; n * obs_dim]);
+    let blank = crate::plant::Transition {
+        reward: 0.0,
+        terminated: false,
+        truncated: false,
+    };
+    let mut out = vec![blank; n];
+    let which: Vec<usize> = (0..n).collect();
+    let clock = std::time::Instant::now();
+    match plant.lockstep(&starts) {
+        Some(mut envs) => {
+            for r in 0..rounds {
+                let a = &table[(r % 1000) * n * dim..((r % 1000) + 1) * n * dim];
+                envs.step(&which, a, &mut obs, &mut out);
+                let done: Vec<usize> = (0..n).filter(|&i| out[i].done()).collect();
+                if !done.is_empty() {
+                    envs.reset(&done, &mut rng, &mut reset_obs);
+                }
+            }
+        }
+        None => {
+            let mut envs: Vec<Box<dyn Plant>> = starts
+                .iter()
+                .map(|s| {
+                    let mut p = plant.clone_box();
+                    p.restore(s).expect("its own state");
+                    p
+                })
+                .collect();
+            for r in 0..rounds {
+                for (i, env) in envs.iter_mut().enumerate() {
+                    let k = ((r % 1000) * n + i) * dim;
+                    if env.step(&table[k..k + dim], &mut obs[..obs_dim]).done() {
+                        env.reset(&mut rng, &mut obs[..obs_dim]);
+                    }
+                }
+            }
+        }
+    }
+    (rounds * n, clock.elapsed().as_secs_f64())
+}
+
+/// `dtpo-train bench-bridge`: steps per second through the bridge, in gymnasium's own
+/// `SyncVectorEnv` in Python with as many environments, and natively when the plant has a
+/// native port; prints one JSON line.
+pub fn bench_bridge(env: &str, n: usize, steps: usize) -> Result<()> {
+    let Some(gym_id) = crate::gym::gym_id(env) else {
+        bail!("--env {env}: not a bridged id (gym:ID)");
+    };
+    if n == 0 {
+        bail!("--envs must be at least 1");
+    }
+    let plant = crate::gym::GymPlant::spawn(env).map_err(|e| anyhow::anyhow!("{env}: {e}"))?;
+    let versions = plant.versions().to_owned();
+    let (bridged_steps, bridged_s) = lockstep_rate(&plant, n, steps);
+    drop(plant);
+    let python = crate::gym::python();
+    let direct = std::process::Command::new(&python)
+        .arg("-c")
+        .arg(VECTOR_BENCH)
+        .args([gym_id, &n.to_string(), &steps.to_string()])
+        .output()
+        .with_context(|| format!("cannot run {python}"))?;
+    if !direct.status.success() {
+        let err = String::from_utf8_lossy(&direct.stderr);
+        bail!(
+            "gymnasium's vector env on {gym_id}: {}",
+            err.lines().last().unwrap_or("failed")
+        );
+    }
+    let direct: serde_json::Value = serde_json::from_slice(&direct.stdout).context("the vector-env bench's output")?;
+    let direct_rate = direct["steps_per_second"].as_f64().unwrap_or(f64::NAN);
+    let bridged_rate = bridged_steps as f64 / bridged_s;
+    let mut out = json!({
+        "env": env,
+        "envs_per_message": n,
+        "bridge_steps_per_second": bridged_rate,
+        "gymnasium_vector_steps_per_second": direct_rate,
+        "bridge_time_over_vector_env": direct_rate / bridged_rate - 1.0,
+        "steps": bridged_steps,
+        "versions": versions,
+    });
+    if let Some(native) = crate::registry::native_of(env) {
+        let (s, secs) = lockstep_rate((native.make)().as_ref(), n, steps);
+        out["native_steps_per_second"] = json!(s as f64 / secs);
+    }
+    println!("{out}");
+    Ok(())
+}

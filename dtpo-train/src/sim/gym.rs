@@ -1,0 +1,805 @@
+//! Any gymnasium environment as a [`Plant`], stepped in a Python subprocess (`--env gym:ID`).
+//!
+//! The trainer starts `bridge/gym_bridge.py` (compiled into the binary, run with
+//! `$DTPO_PYTHON`, else `python3`) and speaks a compact binary protocol with it over its stdin
+//! and stdout; the protocol is described at the top of that file. One process serves every
+//! copy of a plant: each copy ([`Plant::clone_box`]) borrows a *lane* (one `gymnasium.make`
+//! environment in the bridge) while it runs, and [`Plant::lockstep`] steps many lanes per
+//! message, so that rollouts and evaluations pay for the pipe once per step of all their
+//! environments rather than once per environment step.
+//!
+//! # States, seeds and reproducibility
+//! A gymnasium environment (Box2D, MuJoCo) cannot be snapshotted, so a bridged plant's
+//! [`PlantState`] is a replay log: the seed of its last `reset` and the actions taken since, as
+//! exact `f32` bits ([`GymState`]). Restoring one is `reset(seed=…)` and the actions again.
+//! Reset seeds are drawn from the trainer's random streams, so a run is a pure function of its
+//! config and seed, and a run killed with its bridge resumes from its checkpoint to the same
+//! tree, as long as the Python environment is deterministic given its seed and actions
+//! (gymnasium's own environments are, Box2D included). Fixed start states are reset seeds.
+//!
+//! A lane keeps its environment's state when its copy lets go of it, so a rollout's
+//! environments are found again, without a replay, by the next iteration's rollout.
+//!
+//! # Failures
+//! Starting the bridge reports a missing Python, a missing gymnasium, an unknown id or an
+//! unsupported space as an error (one line, naming the space). A bridge that dies once running
+//! cannot be reported through the infallible [`Plant::step`]: the plant panics with a
+//! [`PlantFailure`] payload, which `dtpo-train` prints as one line with exit code 2.
+
+use crate::plant::{Actions, Lockstep, Plant, PlantFailure, PlantState, Transition};
+use crate::rng::TrainRng;
+use rand_core::Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// The prefix of a bridged plant's id: `gym:LunarLander-v3`.
+pub const PREFIX: &str = "gym:";
+
+/// The bridge program, run with `python3 -c`.
+pub const SCRIPT: &str = include_str!("../../bridge/gym_bridge.py");
+
+/// The environment variable naming the Python interpreter (default `python3`).
+pub const PYTHON_VAR: &str = "DTPO_PYTHON";
+
+const SPEC: u8 = 1;
+const RESET: u8 = 2;
+const STEP: u8 = 3;
+const REPLAY: u8 = 4;
+
+/// The gymnasium id inside a bridged id (`gym:CartPole-v1` → `CartPole-v1`), or `None` for a
+/// native id.
+pub fn gym_id(id: &str) -> Option<&str> {
+    id.strip_prefix(PREFIX)
+}
+
+/// The interpreter the bridge runs on.
+pub fn python() -> String {
+    std::env::var(PYTHON_VAR)
+        .ok()
+        .filter(|p| !p.is_empty())
+        .unwrap_or_else(|| "python3".to_owned())
+}
+
+/// A bridged plant's state: the seed of the episode's reset and every action since.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GymState {
+    /// `env.reset(seed=…)`.
+    pub seed: u64,
+    /// The actions taken since, `steps × action dim`.
+    pub actions: Vec<f32>,
+}
+
+/// What the bridge reported of the environment.
+#[derive(Debug)]
+struct Spec {
+    id: String,
+    obs_low: Vec<f32>,
+    obs_high: Vec<f32>,
+    actions: Actions,
+    max_episode_steps: u32,
+    reward_threshold: Option<f64>,
+    features: Vec<String>,
+    versions: String,
+}
+
+impl Spec {
+    fn obs_dim(&self) -> usize {
+        self.obs_low.len()
+    }
+
+    fn act_dim(&self) -> usize {
+        self.actions.dim()
+    }
+}
+
+/// Feature names of a gymnasium observation: the native port's where there is one (so that a
+/// bridged tree reads like a native one), gymnasium's documented names for LunarLander, else
+/// `x0…`.
+fn feature_names(gym_id: &str, obs_dim: usize) -> Vec<String> {
+    if let Ok(native) = crate::registry::lookup(gym_id) {
+        let f = (native.make)().features();
+        if f.len() == obs_dim {
+            return f;
+        }
+    }
+    // gymnasium's LunarLander documentation, "Observation Space".
+    const LUNAR: [&str; 8] = [
+        "x",
+        "y",
+        "vx",
+        "vy",
+        "angle",
+        "angular_velocity",
+        "left_leg_contact",
+        "right_leg_contact",
+    ];
+    if gym_id.starts_with("LunarLander") && obs_dim == LUNAR.len() {
+        return LUNAR.iter().map(|s| (*s).to_owned()).collect();
+    }
+    (0..obs_dim).map(|i| format!("x{i}")).collect()
+}
+
+/// One lane as the bridge holds it while no plant copy uses it.
+#[derive(Debug)]
+struct Lane {
+    /// The state the lane's environment is in (`None`: unknown or finished: reset before use).
+    log: Option<GymState>,
+    obs: Vec<f32>,
+    busy: bool,
+    last_used: u64,
+}
+
+/// A plant copy's hold on the bridge: its state, its observation, and the lane that is in that
+/// state (if it holds one).
+#[derive(Clone, Debug)]
+struct Handle {
+    log: GymState,
+    obs: Vec<f32>,
+    lane: Option<u32>,
+    /// The episode ended: the lane cannot step on until a reset.
+    ended: bool,
+}
+
+/// The bridge process and its lanes.
+#[derive(Debug)]
+struct Bridge {
+    child: Child,
+    /// `None` once closed (on drop).
+    stdin: Option<ChildStdin>,
+    stdout: BufReader<ChildStdout>,
+    stderr_tail: Arc<Mutex<VecDeque<String>>>,
+    python: String,
+    lanes: Vec<Lane>,
+    clock: u64,
+    /// Set when the process failed: every later request fails the same way at once.
+    failed: Option<String>,
+    frame: Vec<u8>,
+    reply: Vec<u8>,
+}
+
+fn put_u32(b: &mut Vec<u8>, v: u32) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+
+fn f32s(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+}
+
+impl Bridge {
+    fn spawn() -> Result<Self, String> {
+        let python = python();
+        let mut child = Command::new(&python)
+            .arg("-c")
+            .arg(SCRIPT)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                if e.kind() == std::io::ErrorKind::NotFound {
+                    format!("{python} not found (set {PYTHON_VAR} to a Python with gymnasium)")
+                } else {
+                    format!("cannot start {python}: {e}")
+                }
+            })?;
+        let (Some(stdin), Some(stdout), Some(stderr)) = (child.stdin.take(), child.stdout.take(), child.stderr.take())
+        else {
+            return Err(format!("{python}: no pipes"));
+        };
+        // Keep the last lines the bridge wrote to stderr (a traceback, gymnasium's warnings), to
+        // say why it died; nothing of it reaches the user's terminal otherwise.
+        let stderr_tail = Arc::new(Mutex::new(VecDeque::new()));
+        let tail = Arc::clone(&stderr_tail);
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                let mut t = tail.lock().unwrap_or_else(|e| e.into_inner());
+                if t.len() == 20 {
+                    t.pop_front();
+                }
+                t.push_back(line);
+            }
+        });
+        Ok(Bridge {
+            child,
+            stdin: Some(stdin),
+            stdout: BufReader::new(stdout),
+            stderr_tail,
+            python,
+            lanes: Vec::new(),
+            clock: 0,
+            failed: None,
+            frame: Vec::new(),
+            reply: Vec::new(),
+        })
+    }
+
+    /// Why the process is gone: its exit status and the last thing it wrote to stderr.
+    fn death(&mut self, what: &str) -> String {
+        let deadline = Instant::now() + Duration::from_millis(500);
+        let status = loop {
+            match self.child.try_wait() {
+                Ok(Some(s)) => break Some(s),
+                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(10)),
+                _ => break None,
+            }
+        };
+        let how = match status {
+            Some(s) => match s.code() {
+                Some(c) => format!("exited with code {c}"),
+                None => {
+                    #[cfg(unix)]
+                    {
+                        use std::os::unix::process::ExitStatusExt as _;
+                        format!("was killed by signal {}", s.signal().unwrap_or(0))
+                    }
+                    #[cfg(not(unix))]
+                    {
+                        "was killed".to_owned()
+                    }
+                }
+            },
+            None => format!("stopped answering ({what})"),
+        };
+        std::thread::sleep(Duration::from_millis(20));
+        let last = self
+            .stderr_tail
+            .lock()
+            .map(|t| t.iter().rev().find(|l| !l.trim().is_empty()).cloned())
+            .unwrap_or_default();
+        match last {
+            Some(l) => format!("the gymnasium bridge ({}) {how}: {}", self.python, l.trim()),
+            None => format!("the gymnasium bridge ({}) {how}", self.python),
+        }
+    }
+
+    /// Sends one request (the payload is in `self.frame` after its 5-byte header) and reads the
+    /// reply into `self.reply`.
+    fn call(&mut self) -> Result<(), String> {
+        if let Some(f) = &self.failed {
+            return Err(f.clone());
+        }
+        let len = u32::try_from(self.frame.len() - 4).map_err(|_| "request too large".to_owned())?;
+        self.frame[..4].copy_from_slice(&len.to_le_bytes());
+        let Some(stdin) = self.stdin.as_mut() else {
+            return Err("the gymnasium bridge is closed".into());
+        };
+        let sent = stdin.write_all(&self.frame).and_then(|()| stdin.flush());
+        let result = sent.and_then(|()| {
+            let mut head = [0u8; 5];
+            self.stdout.read_exact(&mut head)?;
+            let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+            self.reply.resize(n.saturating_sub(1), 0);
+            self.stdout.read_exact(&mut self.reply)?;
+            Ok(head[4])
+        });
+        match result {
+            Ok(0) => Ok(()),
+            Ok(_) => Err(String::from_utf8_lossy(&self.reply).into_owned()),
+            Err(e) => {
+                let why = self.death(&e.to_string());
+                self.failed = Some(why.clone());
+                Err(why)
+            }
+        }
+    }
+
+    fn begin(&mut self, op: u8) {
+        self.frame.clear();
+        self.frame.extend_from_slice(&[0, 0, 0, 0, op]);
+    }
+
+    fn spec(&mut self, gym_id: &str) -> Result<Spec, String> {
+        self.begin(SPEC);
+        self.frame.extend_from_slice(gym_id.as_bytes());
+        self.call()?;
+        let v: serde_json::Value =
+            serde_json::from_slice(&self.reply).map_err(|e| format!("the bridge's description of {gym_id}: {e}"))?;
+        let bounds = |key: &str, missing: f32| -> Result<Vec<f32>, String> {
+            v[key]
+                .as_array()
+                .ok_or_else(|| format!("the bridge's description of {gym_id}: no {key}"))
+                .map(|a| a.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
+        };
+        let (obs_low, obs_high) = (
+            bounds("obs_low", f32::NEG_INFINITY)?,
+            bounds("obs_high", f32::INFINITY)?,
+        );
+        let a = &v["action"];
+        let actions = match a["discrete"].as_u64() {
+            Some(n) => {
+                Actions::Discrete(u32::try_from(n).map_err(|_| format!("{gym_id}: Discrete({n}) is too large"))?)
+            }
+            None => {
+                let side = |key: &str, missing: f32| -> Vec<f32> {
+                    a[key]
+                        .as_array()
+                        .map(|x| x.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
+                        .unwrap_or_default()
+                };
+                let (low, high) = (side("low", f32::NEG_INFINITY), side("high", f32::INFINITY));
+                if low.iter().chain(&high).any(|x| !x.is_finite()) {
+                    return Err(format!(
+                        "{gym_id}: action space Box({low:?}, {high:?}) is unbounded; DTPO-c's leaf means and RPO's clip need finite bounds"
+                    ));
+                }
+                Actions::Box { low, high }
+            }
+        };
+        let max_episode_steps = v["max_episode_steps"]
+            .as_u64()
+            .and_then(|n| u32::try_from(n).ok())
+            .ok_or_else(|| {
+                format!("{gym_id}: no time limit (max_episode_steps); the trainer needs episodes that end")
+            })?;
+        let features = feature_names(gym_id, obs_low.len());
+        Ok(Spec {
+            id: format!("{PREFIX}{gym_id}"),
+            obs_low,
+            obs_high,
+            actions,
+            max_episode_steps,
+            reward_threshold: v["reward_threshold"].as_f64(),
+            features,
+            versions: format!(
+                "gymnasium {} on Python {}",
+                v["gymnasium"].as_str().unwrap_or("?"),
+                v["python"].as_str().unwrap_or("?")
+            ),
+        })
+    }
+
+    /// A free lane, preferring one already in `want`, then one holding nothing useful, then the
+    /// least recently used; a new one when all are busy. Returns it and whether it is in `want`.
+    fn acquire(&mut self, want: Option<&GymState>) -> (u32, bool) {
+        self.clock += 1;
+        let free = || self.lanes.iter().enumerate().filter(|(_, l)| !l.busy);
+        let pick = want
+            .and_then(|w| free().find(|(_, l)| l.log.as_ref() == Some(w)).map(|(i, _)| (i, true)))
+            .or_else(|| free().find(|(_, l)| l.log.is_none()).map(|(i, _)| (i, false)))
+            .or_else(|| free().min_by_key(|(_, l)| l.last_used).map(|(i, _)| (i, false)));
+        let (i, ready) = pick.unwrap_or_else(|| {
+            self.lanes.push(Lane {
+                log: None,
+                obs: Vec::new(),
+                busy: false,
+                last_used: 0,
+            });
+            (self.lanes.len() - 1, false)
+        });
+        let lane = &mut self.lanes[i];
+        lane.busy = true;
+        lane.last_used = self.clock;
+        (i as u32, ready)
+    }
+
+    /// Gives `h`'s lane back, with the state it is in.
+    fn release(&mut self, h: &mut Handle) {
+        if let Some(i) = h.lane.take()
+            && let Some(lane) = self.lanes.get_mut(i as usize)
+        {
+            lane.busy = false;
+            lane.log = (!h.ended).then(|| h.log.clone());
+            lane.obs.clone_from(&h.obs);
+        }
+    }
+
+    /// Gives every handle in `which` a lane in its state: found free, or replayed (one message
+    /// for all that need it).
+    fn ready(&mut self, hs: &mut [Handle], which: &[usize], act_dim: usize, obs_dim: usize) -> Result<(), String> {
+        let mut replay = Vec::new();
+        for &k in which {
+            if hs[k].lane.is_some() {
+                continue;
+            }
+            if hs[k].ended {
+                return Err("a finished episode was stepped without a reset".into());
+            }
+            let (lane, ready) = self.acquire(Some(&hs[k].log));
+            hs[k].lane = Some(lane);
+            if ready {
+                hs[k].obs.clone_from(&self.lanes[lane as usize].obs);
+            } else {
+                replay.push(k);
+            }
+        }
+        if replay.is_empty() {
+            return Ok(());
+        }
+        self.begin(REPLAY);
+        put_u32(&mut self.frame, replay.len() as u32);
+        for &k in &replay {
+            let h = &hs[k];
+            put_u32(&mut self.frame, h.lane.unwrap_or(0));
+            self.frame.extend_from_slice(&h.log.seed.to_le_bytes());
+            put_u32(&mut self.frame, (h.log.actions.len() / act_dim) as u32);
+        }
+        for &k in &replay {
+            for a in &hs[k].log.actions {
+                self.frame.extend_from_slice(&a.to_le_bytes());
+            }
+        }
+        self.call()?;
+        self.check_len(replay.len() * obs_dim * 4)?;
+        for (row, &k) in self.reply.chunks_exact(obs_dim * 4).zip(&replay) {
+            hs[k].obs.clear();
+            hs[k].obs.extend(f32s(row));
+        }
+        Ok(())
+    }
+
+    fn check_len(&self, want: usize) -> Result<(), String> {
+        if self.reply.len() == want {
+            Ok(())
+        } else {
+            Err(format!(
+                "the gymnasium bridge answered {} bytes where {want} were due",
+                self.reply.len()
+            ))
+        }
+    }
+
+    fn reset(&mut self, hs: &mut [Handle], which: &[usize], seeds: &[u64], obs_dim: usize) -> Result<(), String> {
+        for &k in which {
+            if hs[k].lane.is_none() {
+                hs[k].lane = Some(self.acquire(None).0);
+            }
+        }
+        self.begin(RESET);
+        put_u32(&mut self.frame, which.len() as u32);
+        for (&k, seed) in which.iter().zip(seeds) {
+            put_u32(&mut self.frame, hs[k].lane.unwrap_or(0));
+            self.frame.extend_from_slice(&seed.to_le_bytes());
+        }
+        self.call()?;
+        self.check_len(which.len() * obs_dim * 4)?;
+        for ((row, &k), &seed) in self.reply.chunks_exact(obs_dim * 4).zip(which).zip(seeds) {
+            let h = &mut hs[k];
+            h.log.seed = seed;
+            h.log.actions.clear();
+            h.ended = false;
+            h.obs.clear();
+            h.obs.extend(f32s(row));
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        hs: &mut [Handle],
+        which: &[usize],
+        actions: &[f32],
+        act_dim: usize,
+        obs_dim: usize,
+        obs: &mut [f32],
+        out: &mut [Transition],
+    ) -> Result<(), String> {
+        self.ready(hs, which, act_dim, obs_dim)?;
+        self.begin(STEP);
+        put_u32(&mut self.frame, which.len() as u32);
+        for &k in which {
+            put_u32(&mut self.frame, hs[k].lane.unwrap_or(0));
+        }
+        for a in &actions[..which.len() * act_dim] {
+            self.frame.extend_from_slice(&a.to_le_bytes());
+        }
+        self.call()?;
+        let n = which.len();
+        self.check_len(n * (obs_dim * 4 + 9))?;
+        let (rows, rest) = self.reply.split_at(n * obs_dim * 4);
+        let (rewards, flags) = rest.split_at(n * 8);
+        for (j, &k) in which.iter().enumerate() {
+            let h = &mut hs[k];
+            h.log
+                .actions
+                .extend_from_slice(&actions[j * act_dim..(j + 1) * act_dim]);
+            h.obs.clear();
+            h.obs.extend(f32s(&rows[j * obs_dim * 4..(j + 1) * obs_dim * 4]));
+            obs[j * obs_dim..(j + 1) * obs_dim].copy_from_slice(&h.obs);
+            let r = &rewards[j * 8..(j + 1) * 8];
+            let reward = f64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]);
+            let t = Transition {
+                reward,
+                terminated: flags[j] & 1 != 0,
+                truncated: flags[j] & 2 != 0,
+            };
+            h.ended = t.done();
+            out[j] = t;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        // Closing stdin ends the bridge's read loop; kill it if it does not go in a second.
+        drop(self.stdin.take());
+        let deadline = Instant::now() + Duration::from_secs(1);
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(_)) | Err(_) => return,
+                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+                Ok(None) => {
+                    let _ = self.child.kill();
+                    let _ = self.child.wait();
+                    return;
+                }
+            }
+        }
+    }
+}
+
+fn lock(bridge: &Mutex<Bridge>) -> MutexGuard<'_, Bridge> {
+    bridge.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn fail(why: String) -> ! {
+    std::panic::panic_any(PlantFailure(why))
+}
+
+/// A gymnasium environment in the bridge, as a [`Plant`].
+#[derive(Debug)]
+pub struct GymPlant {
+    bridge: Arc<Mutex<Bridge>>,
+    spec: Arc<Spec>,
+    h: Handle,
+}
+
+impl GymPlant {
+    /// Starts a bridge for `id` (`gym:ID`, or a bare gymnasium id) and reads the environment's
+    /// spaces; the plant starts in `reset(seed=0)`.
+    pub fn spawn(id: &str) -> Result<Self, String> {
+        let gym = gym_id(id).unwrap_or(id);
+        let mut bridge = Bridge::spawn()?;
+        let spec = bridge.spec(gym)?;
+        let h = Handle {
+            log: GymState::default(),
+            obs: vec![0.0; spec.obs_dim()],
+            lane: None,
+            ended: false,
+        };
+        let mut plant = GymPlant {
+            bridge: Arc::new(Mutex::new(bridge)),
+            spec: Arc::new(spec),
+            h,
+        };
+        let (act_dim, obs_dim) = (plant.spec.act_dim(), plant.spec.obs_dim());
+        lock(&plant.bridge).ready(std::slice::from_mut(&mut plant.h), &[0], act_dim, obs_dim)?;
+        Ok(plant)
+    }
+
+    /// Spawns a bridge for `id`, boxed.
+    pub fn boxed(id: &str) -> Result<Box<dyn Plant>, String> {
+        Self::spawn(id).map(|p| Box::new(p) as Box<dyn Plant>)
+    }
+
+    /// "gymnasium X on Python Y", as the bridge reported.
+    pub fn versions(&self) -> &str {
+        &self.spec.versions
+    }
+
+    fn decode(&self, state: &PlantState) -> Result<GymState, String> {
+        let log: GymState = state.decode()?;
+        let dim = self.spec.act_dim();
+        let steps = log.actions.len() / dim;
+        if !log.actions.len().is_multiple_of(dim) || steps != state.elapsed as usize {
+            return Err(format!(
+                "{} action values for {} steps of {dim}-dimensional actions",
+                log.actions.len(),
+                state.elapsed
+            ));
+        }
+        if state.elapsed > self.spec.max_episode_steps {
+            return Err(format!(
+                "{} steps into an episode of at most {}",
+                state.elapsed, self.spec.max_episode_steps
+            ));
+        }
+        Ok(log)
+    }
+}
+
+/// A reset seed from the trainer's stream (gymnasium takes any non-negative integer).
+fn draw_seed(rng: &mut TrainRng) -> u64 {
+    rng.next_u64() >> 1
+}
+
+impl Plant for GymPlant {
+    fn id(&self) -> String {
+        self.spec.id.clone()
+    }
+
+    fn features(&self) -> Vec<String> {
+        self.spec.features.clone()
+    }
+
+    fn obs_dim(&self) -> usize {
+        self.spec.obs_dim()
+    }
+
+    fn actions(&self) -> Actions {
+        self.spec.actions.clone()
+    }
+
+    fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        (self.spec.obs_low.clone(), self.spec.obs_high.clone())
+    }
+
+    fn max_episode_steps(&self) -> u32 {
+        self.spec.max_episode_steps
+    }
+
+    fn reward_threshold(&self) -> Option<f64> {
+        self.spec.reward_threshold
+    }
+
+    fn reset(&mut self, rng: &mut TrainRng, obs: &mut [f32]) {
+        let seed = draw_seed(rng);
+        let obs_dim = self.spec.obs_dim();
+        lock(&self.bridge)
+            .reset(std::slice::from_mut(&mut self.h), &[0], &[seed], obs_dim)
+            .unwrap_or_else(|e| fail(e));
+        obs.copy_from_slice(&self.h.obs);
+    }
+
+    fn save(&self) -> PlantState {
+        PlantState::encode(&self.h.log, (self.h.log.actions.len() / self.spec.act_dim()) as u32)
+    }
+
+    fn restore(&mut self, state: &PlantState) -> Result<(), String> {
+        let log = self.decode(state)?;
+        if self.h.lane.is_some() && !self.h.ended && self.h.log == log {
+            return Ok(());
+        }
+        let (act_dim, obs_dim) = (self.spec.act_dim(), self.spec.obs_dim());
+        let mut b = lock(&self.bridge);
+        b.release(&mut self.h);
+        self.h.log = log;
+        self.h.ended = false;
+        b.ready(std::slice::from_mut(&mut self.h), &[0], act_dim, obs_dim)
+    }
+
+    fn observation(&self, obs: &mut [f32]) {
+        obs.copy_from_slice(&self.h.obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition {
+        let (act_dim, obs_dim) = (self.spec.act_dim(), self.spec.obs_dim());
+        let mut out = [Transition {
+            reward: 0.0,
+            terminated: false,
+            truncated: false,
+        }];
+        lock(&self.bridge)
+            .step(
+                std::slice::from_mut(&mut self.h),
+                &[0],
+                action,
+                act_dim,
+                obs_dim,
+                obs,
+                &mut out,
+            )
+            .unwrap_or_else(|e| fail(e));
+        out[0]
+    }
+
+    /// A start state: a reset seed (`7`), or `{"seed": 7, "actions": [...]}`.
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String> {
+        let log = match value.as_u64() {
+            Some(seed) => GymState {
+                seed,
+                actions: Vec::new(),
+            },
+            None => serde_json::from_value(value.clone())
+                .map_err(|e| format!("{e}; a start state is a reset seed, or {{\"seed\": …, \"actions\": […]}}"))?,
+        };
+        let dim = self.spec.act_dim();
+        let state = PlantState::encode(&log, (log.actions.len() / dim) as u32);
+        self.decode(&state)?;
+        Ok(state)
+    }
+
+    fn lockstep(&self, states: &[PlantState]) -> Option<Box<dyn Lockstep>> {
+        let mut hs = states
+            .iter()
+            .map(|s| {
+                let log = self
+                    .decode(s)
+                    .unwrap_or_else(|e| fail(format!("{}: {e}", self.spec.id)));
+                Handle {
+                    log,
+                    obs: vec![0.0; self.spec.obs_dim()],
+                    lane: None,
+                    ended: false,
+                }
+            })
+            .collect::<Vec<_>>();
+        let which: Vec<usize> = (0..hs.len()).collect();
+        lock(&self.bridge)
+            .ready(&mut hs, &which, self.spec.act_dim(), self.spec.obs_dim())
+            .unwrap_or_else(|e| fail(e));
+        Some(Box::new(GymLockstep {
+            bridge: Arc::clone(&self.bridge),
+            spec: Arc::clone(&self.spec),
+            hs,
+            seeds: Vec::new(),
+        }))
+    }
+
+    fn clone_box(&self) -> Box<dyn Plant> {
+        Box::new(GymPlant {
+            bridge: Arc::clone(&self.bridge),
+            spec: Arc::clone(&self.spec),
+            h: Handle {
+                lane: None,
+                ..self.h.clone()
+            },
+        })
+    }
+}
+
+impl Drop for GymPlant {
+    fn drop(&mut self) {
+        lock(&self.bridge).release(&mut self.h);
+    }
+}
+
+/// Many lanes of one bridge, stepped by one message per call.
+#[derive(Debug)]
+struct GymLockstep {
+    bridge: Arc<Mutex<Bridge>>,
+    spec: Arc<Spec>,
+    hs: Vec<Handle>,
+    seeds: Vec<u64>,
+}
+
+impl Lockstep for GymLockstep {
+    fn len(&self) -> usize {
+        self.hs.len()
+    }
+
+    fn observation(&self, i: usize, obs: &mut [f32]) {
+        obs.copy_from_slice(&self.hs[i].obs);
+    }
+
+    fn step(&mut self, which: &[usize], actions: &[f32], obs: &mut [f32], out: &mut [Transition]) {
+        let (act_dim, obs_dim) = (self.spec.act_dim(), self.spec.obs_dim());
+        lock(&self.bridge)
+            .step(&mut self.hs, which, actions, act_dim, obs_dim, obs, out)
+            .unwrap_or_else(|e| fail(e));
+    }
+
+    fn reset(&mut self, which: &[usize], rng: &mut TrainRng, obs: &mut [f32]) {
+        self.seeds.clear();
+        self.seeds.extend(which.iter().map(|_| draw_seed(rng)));
+        let obs_dim = self.spec.obs_dim();
+        lock(&self.bridge)
+            .reset(&mut self.hs, which, &self.seeds, obs_dim)
+            .unwrap_or_else(|e| fail(e));
+        for (j, &k) in which.iter().enumerate() {
+            obs[j * obs_dim..(j + 1) * obs_dim].copy_from_slice(&self.hs[k].obs);
+        }
+    }
+
+    fn save(&self, i: usize) -> PlantState {
+        let log = &self.hs[i].log;
+        PlantState::encode(log, (log.actions.len() / self.spec.act_dim()) as u32)
+    }
+}
+
+impl Drop for GymLockstep {
+    fn drop(&mut self) {
+        let mut b = lock(&self.bridge);
+        for h in &mut self.hs {
+            b.release(h);
+        }
+    }
+}
