@@ -144,11 +144,14 @@ pub fn bridged_tune(id: &str) -> Option<fn(&mut TrainConfig, Preset)> {
 }
 
 /// LunarLander (bridged): 32 leaves; 16 environments per rollout, so that each message to the
-/// bridge carries 16 steps; 20 selection episodes; a budget of 150 iterations × 10 000 steps.
+/// bridge carries 16 steps; 20 selection episodes; a budget of 150 iterations × 10 000 steps;
+/// no polish (each of its hundreds of evaluations would be 200 episodes of up to 1000 bridged
+/// steps: about an hour).
 fn lunar_lander_tune(c: &mut TrainConfig, preset: Preset) {
     classic_control_tune(c, preset);
     c.max_leaf_nodes = 32;
     c.num_envs = 16;
+    c.polish_episodes = 0;
     if preset == Preset::Best {
         c.max_iterations = 150;
     }

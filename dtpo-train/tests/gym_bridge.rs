@@ -1,0 +1,350 @@
+//! The gymnasium bridge (`--env gym:ID`) end to end: training, `eval`, `show`, codegen and
+//! `polish` on bridged trees, PPO through the bridge, lockstep evaluation against one episode at a
+//! time, the one-line errors (no Python, no gymnasium, unknown id, unsupported space), and a
+//! bridge killed mid-run, resumed to the same tree as an uninterrupted run.
+//!
+//! These need a Python with gymnasium (`$DTPO_PYTHON`, else `python3`). Without one each test
+//! says so and passes, unless `DTPO_REQUIRE_GYM=1` (as `.ci/run` sets), which makes it fail:
+//! CI never skips them silently.
+
+use dtpo_train::rollout;
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// True when gymnasium can be imported; otherwise false (the test returns), or a failure when
+/// `DTPO_REQUIRE_GYM=1`.
+fn gym_available() -> bool {
+    let python = dtpo_train::gym::python();
+    let ok = Command::new(&python)
+        .args(["-c", "import gymnasium"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var("DTPO_REQUIRE_GYM").as_deref() != Ok("1"),
+            "DTPO_REQUIRE_GYM=1 but {python} cannot import gymnasium (pip install gymnasium==1.4.0)"
+        );
+        eprintln!("skipped: {python} cannot import gymnasium (set DTPO_REQUIRE_GYM=1 to make this a failure)");
+    }
+    ok
+}
+
+fn dtpo_train(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn ok(out: &Output) -> String {
+    assert!(out.status.success(), "{}", stderr(out));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Exit code 2, nothing on stdout, one line on stderr containing every one of `needles`.
+fn refused(out: &Output, needles: &[&str]) {
+    let message = stderr(out);
+    assert_eq!(out.status.code(), Some(2), "{message}");
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(message.lines().count(), 1, "{message}");
+    for needle in needles {
+        assert!(message.contains(needle), "expected {needle:?} in: {message}");
+    }
+}
+
+/// A small CartPole run through the bridge.
+fn cartpole_args<'a>(dir: &'a str, iterations: &'a str) -> Vec<&'a str> {
+    vec![
+        "train",
+        "--env",
+        "gym:CartPole-v1",
+        "--out",
+        dir,
+        "--max-iterations",
+        iterations,
+        "--simulation-steps",
+        "1000",
+        "--max-leaf-nodes",
+        "8",
+        "--eval-interval",
+        "2",
+        "--eval-episodes",
+        "5",
+        "--evaluation-rollouts",
+        "20",
+        "--quiet",
+    ]
+}
+
+fn tree_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("tree.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_bridged_cartpole_trains_reproducibly_and_its_tree_evaluates_shows_and_compiles() {
+    if !gym_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&ok(&dtpo_train(&cartpole_args(a.to_str().unwrap(), "6")))).unwrap();
+    ok(&dtpo_train(&cartpole_args(b.to_str().unwrap(), "6")));
+    let (ta, tb) = (tree_of(&a), tree_of(&b));
+    assert_eq!(ta["tree"], tb["tree"], "same seed, same tree");
+    assert_eq!(ta["training"]["final_evaluation"], tb["training"]["final_evaluation"]);
+    assert_eq!(ta["env"], "gym:CartPole-v1");
+    // The native plant's names, and its preset (the config differs from native only in env).
+    assert_eq!(
+        ta["features"],
+        serde_json::json!(["cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"])
+    );
+    let config: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["algo"], "dtpo");
+    assert_eq!(summary["target_return"], 475.0);
+
+    // eval on the final stream gives the training run's final figure
+    let tree = a.join("tree.json");
+    let eval: serde_json::Value =
+        serde_json::from_str(&ok(&dtpo_train(&["eval", tree.to_str().unwrap(), "--episodes", "20"]))).unwrap();
+    assert_eq!(eval["mean_return"], summary["mean_return"]);
+    // start states as reset seeds
+    let seeds = tmp.path().join("seeds.json");
+    std::fs::write(&seeds, "[0, 1, 2]").unwrap();
+    let by_seed: serde_json::Value = serde_json::from_str(&ok(&dtpo_train(&[
+        "eval",
+        tree.to_str().unwrap(),
+        "--initial-states",
+        seeds.to_str().unwrap(),
+    ])))
+    .unwrap();
+    assert_eq!(by_seed["episodes"], 3);
+
+    let rules = ok(&dtpo_train(&["show", tree.to_str().unwrap()]));
+    assert!(rules.contains("pole_"), "{rules}");
+    let doc = dtpo_core::format::read_tree_json(
+        &std::fs::read(&tree).unwrap(),
+        dtpo_core::format::ReadOptions::default(),
+    )
+    .unwrap();
+    let code = dtpo_codegen::generate(&doc, &dtpo_codegen::Options::default()).unwrap();
+    assert!(code.contains("pub fn act"), "{code}");
+}
+
+#[test]
+fn lockstep_evaluation_equals_one_episode_at_a_time() {
+    if !gym_available() {
+        return;
+    }
+    let plant = dtpo_train::registry::make("gym:CartPole-v1").unwrap();
+    // More start states than one lockstep group, so that groups are exercised too.
+    let n = rollout::LOCKSTEP_EPISODES + 6;
+    let starts = dtpo_train::dtpo::final_start_states(plant.as_ref(), 3, n);
+    let controller = |obs: &[f32], action: &mut [f32]| {
+        action[0] = if obs[2] + 0.3 * obs[3] + 0.01 * obs[1] > 0.0 {
+            1.0
+        } else {
+            0.0
+        };
+    };
+    let together = rollout::evaluate_with(plant.as_ref(), &starts, 0.99, controller);
+    let mut env = plant.clone_box();
+    let mut obs = vec![0.0f32; 4];
+    let mut action = [0.0f32];
+    for (i, start) in starts.iter().enumerate() {
+        env.restore(start).unwrap();
+        env.observation(&mut obs);
+        let mut ret = 0.0;
+        loop {
+            controller(&obs, &mut action);
+            let s = env.step(&action, &mut obs);
+            ret += s.reward;
+            if s.done() {
+                break;
+            }
+        }
+        assert_eq!(ret, together.returns[i], "episode {i}");
+    }
+    assert!(together.returns.iter().any(|r| *r > 100.0), "{:?}", together.returns);
+    // A mid-episode state restores by replaying its actions.
+    env.restore(&starts[0]).unwrap();
+    for _ in 0..10 {
+        env.step(&[1.0], &mut obs);
+    }
+    let saved = env.save();
+    assert_eq!(saved.elapsed, 10);
+    let mut other = plant.clone_box();
+    other.restore(&saved).unwrap();
+    let mut replayed = vec![0.0f32; 4];
+    other.observation(&mut replayed);
+    assert_eq!(replayed, obs);
+}
+
+#[test]
+fn bridge_failures_are_one_line_with_exit_code_2() {
+    if !gym_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    let out = out.to_str().unwrap();
+    refused(
+        &dtpo_train(&["train", "--env", "gym:NoSuchEnv-v0", "--out", out, "--quiet"]),
+        &["gym:NoSuchEnv-v0", "NoSuchEnv"],
+    );
+    refused(
+        &dtpo_train(&["train", "--env", "gym:Blackjack-v1", "--out", out, "--quiet"]),
+        &["gym:Blackjack-v1", "observation space Tuple", "not supported"],
+    );
+    let run = |python: &str| {
+        Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+            .args(["train", "--env", "gym:CartPole-v1", "--out", out, "--quiet"])
+            .env("DTPO_PYTHON", python)
+            .output()
+            .unwrap()
+    };
+    refused(
+        &run("/nonexistent/python3"),
+        &["/nonexistent/python3 not found", "DTPO_PYTHON"],
+    );
+    // A Python without gymnasium: this one, told to ignore its site-packages.
+    let bare = tmp.path().join("bare-python");
+    std::fs::write(
+        &bare,
+        format!("#!/bin/sh\nexec {} -S \"$@\"\n", dtpo_train::gym::python()),
+    )
+    .unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        std::fs::set_permissions(&bare, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    refused(
+        &run(bare.to_str().unwrap()),
+        &["is not installed", "pip install gymnasium"],
+    );
+    assert!(!Path::new(out).exists(), "a refused start leaves no run directory");
+}
+
+/// The direct children of process `pid` (Linux).
+fn children(pid: u32) -> Vec<u32> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect()
+}
+
+#[test]
+#[cfg(target_os = "linux")]
+fn a_run_whose_bridge_is_killed_resumes_to_the_same_tree() {
+    if !gym_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, part) = (tmp.path().join("whole"), tmp.path().join("part"));
+    ok(&dtpo_train(&cartpole_args(whole.to_str().unwrap(), "16")));
+
+    let child = Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(cartpole_args(part.to_str().unwrap(), "16"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let metrics = part.join("metrics.csv");
+    while std::fs::read_to_string(&metrics).map_or(0, |t| t.lines().count()) < 4 {
+        assert!(Instant::now() < deadline, "the run made no progress");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let bridges = children(child.id());
+    assert_eq!(bridges.len(), 1, "one bridge process: {bridges:?}");
+    let killed = Command::new("kill")
+        .args(["-9", &bridges[0].to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    refused(&out, &["gymnasium bridge", "killed by signal 9", "--resume"]);
+
+    ok(&dtpo_train(&["train", "--resume", part.to_str().unwrap(), "--quiet"]));
+    let (a, b) = (tree_of(&whole), tree_of(&part));
+    assert_eq!(a["tree"], b["tree"]);
+    assert_eq!(a["training"]["final_evaluation"], b["training"]["final_evaluation"]);
+    let rows = |d: &Path| -> Vec<String> {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut cells: Vec<&str> = l.split(',').collect();
+                cells.remove(2); // wall seconds
+                cells.join(",")
+            })
+            .collect()
+    };
+    assert_eq!(rows(&whole), rows(&part));
+}
+
+#[test]
+fn ppo_and_polish_run_through_the_bridge() {
+    if !gym_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let ppo = tmp.path().join("ppo");
+    let summary = ok(&dtpo_train(&[
+        "train",
+        "--env",
+        "gym:CartPole-v1",
+        "--algo",
+        "ppo",
+        "--total-timesteps",
+        "2048",
+        "--evaluation-rollouts",
+        "5",
+        "--out",
+        ppo.to_str().unwrap(),
+        "--quiet",
+    ]));
+    assert!(summary.contains("\"env\":\"gym:CartPole-v1\""), "{summary}");
+
+    // DTPO-c on a bridged box plant, then the leaf polish on it.
+    let pend = tmp.path().join("pend");
+    ok(&dtpo_train(&[
+        "train",
+        "--env",
+        "gym:Pendulum-v1",
+        "--out",
+        pend.to_str().unwrap(),
+        "--max-iterations",
+        "3",
+        "--simulation-steps",
+        "1000",
+        "--max-leaf-nodes",
+        "4",
+        "--eval-interval",
+        "1",
+        "--eval-episodes",
+        "3",
+        "--evaluation-rollouts",
+        "5",
+        "--polish-episodes",
+        "0",
+        "--quiet",
+    ]));
+    assert_eq!(
+        tree_of(&pend)["features"],
+        serde_json::json!(["cos_theta", "sin_theta", "theta_dot"])
+    );
+    // The leaf polish on it (the library call: `dtpo-train polish` always reports on 1000
+    // held-out episodes, which take longer than this test should).
+    let loaded = dtpo_train::artifacts::read_policy(&pend.join("tree.json")).unwrap();
+    let (_, report) =
+        dtpo_train::polish::polish(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, 1, 3, 1, 5).unwrap();
+    assert!(report.search_after >= report.search_before, "{report:?}");
+}
