@@ -52,6 +52,9 @@ struct BenchBridgeArgs {
     /// Environment steps to time, in all.
     #[arg(long, default_value_t = 200_000)]
     steps: usize,
+    /// Timings of each, in turns; the best of each is reported.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
 }
 
 #[derive(Debug, Args)]
@@ -564,7 +567,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             per_episode: a.per_episode,
             record: a.record.as_deref(),
         }),
-        Command::BenchBridge(a) => commands::bench_bridge(&a.env_name, a.envs, a.steps),
+        Command::BenchBridge(a) => commands::bench_bridge(&a.env_name, a.envs, a.steps, a.repeat),
     }
 }
 

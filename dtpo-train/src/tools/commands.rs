@@ -542,47 +542,55 @@ fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
 
 /// `dtpo-train bench-bridge`: steps per second through the bridge, in gymnasium's own
 /// `SyncVectorEnv` in Python with as many environments, and natively when the plant has a
-/// native port; prints one JSON line.
-pub fn bench_bridge(env: &str, n: usize, steps: usize) -> Result<()> {
+/// native port; prints one JSON line. The bridge and the vector env are timed in turns,
+/// `repeat` times each, and the best of each is reported: on a shared machine the best of
+/// several is the figure least disturbed by other work.
+pub fn bench_bridge(env: &str, n: usize, steps: usize, repeat: usize) -> Result<()> {
     let Some(gym_id) = crate::gym::gym_id(env) else {
         bail!("--env {env}: not a bridged id (gym:ID)");
     };
-    if n == 0 {
-        bail!("--envs must be at least 1");
+    if n == 0 || repeat == 0 {
+        bail!("--envs and --repeat must be at least 1");
     }
     let plant = crate::gym::GymPlant::spawn(env).map_err(|e| anyhow::anyhow!("{env}: {e}"))?;
     let versions = plant.versions().to_owned();
-    let (bridged_steps, bridged_s) = lockstep_rate(&plant, n, steps);
-    drop(plant);
     let python = crate::gym::python();
-    let direct = std::process::Command::new(&python)
-        .arg("-c")
-        .arg(VECTOR_BENCH)
-        .args([gym_id, &n.to_string(), &steps.to_string()])
-        .output()
-        .with_context(|| format!("cannot run {python}"))?;
-    if !direct.status.success() {
-        let err = String::from_utf8_lossy(&direct.stderr);
-        bail!(
-            "gymnasium's vector env on {gym_id}: {}",
-            err.lines().last().unwrap_or("failed")
-        );
+    let (mut bridged_rate, mut direct_rate, mut bridged_steps) = (0.0f64, 0.0f64, 0);
+    for _ in 0..repeat {
+        let (s, secs) = lockstep_rate(&plant, n, steps);
+        bridged_steps = s;
+        bridged_rate = bridged_rate.max(s as f64 / secs);
+        let direct = std::process::Command::new(&python)
+            .arg("-c")
+            .arg(VECTOR_BENCH)
+            .args([gym_id, &n.to_string(), &steps.to_string()])
+            .output()
+            .with_context(|| format!("cannot run {python}"))?;
+        if !direct.status.success() {
+            let err = String::from_utf8_lossy(&direct.stderr);
+            bail!(
+                "gymnasium's vector env on {gym_id}: {}",
+                err.lines().last().unwrap_or("failed")
+            );
+        }
+        let direct: serde_json::Value =
+            serde_json::from_slice(&direct.stdout).context("the vector-env bench's output")?;
+        direct_rate = direct_rate.max(direct["steps_per_second"].as_f64().unwrap_or(f64::NAN));
     }
-    let direct: serde_json::Value = serde_json::from_slice(&direct.stdout).context("the vector-env bench's output")?;
-    let direct_rate = direct["steps_per_second"].as_f64().unwrap_or(f64::NAN);
-    let bridged_rate = bridged_steps as f64 / bridged_s;
+    drop(plant);
     let mut out = json!({
         "env": env,
         "envs_per_message": n,
-        "bridge_steps_per_second": bridged_rate,
-        "gymnasium_vector_steps_per_second": direct_rate,
-        "bridge_time_over_vector_env": direct_rate / bridged_rate - 1.0,
+        "bridge_steps_per_second": bridged_rate.round(),
+        "gymnasium_vector_steps_per_second": direct_rate.round(),
+        "bridge_time_over_vector_env": ((direct_rate / bridged_rate - 1.0) * 1000.0).round() / 1000.0,
         "steps": bridged_steps,
+        "best_of": repeat,
         "versions": versions,
     });
     if let Some(native) = crate::registry::native_of(env) {
         let (s, secs) = lockstep_rate((native.make)().as_ref(), n, steps);
-        out["native_steps_per_second"] = json!(s as f64 / secs);
+        out["native_steps_per_second"] = json!((s as f64 / secs).round());
     }
     println!("{out}");
     Ok(())
