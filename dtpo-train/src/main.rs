@@ -250,7 +250,7 @@ struct TrainArgs {
     /// What the tree sees: f32, or fixed:N (N fraction bits, default 16).
     #[arg(long)]
     obs_encoding: Option<ObsEncodingConfig>,
-    /// Evaluate every this many iterations.
+    /// Evaluate every this many iterations (RPO/PPO too, default 1 there; give it again on --resume).
     #[arg(long)]
     eval_interval: Option<usize>,
     /// Episodes per in-training evaluation.
@@ -613,7 +613,8 @@ fn train_rpo(args: &TrainArgs) -> Result<()> {
         indicatif::ProgressBar::new(total)
     };
     let episodes = args.evaluation_rollouts.unwrap_or(1000);
-    let summary = rpo_run::run_to_end(trainer, &dir, episodes, &mut |t, ret| {
+    let every = args.eval_interval.unwrap_or(1);
+    let summary = rpo_run::run_to_end_every(trainer, &dir, episodes, every, &mut |t, ret| {
         bar.set_position(t.iteration() as u64);
         if let Some(r) = ret {
             bar.set_message(format!("eval return {r:.1}"));

@@ -305,6 +305,8 @@ fn ppo_and_polish_run_through_the_bridge() {
         "ppo",
         "--total-timesteps",
         "2048",
+        "--eval-interval",
+        "2",
         "--evaluation-rollouts",
         "5",
         "--out",
@@ -312,6 +314,15 @@ fn ppo_and_polish_run_through_the_bridge() {
         "--quiet",
     ]));
     assert!(summary.contains("\"env\":\"gym:CartPole-v1\""), "{summary}");
+    // 2048 steps are 4 iterations of 4 × 128: evaluated after the 2nd and the 4th only.
+    let rows: Vec<String> = std::fs::read_to_string(ppo.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(3).unwrap_or("").to_owned())
+        .collect();
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    assert!(rows[0].is_empty() && !rows[1].is_empty() && rows[2].is_empty() && !rows[3].is_empty(), "{rows:?}");
 
     // DTPO-c on a bridged box plant, then the leaf polish on it.
     let pend = tmp.path().join("pend");

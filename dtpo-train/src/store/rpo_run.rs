@@ -38,6 +38,14 @@ fn save_checkpoint(dir: &Path, t: &RpoTrainer) -> Result<()> {
 /// One `metrics.csv` row: iteration `m` and the in-training evaluation after it (`action_std`
 /// is empty for a categorical head).
 pub fn csv_row(m: &RpoIterationMetrics, eval: &Evaluation) -> String {
+    csv_row_maybe(m, Some(eval))
+}
+
+/// [`csv_row`], with the evaluation's two cells empty for an iteration that was not evaluated.
+fn csv_row_maybe(m: &RpoIterationMetrics, eval: Option<&Evaluation>) -> String {
+    let (ret, disc) = eval.map_or((String::new(), String::new()), |e| {
+        (e.mean_return().to_string(), e.mean_discounted().to_string())
+    });
     let train = m.mean_episodic_return().map_or(String::new(), |v| v.to_string());
     let action_std = m.action_std.map_or(String::new(), |v| v.to_string());
     format!(
@@ -45,8 +53,8 @@ pub fn csv_row(m: &RpoIterationMetrics, eval: &Evaluation) -> String {
         m.iteration,
         m.timesteps,
         m.wall_seconds,
-        eval.mean_return(),
-        eval.mean_discounted(),
+        ret,
+        disc,
         train,
         m.learning_rate,
         m.pg_loss,
@@ -155,9 +163,24 @@ fn ma_reach_key(target: Option<f64>) -> &'static str {
 /// tree of the seed). The first reach is of the plant's target return
 /// ([`registry::target_return`]). Returns the summary JSON.
 pub fn run_to_end(
+    trainer: RpoTrainer,
+    dir: &Path,
+    evaluation_rollouts: usize,
+    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+) -> Result<serde_json::Value> {
+    run_to_end_every(trainer, dir, evaluation_rollouts, 1, progress)
+}
+
+/// [`run_to_end`] evaluating on the fixed start states only every `eval_interval` iterations
+/// (and after the last): through the gymnasium bridge 50 LunarLander episodes after every one of
+/// `ppo.py`'s 976 iterations would take far longer than the training. The other rows leave the
+/// evaluation's cells empty; which iterations are evaluated depends only on their number, so a
+/// resumed run writes the same rows.
+pub fn run_to_end_every(
     mut trainer: RpoTrainer,
     dir: &Path,
     evaluation_rollouts: usize,
+    eval_interval: usize,
     progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
 ) -> Result<serde_json::Value> {
     let seed = trainer.config().seed;
@@ -166,16 +189,18 @@ pub fn run_to_end(
     let selection = start_states(trainer.plant(), seed, Stream::Selection, EVAL_EPISODES);
     let mut metrics = OpenOptions::new().append(true).open(dir.join("metrics.csv"))?;
     let mut episodes = OpenOptions::new().append(true).open(dir.join("episodes.csv"))?;
+    let eval_interval = eval_interval.max(1);
     while let Some(m) = trainer.step() {
-        let eval = trainer.evaluate(&selection, gamma);
-        writeln!(metrics, "{}", csv_row(&m, &eval))?;
+        let eval =
+            (m.iteration % eval_interval == 0 || trainer.finished()).then(|| trainer.evaluate(&selection, gamma));
+        writeln!(metrics, "{}", csv_row_maybe(&m, eval.as_ref()))?;
         for e in &m.episodes {
             writeln!(episodes, "{},{},{}", e.global_step, e.episodic_return, e.length)?;
         }
         metrics.flush()?;
         episodes.flush()?;
         save_checkpoint(dir, &trainer)?;
-        progress(&trainer, Some(eval.mean_return()));
+        progress(&trainer, eval.as_ref().map(Evaluation::mean_return));
     }
     // The first reach of the target from the files (so that a resumed run reports the same).
     let text = std::fs::read_to_string(dir.join("metrics.csv"))?;
