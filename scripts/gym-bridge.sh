@@ -17,7 +17,7 @@ run() { # DIR ARGS...
   local dir=$1; shift
   if [ -f "$dir/summary.json" ]; then return; fi
   if [ -f "$dir/checkpoint.bin" ] || [ -f "$dir/rpo-checkpoint.bin" ]; then
-    nice -n 10 "$B" train --resume "$dir" --quiet
+    nice -n 10 "$B" train --resume "$dir" --quiet "${@: -2}"   # RPO/PPO: --eval-interval again
   else
     nice -n 10 "$B" train --out "$dir" --quiet "$@"
   fi
@@ -28,14 +28,15 @@ for s in 1 2 3; do
   run "$OUT/CartPole-v1/native/seed$s" --env CartPole-v1 --seed "$s"
   run "$OUT/CartPole-v1/bridge/seed$s" --env gym:CartPole-v1 --seed "$s"
 done
-# CleanRL's scripts through the same bridge: ppo.py's defaults (500 k steps, 4 environments) on
-# the discrete lander; 1 M steps of ppo_continuous_action.py / rpo_continuous_action.py on the
-# continuous one (RPO's own 8 M would take about 25 min through the bridge).
-run "$OUT/LunarLander-v3/ppo/seed1" --env gym:LunarLander-v3 --algo ppo --seed 1
-run "$OUT/LunarLanderContinuous-v3/ppo/seed1" --env gym:LunarLanderContinuous-v3 --algo ppo --seed 1 --total-timesteps 1000000
-run "$OUT/LunarLanderContinuous-v3/rpo/seed1" --env gym:LunarLanderContinuous-v3 --algo rpo --seed 1 --total-timesteps 1000000
+# CleanRL's scripts through the same bridge, evaluated every 10 iterations (50 lander episodes
+# after every iteration would cost far more than the training): ppo.py's defaults (500 k steps,
+# 4 environments) on the discrete lander; 1 M steps of ppo_continuous_action.py and
+# rpo_continuous_action.py on the continuous one (RPO's own 8 M would take hours through the bridge).
+run "$OUT/LunarLander-v3/ppo/seed1" --env gym:LunarLander-v3 --algo ppo --seed 1 --eval-interval 10
+run "$OUT/LunarLanderContinuous-v3/ppo/seed1" --env gym:LunarLanderContinuous-v3 --algo ppo --seed 1 --total-timesteps 1000000 --eval-interval 10
+run "$OUT/LunarLanderContinuous-v3/rpo/seed1" --env gym:LunarLanderContinuous-v3 --algo rpo --seed 1 --total-timesteps 1000000 --eval-interval 10
 for env in gym:CartPole-v1 gym:LunarLander-v3; do
-  for n in 1 16 64; do nice -n 10 "$B" bench-bridge --env "$env" --envs "$n" --steps 200000; done
+  for n in 1 16 64; do nice -n 10 "$B" bench-bridge --env "$env" --envs "$n" --steps 100000 --repeat 5; done
 done | tee "$OUT/bench.jsonl"
 # One line per run: env, algorithm, seed, final 1000-episode return, wall seconds.
 for f in "$OUT"/*/*/seed*/summary.json; do
