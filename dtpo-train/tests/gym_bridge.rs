@@ -322,7 +322,10 @@ fn ppo_and_polish_run_through_the_bridge() {
         .map(|l| l.split(',').nth(3).unwrap_or("").to_owned())
         .collect();
     assert_eq!(rows.len(), 4, "{rows:?}");
-    assert!(rows[0].is_empty() && !rows[1].is_empty() && rows[2].is_empty() && !rows[3].is_empty(), "{rows:?}");
+    assert!(
+        rows[0].is_empty() && !rows[1].is_empty() && rows[2].is_empty() && !rows[3].is_empty(),
+        "{rows:?}"
+    );
 
     // DTPO-c on a bridged box plant, then the leaf polish on it.
     let pend = tmp.path().join("pend");
