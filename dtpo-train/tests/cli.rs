@@ -2,33 +2,13 @@
 //! damaged or foreign checkpoints on `--resume`, trees made for another plant on `eval`, and
 //! what `fly` cannot fly.
 
+mod common;
+
+use common::{dtpo_train, refused, stderr};
 use dtpo_train::checkpoint_file;
 use dtpo_train::dtpo::Checkpoint;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn dtpo_train(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// Exit code 2, nothing on stdout, one line on stderr containing every one of `needles`.
-fn refused(out: &Output, needles: &[&str]) -> String {
-    let message = stderr(out);
-    assert_eq!(out.status.code(), Some(2), "{message}");
-    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
-    assert_eq!(message.lines().count(), 1, "{message}");
-    for needle in needles {
-        assert!(message.contains(needle), "expected {needle:?} in: {message}");
-    }
-    message
-}
+use std::process::Output;
 
 /// A two-iteration run in `dir`, evaluated every iteration so that it has a best tree.
 fn tiny_run(dir: &Path, extra: &[&str]) {

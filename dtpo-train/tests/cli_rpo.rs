@@ -2,33 +2,13 @@
 //! refusals (exit code 2, one line naming what is wrong) of a configuration the plant cannot run
 //! and of a checkpoint that does not fit the plant.
 
+mod common;
+
+use common::{dtpo_train, refused, stderr};
 use dtpo_train::checkpoint_file;
 use dtpo_train::rpo::RpoCheckpoint;
 use dtpo_train::rpo_run::CHECKPOINT;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn dtpo_train(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// Exit code 2, nothing on stdout, one line on stderr containing every one of `needles`.
-fn refused(out: &Output, needles: &[&str]) {
-    let message = stderr(out);
-    assert_eq!(out.status.code(), Some(2), "{message}");
-    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
-    assert_eq!(message.lines().count(), 1, "{message}");
-    for needle in needles {
-        assert!(message.contains(needle), "expected {needle:?} in: {message}");
-    }
-}
 
 /// Two 2048-step RPO iterations on Pendulum in `dir`.
 fn tiny_rpo_run(dir: &Path) -> serde_json::Value {

@@ -7,6 +7,9 @@
 //! says so and passes, unless `DTPO_REQUIRE_GYM=1` (as `.ci/run` sets), which makes it fail:
 //! CI never skips them silently.
 
+mod common;
+
+use common::{dtpo_train, refused, stderr};
 use dtpo_train::rollout;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -30,31 +33,9 @@ fn gym_available() -> bool {
     ok
 }
 
-fn dtpo_train(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
 fn ok(out: &Output) -> String {
     assert!(out.status.success(), "{}", stderr(out));
     String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// Exit code 2, nothing on stdout, one line on stderr containing every one of `needles`.
-fn refused(out: &Output, needles: &[&str]) {
-    let message = stderr(out);
-    assert_eq!(out.status.code(), Some(2), "{message}");
-    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
-    assert_eq!(message.lines().count(), 1, "{message}");
-    for needle in needles {
-        assert!(message.contains(needle), "expected {needle:?} in: {message}");
-    }
 }
 
 /// A small CartPole run through the bridge.
