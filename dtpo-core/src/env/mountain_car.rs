@@ -66,6 +66,21 @@ pub struct MountainCarState {
     pub velocity: f64,
 }
 
+impl MountainCarState {
+    /// What a device measures, for both mountain cars: `[position, velocity]` (`Env::measure`).
+    pub fn measurements(&self) -> [f64; 2] {
+        [self.position, self.velocity]
+    }
+
+    /// The state back from [`measurements`](Self::measurements) (for `Env::observe`).
+    pub fn from_measurements(m: &[f64]) -> Self {
+        MountainCarState {
+            position: m[0],
+            velocity: m[1],
+        }
+    }
+}
+
 /// The observation `[position, velocity]` as `f32`, for both mountain cars.
 pub fn mountain_car_observation(s: &MountainCarState) -> [f32; 2] {
     [s.position as f32, s.velocity as f32]
@@ -157,14 +172,11 @@ impl Env<2, 1> for MountainCar {
     const MEASUREMENTS: usize = 2;
 
     fn measure(&self, out: &mut [f64]) {
-        out.copy_from_slice(&[self.state.position, self.state.velocity]);
+        out.copy_from_slice(&self.state.measurements());
     }
 
     fn observe(m: &[f64]) -> [f32; 2] {
-        mountain_car_observation(&MountainCarState {
-            position: m[0],
-            velocity: m[1],
-        })
+        mountain_car_observation(&MountainCarState::from_measurements(m))
     }
 
     /// Pushes left (`[0.0]`), not at all (`[1.0]`) or right (`[2.0]`).

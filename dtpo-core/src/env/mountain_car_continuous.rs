@@ -211,14 +211,11 @@ impl Env<2, 1> for MountainCarContinuous {
     const MEASUREMENTS: usize = 2;
 
     fn measure(&self, out: &mut [f64]) {
-        out.copy_from_slice(&[self.state.position, self.state.velocity]);
+        out.copy_from_slice(&self.state.measurements());
     }
 
     fn observe(m: &[f64]) -> [f32; 2] {
-        mountain_car_observation(&MountainCarState {
-            position: m[0],
-            velocity: m[1],
-        })
+        mountain_car_observation(&MountainCarState::from_measurements(m))
     }
 
     fn step(&mut self, action: &[f32; 1]) -> Step<2> {
