@@ -253,6 +253,13 @@ fn element<'de, T: Deserialize<'de>, A: SeqAccess<'de>>(seq: &mut A, i: usize) -
         .ok_or_else(|| de::Error::invalid_length(i, &"a whole frame"))
 }
 
+/// Element `i` of a frame's tuple, the values' tuple read into `values`, or the error for a short
+/// frame.
+fn fill<'de, T: Deserialize<'de>, A: SeqAccess<'de>>(seq: &mut A, i: usize, values: &mut [T]) -> Result<(), A::Error> {
+    seq.next_element_seed(Fill(values))?
+        .ok_or_else(|| de::Error::invalid_length(i, &"a whole frame"))
+}
+
 /// A sensor frame whose measurements go into the slice; the value is the sequence number.
 struct SensorsSeed<'a>(&'a mut [f64]);
 
@@ -270,8 +277,7 @@ impl<'de> Visitor<'de> for SensorsSeed<'_> {
     }
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<u32, A::Error> {
         let n = element(&mut seq, 0)?;
-        seq.next_element_seed(Fill(self.0))?
-            .ok_or_else(|| de::Error::invalid_length(1, &"a whole frame"))?;
+        fill(&mut seq, 1, self.0)?;
         Ok(n)
     }
 }
@@ -293,8 +299,7 @@ impl<'de> Visitor<'de> for CommandsSeed<'_> {
     }
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Answer, A::Error> {
         let n = element(&mut seq, 0)?;
-        seq.next_element_seed(Fill(self.0))?
-            .ok_or_else(|| de::Error::invalid_length(1, &"a whole frame"))?;
+        fill(&mut seq, 1, self.0)?;
         Ok(Answer {
             seq: n,
             status: element(&mut seq, 2)?,
