@@ -5,6 +5,8 @@
 
 use crate::util::{fixture_path, workspace_root};
 use dtpo_core::env::Pendulum;
+use dtpo_tests::firmware::build_firmware;
+use dtpo_tests::firmware_test;
 use dtpo_train::artifacts::{LoadedTree, read_policy};
 use dtpo_train::dtpo::final_start_states;
 use dtpo_train::hil::{Noise, fly};
@@ -18,20 +20,6 @@ const TREE: &str = "firmware-example/tree.json";
 const POLICY: &str = "firmware-example/src/policy.rs";
 /// An `f32` Pendulum tree the project did not train (the reference implementation's seed 1).
 const F32_TREE: &str = "trees/reference-dtpoc-seed1.tree.json";
-
-/// The firmware is a freestanding x86-64 Linux binary (its own `_start` and raw syscalls), so
-/// on any other host these tests are skipped, and cargo's summary says why.
-macro_rules! firmware_test {
-    ($(#[doc = $doc:expr])* fn $name:ident() $body:block) => {
-        $(#[doc = $doc])*
-        #[test]
-        #[cfg_attr(
-            not(all(target_arch = "x86_64", target_os = "linux")),
-            ignore = "the firmware is a freestanding x86-64 Linux binary; this host cannot run it"
-        )]
-        fn $name() $body
-    };
-}
 
 fn episodes() -> usize {
     std::env::var("DTPO_FLY_EPISODES")
@@ -107,28 +95,17 @@ fn firmware(build: Build) -> PathBuf {
     } else {
         "freestanding"
     };
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut command = Command::new(cargo);
-    command
-        .current_dir(&root)
-        .args([
-            "build",
-            "-q",
-            "-p",
-            "firmware-example",
-            "--profile",
-            "firmware",
-            "--features",
-            features,
-        ])
-        .arg("--target-dir")
-        .arg(&target);
-    match build.policy(&target) {
-        Some(policy) => command.env("DTPO_POLICY", policy),
-        None => command.env_remove("DTPO_POLICY"),
-    };
-    let status = command.status().expect("cargo runs");
-    assert!(status.success(), "building the firmware ({build:?}, {features}) failed");
+    let policy = build.policy(&target);
+    let args = [
+        "-p",
+        "firmware-example",
+        "--profile",
+        "firmware",
+        "--features",
+        features,
+    ];
+    let what = format!("the firmware ({build:?}, {features})");
+    build_firmware(&root, &args, &target, policy.as_deref(), &what);
     let bin = target.join("firmware").join("firmware");
     built.push((build, bin.clone()));
     bin

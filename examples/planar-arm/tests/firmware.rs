@@ -3,6 +3,8 @@
 //! episode's return equals `rollout::evaluate`'s of the checked-in tree, bit for bit.
 
 use dtpo_core::format::{ActionSpace, ReadOptions, read_tree_json};
+use dtpo_tests::firmware::build_firmware;
+use dtpo_tests::firmware_test;
 use dtpo_train::dtpo::final_start_states;
 use dtpo_train::hil::{Noise, fly};
 use dtpo_train::plant::{EnvPlant, Plant};
@@ -10,21 +12,7 @@ use dtpo_train::policy::Policy;
 use dtpo_train::rollout;
 use planar_arm_example::arm::PlanarArm;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
-
-/// The firmware is a freestanding x86-64 Linux binary; elsewhere these tests are skipped.
-macro_rules! firmware_test {
-    ($(#[doc = $doc:expr])* fn $name:ident() $body:block) => {
-        $(#[doc = $doc])*
-        #[test]
-        #[cfg_attr(
-            not(all(target_arch = "x86_64", target_os = "linux")),
-            ignore = "the firmware is a freestanding x86-64 Linux binary; this host cannot run it"
-        )]
-        fn $name() $body
-    };
-}
 
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -36,26 +24,16 @@ fn firmware() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
         let target = workspace_root().join("target/loop-planar-arm");
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .current_dir(workspace_root())
-            .args([
-                "build",
-                "-q",
-                "-p",
-                "planar-arm-example",
-                "--no-default-features",
-                "--features",
-                "freestanding",
-                "--profile",
-                "firmware",
-            ])
-            .arg("--target-dir")
-            .arg(&target)
-            .env_remove("DTPO_POLICY")
-            .status()
-            .expect("cargo runs");
-        assert!(status.success(), "building the arm's firmware failed");
+        let args = [
+            "-p",
+            "planar-arm-example",
+            "--no-default-features",
+            "--features",
+            "freestanding",
+            "--profile",
+            "firmware",
+        ];
+        build_firmware(&workspace_root(), &args, &target, None, "the arm's firmware");
         target.join("firmware/planar-arm-firmware")
     })
 }
