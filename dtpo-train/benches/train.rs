@@ -9,8 +9,8 @@
 //! For the build the README's faster figures come from (same results, this CPU only):
 //! `RUSTFLAGS="-C target-cpu=native" cargo bench -p dtpo-train --target-dir target/native`.
 
+use dtpo_train::algo::dtpo::Trainer;
 use dtpo_train::config::{Algo, Preset, TrainConfig};
-use dtpo_train::dtpo::Trainer;
 use std::time::Instant;
 
 fn measure(name: &str, config: TrainConfig, full: usize, iters: usize) {
@@ -39,9 +39,9 @@ fn measure(name: &str, config: TrainConfig, full: usize, iters: usize) {
 
 /// RPO (Table 5) environment steps per second, including its updates.
 fn measure_rpo(iters: usize) {
-    let mut cfg = dtpo_train::rpo::RpoConfig::rpo();
+    let mut cfg = dtpo_train::algo::rpo::RpoConfig::rpo();
     cfg.total_timesteps = 1_000_000;
-    let mut trainer = dtpo_train::rpo::RpoTrainer::new(cfg).expect("valid config");
+    let mut trainer = dtpo_train::algo::rpo::RpoTrainer::new(cfg).expect("valid config");
     let clock = Instant::now();
     for _ in 0..iters {
         if trainer.step().is_none() {

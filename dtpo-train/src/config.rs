@@ -73,6 +73,13 @@ pub enum SigmaMode {
     },
 }
 
+/// Search start states of a leaf polish, in `--preset best` and in `dtpo-train polish`: the one
+/// setting the README's polish figures were measured with.
+pub const POLISH_EPISODES: usize = 200;
+
+/// Passes of a leaf polish over the leaves, likewise.
+pub const POLISH_ROUNDS: usize = 4;
+
 /// Where the reference's σ schedule starts to decay.
 pub const PAPER_SIGMA_DECAY_START: f64 = 0.75;
 
@@ -181,7 +188,8 @@ pub enum Preset {
 }
 
 impl TrainConfig {
-    /// Table 4 (DTPO-c) or Table 3 (DTPO, discretization study) under a preset.
+    /// Table 4 (DTPO-c) or Table 3 (DTPO, discretization study) under a preset, on Pendulum-v1.
+    /// [`registry::config_for`](crate::sim::registry::config_for) adds a plant's adjustments.
     pub fn preset(preset: Preset, algo: Algo) -> Self {
         let discrete = algo == Algo::Dtpo;
         let faithful = preset == Preset::Paper;
@@ -229,51 +237,9 @@ impl TrainConfig {
             sigma_decay_start: PAPER_SIGMA_DECAY_START,
             bootstrap_truncation: !faithful,
             refine: false,
-            polish_episodes: if best && !discrete {
-                crate::polish::DEFAULT_EPISODES
-            } else {
-                0
-            },
-            polish_rounds: crate::polish::DEFAULT_ROUNDS,
+            polish_episodes: if best && !discrete { POLISH_EPISODES } else { 0 },
+            polish_rounds: POLISH_ROUNDS,
         }
-    }
-
-    /// `preset` for the registered plant `plant`: the preset's values, then the plant's own
-    /// adjustments (episode lengths, budgets, γ) for `default` and `best`. `paper` stays the
-    /// reference's settings on any plant.
-    pub fn for_plant(plant: &crate::registry::Registered, preset: Preset, algo: Algo) -> Self {
-        let mut c = Self::preset(preset, algo);
-        c.env_name = plant.id.to_owned();
-        if preset != Preset::Paper {
-            (plant.tune)(&mut c, preset);
-        }
-        c
-    }
-
-    /// `preset` for the plant with id `id`, registered or not: a registered plant gets
-    /// [`for_plant`](TrainConfig::for_plant)'s adjustments; any other plant (the caller's own
-    /// `Env`) gets those of the classic-control plants under `default` and `best` (a 16-leaf
-    /// tree, 20 selection episodes, 500 or 300 iterations), which suit episodes of a few hundred
-    /// steps; `paper` stays the reference's settings. Set any field afterwards.
-    ///
-    /// A bridged id (`gym:ID`) whose gymnasium id is registered natively gets the native plant's
-    /// adjustments, so the two runs differ only in who steps the plant; LunarLander gets its own
-    /// (`registry::bridged_tune`).
-    pub fn for_env(id: &str, preset: Preset, algo: Algo) -> Self {
-        if let Ok(plant) = crate::registry::lookup(id) {
-            return Self::for_plant(plant, preset, algo);
-        }
-        if let Some(native) = crate::registry::native_of(id) {
-            let mut c = Self::for_plant(native, preset, algo);
-            c.env_name = id.to_owned();
-            return c;
-        }
-        let mut c = Self::preset(preset, algo);
-        c.env_name = id.to_owned();
-        if preset != Preset::Paper {
-            crate::registry::bridged_tune(id).unwrap_or(crate::registry::classic_control_tune)(&mut c, preset);
-        }
-        c
     }
 
     /// Checks the combination is usable, naming the offending flag.
@@ -337,26 +303,6 @@ mod tests {
             assert!(best.bootstrap_truncation);
             assert_eq!(best.learning_rate, 0.5);
         }
-    }
-
-    #[test]
-    fn a_plant_outside_the_registry_gets_the_classic_control_adjustments() {
-        let mine = TrainConfig::for_env("Arm-v0", Preset::Best, Algo::DtpoC);
-        assert_eq!(mine.env_name, "Arm-v0");
-        assert_eq!(
-            (mine.max_leaf_nodes, mine.max_iterations, mine.eval_episodes),
-            (16, 300, 20)
-        );
-        let paper = TrainConfig::for_env("Arm-v0", Preset::Paper, Algo::DtpoC);
-        assert_eq!(
-            paper.max_leaf_nodes,
-            TrainConfig::preset(Preset::Paper, Algo::DtpoC).max_leaf_nodes
-        );
-        let cartpole = crate::registry::lookup("CartPole-v1").unwrap();
-        assert_eq!(
-            TrainConfig::for_env("CartPole-v1", Preset::Best, Algo::Dtpo),
-            TrainConfig::for_plant(cartpole, Preset::Best, Algo::Dtpo)
-        );
     }
 
     #[test]

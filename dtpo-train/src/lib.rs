@@ -3,37 +3,42 @@
 //! much faster.
 //!
 //! # Brief overview
-//! - [`algo`]: [`dtpo::Trainer`] runs the loop one iteration at a time and checkpoints it; the
-//!   [`surrogate`], the leaf [`polish`], and the neural baselines [`rpo`].
-//! - [`learn`]: the sklearn-exact best-first regression tree ([`cart`], [`convert`]), the value
-//!   network and Adam ([`mlp`]), [`gae`].
-//! - [`sim`]: [`plant::Plant`] over any dtpo-core `Env`, the [`registry`] of named plants, the
-//!   tree [`policy`], rollouts and the one evaluation protocol ([`rollout`]), the firmware rig
-//!   ([`hil`]).
-//! - [`store`]: run directories ([`run`], [`rpo_run`]), checkpoints ([`checkpoint_file`]),
-//!   tree.json documents ([`artifacts`]).
-//! - [`config::TrainConfig`] holds every hyperparameter and the presets; [`rng`] the
-//!   per-iteration random streams.
+//! The modules are layered; each imports only from the layers above it in this list (and from
+//! modules of its own layer without cycles), and `tests/layering.rs` checks it:
+//! - [`config`] holds every hyperparameter ([`config::TrainConfig`]) and the presets; [`rng`]
+//!   the per-iteration random streams.
+//! - [`learn`]: the sklearn-exact best-first regression tree ([`learn::cart`],
+//!   [`learn::convert`]), the value network and Adam ([`learn::mlp`]), [`learn::gae`].
+//! - [`sim`]: [`sim::plant::Plant`] over any dtpo-core `Env`, the tree [`sim::policy`],
+//!   rollouts, start states and the one evaluation protocol ([`sim::rollout`]), the gymnasium
+//!   bridge ([`sim::gym`]), the [`sim::registry`] of named plants and their presets, the
+//!   firmware rig ([`sim::hil`]).
+//! - [`algo`]: [`algo::dtpo::Trainer`] runs the loop one iteration at a time and checkpoints it;
+//!   the [`algo::surrogate`], the leaf [`algo::polish`], and the neural baselines
+//!   [`algo::rpo`].
+//! - [`store`]: run directories ([`store::run`], [`store::rpo_run`]), checkpoints
+//!   ([`store::checkpoint_file`]), tree.json documents ([`store::artifacts`]).
 //! - With feature `cli` (on by default; the binary needs it): [`tools`] (the subcommands, the
 //!   only code that prints) and [`paper`] (the paper's sweeps and report). Without it the
 //!   library depends on neither clap nor a plotting or terminal crate.
 //!
 //! # Your own plant
-//! Implement [`dtpo_core::env::Env`] for the plant, wrap it in [`plant::EnvPlant`], and train
-//! with a run directory: [`run::start_with_plant`] (or [`run::resume_with_plant`]), then
-//! [`run::run_to_end`], which calls back after every iteration (any
-//! `FnMut(&Trainer, &IterationMetrics)` is a [`run::Progress`]) and writes tree.json,
-//! metrics.csv, config.json, checkpoint.bin and summary.json. [`config::TrainConfig::for_env`]
-//! gives a preset for a plant the registry does not know. `dtpo_codegen::generate` compiles the
-//! tree. `examples/planar-arm` in the repository is the same with two actions, as a crate of its
-//! own; this is the smallest version, a cart pushed towards the origin:
+//! Implement [`dtpo_core::env::Env`] for the plant, wrap it in [`sim::plant::EnvPlant`], and
+//! train with a run directory: [`store::run::start_with_plant`] (or
+//! [`store::run::resume_with_plant`]), then [`store::run::run_to_end`], which calls back after
+//! every iteration (any `FnMut(&Trainer, &IterationMetrics)` is a [`store::run::Progress`]) and
+//! writes tree.json, metrics.csv, config.json, checkpoint.bin and summary.json.
+//! [`sim::registry::config_for`] gives a preset for a plant the registry does not know.
+//! `dtpo_codegen::generate` compiles the tree. `examples/planar-arm` in the repository is the
+//! same with two actions, as a crate of its own; this is the smallest version, a cart pushed towards the origin:
 //!
 //! ```
 //! use dtpo_core::env::{ActionSpace, Env, Step};
 //! use dtpo_core::format::{ReadOptions, read_tree_json};
-//! use dtpo_train::config::{Algo, Preset, TrainConfig};
-//! use dtpo_train::dtpo::{IterationMetrics, Trainer};
-//! use dtpo_train::{plant::EnvPlant, run};
+//! use dtpo_train::algo::dtpo::{IterationMetrics, Trainer};
+//! use dtpo_train::config::{Algo, Preset};
+//! use dtpo_train::sim::{plant::EnvPlant, registry};
+//! use dtpo_train::store::run;
 //!
 //! /// Position and velocity; a force in [-1, 1] accelerates it; 50 steps of 0.1 s.
 //! #[derive(Clone, Debug, Default)]
@@ -90,7 +95,7 @@
 //! }
 //!
 //! # fn main() -> anyhow::Result<()> {
-//! let mut config = TrainConfig::for_env(Slider::ID, Preset::Default, Algo::DtpoC);
+//! let mut config = registry::config_for(Slider::ID, Preset::Default, Algo::DtpoC);
 //! // A budget for a doctest; a real run keeps the preset's.
 //! (config.simulation_steps, config.max_iterations, config.max_leaf_nodes) = (500, 3, 4);
 //! (config.eval_interval, config.eval_episodes, config.evaluation_rollouts) = (1, 3, 5);
@@ -128,14 +133,3 @@ pub mod sim;
 pub mod store;
 #[cfg(feature = "cli")]
 pub mod tools;
-
-// Each module also answers to its short name, the crate's stable paths (`dtpo_train::dtpo`,
-// `dtpo_train::rollout`, …), so that callers need not know which group it sits in.
-pub use algo::{dtpo, polish, rpo, surrogate};
-pub use learn::{cart, convert, gae, mlp};
-#[cfg(feature = "cli")]
-pub use paper::{report, sweep};
-pub use sim::{gym, hil, plant, policy, registry, rollout};
-pub use store::{artifacts, checkpoint_file, rpo_run, run};
-#[cfg(feature = "cli")]
-pub use tools::commands;

@@ -2,10 +2,12 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
+use dtpo_train::algo::rpo::{RpoConfig, Variant};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, TrainConfig};
-use dtpo_train::plant::PlantFailure;
-use dtpo_train::rpo::{RpoConfig, Variant};
-use dtpo_train::{commands, rpo_run, run, sweep};
+use dtpo_train::paper::sweep;
+use dtpo_train::sim::plant::PlantFailure;
+use dtpo_train::store::{rpo_run, run};
+use dtpo_train::tools::commands;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -122,13 +124,13 @@ struct PolishArgs {
     out: PathBuf,
     /// Search start states (the training selection set of --seed); `--preset best` polishes with
     /// the same number.
-    #[arg(long, default_value_t = dtpo_train::polish::DEFAULT_EPISODES)]
+    #[arg(long, default_value_t = dtpo_train::config::POLISH_EPISODES)]
     episodes: usize,
     /// Seed of the search and final start states.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Passes over the leaves (as `--preset best`).
-    #[arg(long, default_value_t = dtpo_train::polish::DEFAULT_ROUNDS)]
+    #[arg(long, default_value_t = dtpo_train::config::POLISH_ROUNDS)]
     rounds: usize,
 }
 
@@ -345,7 +347,7 @@ impl TrainArgs {
         } else {
             Variant::Rpo
         };
-        let plant = dtpo_train::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
+        let plant = dtpo_train::sim::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
         let mut c = RpoConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
@@ -381,26 +383,26 @@ impl TrainArgs {
 
     fn config(&self) -> Result<TrainConfig> {
         let preset = self.preset.unwrap_or(Preset::Best);
-        let mut c = if dtpo_train::gym::gym_id(&self.env_name).is_some() {
+        let mut c = if dtpo_train::sim::gym::gym_id(&self.env_name).is_some() {
             // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
             let algo = match self.algo {
                 Some(AlgoArg::Dtpo) => Algo::Dtpo,
                 Some(_) => Algo::DtpoC,
                 None => {
-                    let plant = dtpo_train::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
-                    dtpo_train::registry::tree_algo_for(&plant.actions())
+                    let plant = dtpo_train::sim::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
+                    dtpo_train::sim::registry::tree_algo_for(&plant.actions())
                 }
             };
-            TrainConfig::for_env(&self.env_name, preset, algo)
+            dtpo_train::sim::registry::config_for(&self.env_name, preset, algo)
         } else {
-            let plant = dtpo_train::registry::lookup(&self.env_name)
+            let plant = dtpo_train::sim::registry::lookup(&self.env_name)
                 .map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_name))?;
             let algo = match self.algo {
                 Some(AlgoArg::Dtpo) => Algo::Dtpo,
                 Some(_) => Algo::DtpoC,
                 None => plant.natural_algo(),
             };
-            TrainConfig::for_plant(plant, preset, algo)
+            plant.config(preset, algo)
         };
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
@@ -554,7 +556,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
         Command::Sweep(a) => run_sweep(&a),
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
-        Command::Report(a) => dtpo_train::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        Command::Report(a) => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
         Command::Envs(a) => {
             print!("{}", commands::envs(a.json));
             Ok(())
@@ -597,7 +599,7 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
     let (ran, skipped) = sweep::run(&a.out, &jobs, a.jobs.unwrap_or(cores))?;
     eprintln!("sweep: {ran} runs done, {skipped} were already complete");
     if a.report {
-        println!("{}", dtpo_train::report::write_report(&a.out)?.display());
+        println!("{}", dtpo_train::paper::report::write_report(&a.out)?.display());
     }
     Ok(())
 }

@@ -5,8 +5,8 @@
 mod common;
 
 use common::{dtpo_train, refused, stderr};
-use dtpo_train::checkpoint_file;
-use dtpo_train::dtpo::Checkpoint;
+use dtpo_train::algo::dtpo::Checkpoint;
+use dtpo_train::store::checkpoint_file;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -96,7 +96,9 @@ fn resume_refuses_checkpoints_whose_parts_do_not_fit_the_config() {
     );
     refused_after(
         &dir,
-        |cp| cp.value_adam = dtpo_train::mlp::Adam::new(7, 1e-3, 1e-8, dtpo_train::mlp::AdamVariant::Optax),
+        |cp| {
+            cp.value_adam = dtpo_train::learn::mlp::Adam::new(7, 1e-3, 1e-8, dtpo_train::learn::mlp::AdamVariant::Optax)
+        },
         &["checkpoint.bin", "value optimizer", "7 parameters"],
     );
     refused_after(&dir, |cp| cp.slots.clear(), &["checkpoint.bin", "0 environment slots"]);

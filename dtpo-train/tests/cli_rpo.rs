@@ -5,9 +5,9 @@
 mod common;
 
 use common::{dtpo_train, refused, stderr};
-use dtpo_train::checkpoint_file;
-use dtpo_train::rpo::RpoCheckpoint;
-use dtpo_train::rpo_run::CHECKPOINT;
+use dtpo_train::algo::rpo::RpoCheckpoint;
+use dtpo_train::store::checkpoint_file;
+use dtpo_train::store::rpo_run::CHECKPOINT;
 use std::path::Path;
 
 /// Two 2048-step RPO iterations on Pendulum in `dir`.

@@ -10,7 +10,7 @@
 mod common;
 
 use common::{dtpo_train, refused, stderr};
-use dtpo_train::rollout;
+use dtpo_train::sim::rollout;
 use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 /// True when gymnasium can be imported; otherwise false (the test returns), or a failure when
 /// `DTPO_REQUIRE_GYM=1`.
 fn gym_available() -> bool {
-    let python = dtpo_train::gym::python();
+    let python = dtpo_train::sim::gym::python();
     let ok = Command::new(&python)
         .args(["-c", "import gymnasium"])
         .output()
@@ -122,10 +122,10 @@ fn lockstep_evaluation_equals_one_episode_at_a_time() {
     if !gym_available() {
         return;
     }
-    let plant = dtpo_train::registry::make("gym:CartPole-v1").unwrap();
+    let plant = dtpo_train::sim::registry::make("gym:CartPole-v1").unwrap();
     // More start states than one lockstep group, so that groups are exercised too.
     let n = rollout::LOCKSTEP_EPISODES + 6;
-    let starts = dtpo_train::dtpo::final_start_states(plant.as_ref(), 3, n);
+    let starts = rollout::final_start_states(plant.as_ref(), 3, n);
     let controller = |obs: &[f32], action: &mut [f32]| {
         action[0] = if obs[2] + 0.3 * obs[3] + 0.01 * obs[1] > 0.0 {
             1.0
@@ -197,7 +197,7 @@ fn bridge_failures_are_one_line_with_exit_code_2() {
     let bare = tmp.path().join("bare-python");
     std::fs::write(
         &bare,
-        format!("#!/bin/sh\nexec {} -S \"$@\"\n", dtpo_train::gym::python()),
+        format!("#!/bin/sh\nexec {} -S \"$@\"\n", dtpo_train::sim::gym::python()),
     )
     .unwrap();
     #[cfg(unix)]
@@ -338,8 +338,8 @@ fn ppo_and_polish_run_through_the_bridge() {
     );
     // The leaf polish on it (the library call: `dtpo-train polish` always reports on 1000
     // held-out episodes, which take longer than this test should).
-    let loaded = dtpo_train::artifacts::read_policy(&pend.join("tree.json")).unwrap();
+    let loaded = dtpo_train::store::artifacts::read_policy(&pend.join("tree.json")).unwrap();
     let (_, report) =
-        dtpo_train::polish::polish(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, 1, 3, 1, 5).unwrap();
+        dtpo_train::algo::polish::polish(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, 1, 3, 1, 5).unwrap();
     assert!(report.search_after >= report.search_before, "{report:?}");
 }

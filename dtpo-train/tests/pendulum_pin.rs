@@ -7,9 +7,9 @@
 //! as in a full run, which these rows are a prefix of). Re-record only for a deliberate change of
 //! results: `INSTA_UPDATE=always cargo test -p dtpo-train --test pendulum_pin`.
 
+use dtpo_train::algo::dtpo::Trainer;
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, TrainConfig};
-use dtpo_train::dtpo::Trainer;
-use dtpo_train::run::{HEADER, csv_row};
+use dtpo_train::store::run::{HEADER, csv_row};
 
 /// Iterations per run: two selection evaluations (every 10) for the presets here.
 const ITERATIONS: usize = 21;

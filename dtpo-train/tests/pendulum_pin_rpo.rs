@@ -7,10 +7,10 @@
 //! Re-record only for a deliberate change of results:
 //! `INSTA_UPDATE=always cargo test -p dtpo-train --test pendulum_pin_rpo`.
 
-use dtpo_train::dtpo::start_states;
+use dtpo_train::algo::rpo::{RpoConfig, RpoTrainer};
 use dtpo_train::rng::Stream;
-use dtpo_train::rpo::{RpoConfig, RpoTrainer};
-use dtpo_train::rpo_run;
+use dtpo_train::sim::rollout::start_states;
+use dtpo_train::store::rpo_run;
 
 /// Iterations of each Table 5 run: enough for the learning rate, the Adam moments, the
 /// normalizers and the reward accumulator to have moved away from their initial values.

@@ -3,15 +3,15 @@
 //! its clipped gradient, the targets, the tree fit, the acceptance test and the critic's
 //! clipped-value Adam updates must agree with the reference's jax/scikit-learn arithmetic.
 
-use dtpo_train::cart::{CartNode, CartParams, RegressionTree, fit_regression_tree};
-use dtpo_train::gae;
-use dtpo_train::mlp::Mlp;
-use dtpo_train::mlp::adam::{Adam, AdamVariant, OPTAX_EPS};
-use dtpo_train::mlp::value::ValueFunction;
-use dtpo_train::surrogate::{
+use dtpo_train::algo::surrogate::{
     clip_global_norm, continuous_surrogate, continuous_targets, discrete_leaf, discrete_surrogate, discrete_targets,
     gaussian_logp, softmax,
 };
+use dtpo_train::learn::cart::{CartNode, CartParams, RegressionTree, fit_regression_tree};
+use dtpo_train::learn::gae;
+use dtpo_train::learn::mlp::Mlp;
+use dtpo_train::learn::mlp::adam::{Adam, AdamVariant, OPTAX_EPS};
+use dtpo_train::learn::mlp::value::ValueFunction;
 use serde_json::Value;
 
 fn load(name: &str) -> Value {

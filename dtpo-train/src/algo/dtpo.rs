@@ -6,17 +6,17 @@
 //! (gradient, clip, targets, refit from scratch, acceptance) → every `eval_interval` iterations,
 //! deterministic evaluation of the post-update tree and best-tree selection.
 
-use crate::cart::{CartParams, CartWorkspace};
+use crate::algo::surrogate::{self, sigma_schedule_from};
 use crate::config::{Algo, ObsEncodingConfig, Selection, SigmaMode, TrainConfig};
-use crate::convert::to_tree;
-use crate::gae;
-use crate::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
-use crate::plant::{Actions, Plant, PlantState};
-use crate::policy::Policy;
-use crate::registry;
+use crate::learn::cart::{CartParams, CartWorkspace};
+use crate::learn::convert::to_tree;
+use crate::learn::gae;
+use crate::learn::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
 use crate::rng::{Stream, stream};
-use crate::rollout::{self, EnvSlot, Evaluation};
-use crate::surrogate::{self, sigma_schedule_from};
+use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::policy::Policy;
+use crate::sim::registry;
+use crate::sim::rollout::{self, EnvSlot, Evaluation, final_start_states, start_states};
 use dtpo_core::env::DiscreteActions;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
@@ -179,20 +179,6 @@ pub struct Trainer {
     cart: CartWorkspace,
     /// Time per phase, summed over the iterations run by this process.
     pub times: PhaseTimes,
-}
-
-/// `n` start states drawn from the plant's reset distribution with `stream` of `seed`.
-pub fn start_states(plant: &dyn Plant, seed: u64, which: Stream, n: usize) -> Vec<PlantState> {
-    let mut rng = stream(seed, which, 0);
-    let mut scratch = plant.clone_box();
-    (0..n)
-        .map(|_| rollout::draw_start_state(scratch.as_mut(), &mut rng))
-        .collect()
-}
-
-/// The start states of the final evaluation, and of `dtpo-train eval --seed`.
-pub fn final_start_states(plant: &dyn Plant, seed: u64, n: usize) -> Vec<PlantState> {
-    start_states(plant, seed, Stream::FinalEval, n)
 }
 
 /// The config names the plant it is run on (so that a checkpoint or tree.json says which).

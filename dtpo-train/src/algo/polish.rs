@@ -3,20 +3,13 @@
 //! the torques change, so it is as readable as before. The result is scored on the final
 //! evaluation's start states, which the search never sees.
 
-use crate::dtpo::{final_start_states, start_states};
-use crate::plant::Plant;
-use crate::policy::Policy;
 use crate::rng::Stream;
-use crate::rollout::evaluate;
+use crate::sim::plant::Plant;
+use crate::sim::policy::Policy;
+use crate::sim::rollout::evaluate;
+use crate::sim::rollout::{final_start_states, start_states};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, OwnedTree};
-
-/// Search start states of a polish, in `--preset best` and in `dtpo-train polish`: the one
-/// setting the README's polish figures were measured with.
-pub const DEFAULT_EPISODES: usize = 200;
-
-/// Passes over the leaves, likewise.
-pub const DEFAULT_ROUNDS: usize = 4;
 
 /// What a polish did.
 #[derive(Clone, Debug, PartialEq)]

@@ -48,7 +48,7 @@ mod trainer;
 pub mod wrappers;
 
 #[cfg(test)]
-mod plant_tests;
+pub(crate) mod plant_tests;
 #[cfg(test)]
 mod tests;
 

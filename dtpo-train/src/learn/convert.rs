@@ -1,6 +1,6 @@
 //! A fitted regression tree (sklearn's creation order) into a dtpo-core preorder tree.
 
-use crate::cart::{CartNode, RegressionTree};
+use crate::learn::cart::{CartNode, RegressionTree};
 use dtpo_core::tree::{ActionKind, Node, OwnedTree, TreeError};
 
 /// Converts `reg` into a preorder [`OwnedTree`], mapping each leaf's fitted value through

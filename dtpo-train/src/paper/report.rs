@@ -3,7 +3,7 @@
 //! `plots/`.
 //!
 //! A sweep directory holds one directory per setting and one per seed below it:
-//! `DIR/<setting>/seed<N>/` with the files of [`crate::run`] (`summary.json` once finished,
+//! `DIR/<setting>/seed<N>/` with the files of [`crate::store::run`] (`summary.json` once finished,
 //! `metrics.csv`, `config.json`, `tree.json`). Settings are recognised by name — `dtpo-k<K>`
 //! (Table 1), `dtpo-k<K>-zero` (Table 2), `dtpo-c`, `rpo`, `ppo` — or, failing that, by what their
 //! `summary.json` / `config.json` say. Runs without `summary.json` are listed as incomplete and
@@ -23,8 +23,8 @@ mod tree;
 #[cfg(test)]
 mod tests;
 
-use crate::artifacts::{read_policy, write_atomic};
-use crate::commands;
+use crate::store::artifacts::{read_policy, write_atomic};
+use crate::tools::commands;
 use anyhow::{Context, Result};
 use data::{Kind, Point, Run, Setting, Summary, Sweep};
 use plots::{BoxChart, BoxItem, BoxSeries, CurveChart, Line};
@@ -797,7 +797,7 @@ impl<'a> Report<'a> {
                 format!("Figure 7: {what}"),
                 vec![format!(
                     "Drawn by dtpo-train report (plotters). Features: cos_theta, sin_theta, theta_dot (rad/s); τ: torque (N·m); {}.",
-                    if matches!(policy, crate::policy::Policy::Continuous { .. }) {
+                    if matches!(policy, crate::sim::policy::Policy::Continuous { .. }) {
                         "σ: the leaf's standard deviation (unused by the deterministic policy)"
                     } else {
                         "p: probability of the chosen action"

@@ -109,7 +109,7 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
             }
         }
         Study::ClassicControl => {
-            for plant in crate::registry::registered() {
+            for plant in crate::sim::registry::registered() {
                 let mut args = strings(&["--env", plant.id]);
                 args.extend(tree_budget.iter().cloned());
                 settings.push((plant.id.to_owned(), args));
@@ -156,7 +156,7 @@ pub fn run_dir(root: &Path, job: &Job) -> PathBuf {
 /// The shell command of a job (for `--print-commands`).
 pub fn command_line(exe: &str, root: &Path, job: &Job) -> String {
     let dir = run_dir(root, job);
-    let resume = dir.join(crate::run::CHECKPOINT).exists() || crate::rpo_run::is_rpo_run(&dir);
+    let resume = dir.join(crate::store::run::CHECKPOINT).exists() || crate::store::rpo_run::is_rpo_run(&dir);
     if resume {
         format!("{exe} train --resume {} --quiet", dir.display())
     } else {
@@ -169,7 +169,7 @@ pub fn run(root: &Path, jobs: &[Job], parallel: usize) -> Result<(usize, usize)>
     let exe = std::env::current_exe().context("locating dtpo-train")?;
     let pending: Vec<&Job> = jobs
         .iter()
-        .filter(|j| !run_dir(root, j).join(crate::run::SUMMARY).exists())
+        .filter(|j| !run_dir(root, j).join(crate::store::run::SUMMARY).exists())
         .collect();
     let skipped = jobs.len() - pending.len();
     eprintln!(
@@ -189,7 +189,7 @@ pub fn run(root: &Path, jobs: &[Job], parallel: usize) -> Result<(usize, usize)>
                 while let Some(job) = next_job() {
                     let dir = run_dir(root, job);
                     let mut cmd = Command::new(&exe);
-                    if dir.join(crate::run::CHECKPOINT).exists() || crate::rpo_run::is_rpo_run(&dir) {
+                    if dir.join(crate::store::run::CHECKPOINT).exists() || crate::store::rpo_run::is_rpo_run(&dir) {
                         cmd.args(["train", "--resume"]).arg(&dir).arg("--quiet");
                     } else {
                         cmd.arg("train").args(&job.args).arg("--out").arg(&dir);

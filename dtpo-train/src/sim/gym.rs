@@ -26,8 +26,8 @@
 //! cannot be reported through the infallible [`Plant::step`]: the plant panics with a
 //! [`PlantFailure`] payload, which `dtpo-train` prints as one line with exit code 2.
 
-use crate::plant::{Actions, Lockstep, Plant, PlantFailure, PlantState, Transition};
 use crate::rng::TrainRng;
+use crate::sim::plant::{Actions, Lockstep, Plant, PlantFailure, PlantState, Transition};
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -96,15 +96,14 @@ impl Spec {
     }
 }
 
-/// Feature names of a gymnasium observation: the native port's where there is one (so that a
-/// bridged tree reads like a native one), gymnasium's documented names for LunarLander, else
-/// `x0…`.
-fn feature_names(gym_id: &str, obs_dim: usize) -> Vec<String> {
-    if let Ok(native) = crate::registry::lookup(gym_id) {
-        let f = (native.make)().features();
-        if f.len() == obs_dim {
-            return f;
-        }
+/// Feature names of a gymnasium observation: the native port's (`native`) where there is one
+/// (so that a bridged tree reads like a native one), gymnasium's documented names for
+/// LunarLander, else `x0…`.
+fn feature_names(gym_id: &str, obs_dim: usize, native: Option<Vec<String>>) -> Vec<String> {
+    if let Some(f) = native
+        && f.len() == obs_dim
+    {
+        return f;
     }
     // gymnasium's LunarLander documentation, "Observation Space".
     const LUNAR: [&str; 8] = [
@@ -295,7 +294,7 @@ impl Bridge {
         self.frame.extend_from_slice(&[0, 0, 0, 0, op]);
     }
 
-    fn spec(&mut self, gym_id: &str) -> Result<Spec, String> {
+    fn spec(&mut self, gym_id: &str, native_features: Option<Vec<String>>) -> Result<Spec, String> {
         self.begin(SPEC);
         self.frame.extend_from_slice(gym_id.as_bytes());
         self.call()?;
@@ -338,7 +337,7 @@ impl Bridge {
             .ok_or_else(|| {
                 format!("{gym_id}: no time limit (max_episode_steps); the trainer needs episodes that end")
             })?;
-        let features = feature_names(gym_id, obs_low.len());
+        let features = feature_names(gym_id, obs_low.len(), native_features);
         Ok(Spec {
             id: format!("{PREFIX}{gym_id}"),
             obs_low,
@@ -554,11 +553,12 @@ pub struct GymPlant {
 
 impl GymPlant {
     /// Starts a bridge for `id` (`gym:ID`, or a bare gymnasium id) and reads the environment's
-    /// spaces; the plant starts in `reset(seed=0)`.
-    pub fn spawn(id: &str) -> Result<Self, String> {
+    /// spaces; the plant starts in `reset(seed=0)`. `native_features` are the feature names of
+    /// the native port of the same environment, if there is one.
+    pub fn spawn(id: &str, native_features: Option<Vec<String>>) -> Result<Self, String> {
         let gym = gym_id(id).unwrap_or(id);
         let mut bridge = Bridge::spawn()?;
-        let spec = bridge.spec(gym)?;
+        let spec = bridge.spec(gym, native_features)?;
         let h = Handle {
             log: GymState::default(),
             obs: vec![0.0; spec.obs_dim()],
@@ -576,8 +576,8 @@ impl GymPlant {
     }
 
     /// Spawns a bridge for `id`, boxed.
-    pub fn boxed(id: &str) -> Result<Box<dyn Plant>, String> {
-        Self::spawn(id).map(|p| Box::new(p) as Box<dyn Plant>)
+    pub fn boxed(id: &str, native_features: Option<Vec<String>>) -> Result<Box<dyn Plant>, String> {
+        Self::spawn(id, native_features).map(|p| Box::new(p) as Box<dyn Plant>)
     }
 
     /// "gymnasium X on Python Y", as the bridge reported.

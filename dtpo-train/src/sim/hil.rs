@@ -8,8 +8,8 @@
 //! means the safe action (all commands zero). With [`Noise`], frames are corrupted on the way, the
 //! way a bad cable would, to check that the firmware recovers.
 
-use crate::plant::{Actions, Plant, PlantState};
 use crate::rng::TrainRng;
+use crate::sim::plant::{Actions, Plant, PlantState};
 use anyhow::{Context, Result, bail};
 use dtpo_core::wire::{self, Answer, MAX_FRAME, Sensors, Status};
 use rand_core::{Rng, SeedableRng};

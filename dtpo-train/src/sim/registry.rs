@@ -2,7 +2,7 @@
 //! know of each beyond its `Env`: the return that counts as reaching the goal.
 
 use crate::config::{Algo, Preset, TrainConfig};
-use crate::plant::{Actions, EnvPlant, Plant};
+use crate::sim::plant::{Actions, EnvPlant, Plant};
 use dtpo_core::env::{Acrobot, CartPole, MountainCar, MountainCarContinuous, Pendulum};
 
 /// A plant the command line knows by name.
@@ -22,10 +22,48 @@ pub struct Registered {
 }
 
 impl Registered {
+    /// `preset` for this plant: the preset's values, then the plant's own adjustments (episode
+    /// lengths, budgets, γ) for `default` and `best`. `paper` stays the reference's settings on
+    /// any plant.
+    pub fn config(&self, preset: Preset, algo: Algo) -> TrainConfig {
+        let mut c = TrainConfig::preset(preset, algo);
+        c.env_name = self.id.to_owned();
+        if preset != Preset::Paper {
+            (self.tune)(&mut c, preset);
+        }
+        c
+    }
+
     /// The tree algorithm for the plant's actions (see [`tree_algo_for`]).
     pub fn natural_algo(&self) -> Algo {
         tree_algo_for(&(self.make)().actions())
     }
+}
+
+/// `preset` for the plant with id `id`, registered or not: a registered plant gets
+/// [`Registered::config`]'s adjustments; any other plant (the caller's own `Env`) gets those of
+/// the classic-control plants under `default` and `best` (a 16-leaf tree, 20 selection episodes,
+/// 500 or 300 iterations), which suit episodes of a few hundred steps; `paper` stays the
+/// reference's settings. Set any field afterwards.
+///
+/// A bridged id (`gym:ID`) whose gymnasium id is registered natively gets the native plant's
+/// adjustments, so the two runs differ only in who steps the plant; LunarLander gets its own
+/// ([`bridged_tune`]).
+pub fn config_for(id: &str, preset: Preset, algo: Algo) -> TrainConfig {
+    if let Ok(plant) = lookup(id) {
+        return plant.config(preset, algo);
+    }
+    if let Some(native) = native_of(id) {
+        let mut c = native.config(preset, algo);
+        c.env_name = id.to_owned();
+        return c;
+    }
+    let mut c = TrainConfig::preset(preset, algo);
+    c.env_name = id.to_owned();
+    if preset != Preset::Paper {
+        bridged_tune(id).unwrap_or(classic_control_tune)(&mut c, preset);
+    }
+    c
 }
 
 /// The tree algorithm for an action space: DTPO-c on a box, DTPO on discrete actions.
@@ -41,8 +79,8 @@ fn pendulum_tune(_: &mut TrainConfig, _: Preset) {}
 
 /// What every plant but Pendulum starts from: a 16-leaf tree, 20 selection episodes (their
 /// episodes run to 500 or 999 steps, or end early), 300 iterations under `best`. Also what
-/// [`TrainConfig::for_env`] applies to a plant that is not registered.
-pub(crate) fn classic_control_tune(c: &mut TrainConfig, preset: Preset) {
+/// [`config_for`] applies to a plant that is not registered.
+fn classic_control_tune(c: &mut TrainConfig, preset: Preset) {
     c.max_leaf_nodes = 16;
     c.max_iterations = if preset == Preset::Best { 300 } else { 500 };
     c.eval_episodes = 20;
@@ -118,11 +156,12 @@ pub fn lookup(id: &str) -> Result<&'static Registered, String> {
 }
 
 /// A fresh plant registered as `id`, or for `gym:ID` a gymnasium environment stepped by the
-/// bridge ([`crate::gym`]; the error says why it cannot start: no Python, no gymnasium, an
+/// bridge ([`crate::sim::gym`]; the error says why it cannot start: no Python, no gymnasium, an
 /// unknown id, an unsupported space).
 pub fn make(id: &str) -> Result<Box<dyn Plant>, String> {
-    if crate::gym::gym_id(id).is_some() {
-        return crate::gym::GymPlant::boxed(id).map_err(|e| format!("{id}: {e}"));
+    if crate::sim::gym::gym_id(id).is_some() {
+        let native = native_of(id).map(|p| (p.make)().features());
+        return crate::sim::gym::GymPlant::boxed(id, native).map_err(|e| format!("{id}: {e}"));
     }
     lookup(id).map(|p| (p.make)())
 }
@@ -130,14 +169,14 @@ pub fn make(id: &str) -> Result<Box<dyn Plant>, String> {
 /// The registered plant a bridged id steps in Python (`gym:CartPole-v1` → CartPole-v1), so that
 /// the bridged run gets the native plant's preset and target and differs only in who steps it.
 pub fn native_of(id: &str) -> Option<&'static Registered> {
-    crate::gym::gym_id(id).and_then(|g| lookup(g).ok())
+    crate::sim::gym::gym_id(id).and_then(|g| lookup(g).ok())
 }
 
 /// The preset adjustments of a bridged plant that has no native port: LunarLander, whose
 /// episodes run up to 1000 steps and which the issue asks for with at most 32 leaves. `None`
 /// for any other id (they get the classic-control adjustments, as a user's own plant does).
 pub fn bridged_tune(id: &str) -> Option<fn(&mut TrainConfig, Preset)> {
-    match crate::gym::gym_id(id)? {
+    match crate::sim::gym::gym_id(id)? {
         "LunarLander-v3" | "LunarLanderContinuous-v3" => Some(lunar_lander_tune),
         _ => None,
     }
@@ -184,6 +223,26 @@ mod tests {
         assert!(
             e.contains("unknown environment \"CartPole-v0\"") && e.contains("Pendulum-v1"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn a_plant_outside_the_registry_gets_the_classic_control_adjustments() {
+        let mine = config_for("Arm-v0", Preset::Best, Algo::DtpoC);
+        assert_eq!(mine.env_name, "Arm-v0");
+        assert_eq!(
+            (mine.max_leaf_nodes, mine.max_iterations, mine.eval_episodes),
+            (16, 300, 20)
+        );
+        let paper = config_for("Arm-v0", Preset::Paper, Algo::DtpoC);
+        assert_eq!(
+            paper.max_leaf_nodes,
+            TrainConfig::preset(Preset::Paper, Algo::DtpoC).max_leaf_nodes
+        );
+        let cartpole = lookup("CartPole-v1").unwrap();
+        assert_eq!(
+            config_for("CartPole-v1", Preset::Best, Algo::Dtpo),
+            cartpole.config(Preset::Best, Algo::Dtpo)
         );
     }
 }

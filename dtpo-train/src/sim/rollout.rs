@@ -1,9 +1,9 @@
 //! Stochastic rollouts that carry episodes across iterations, and deterministic evaluation, on
 //! any [`Plant`].
 
-use crate::plant::{Lockstep, Plant, PlantState, Transition};
-use crate::policy::{Policy, tree_input};
-use crate::rng::TrainRng;
+use crate::rng::{Stream, TrainRng, stream};
+use crate::sim::plant::{Lockstep, Plant, PlantState, Transition};
+use crate::sim::policy::{Policy, tree_input};
 use dtpo_core::fixed::FixedPoint;
 use serde::{Deserialize, Serialize};
 
@@ -69,6 +69,18 @@ pub fn draw_start_state(plant: &mut dyn Plant, rng: &mut TrainRng) -> PlantState
     let mut obs = vec![0.0; plant.obs_dim()];
     plant.reset(rng, &mut obs);
     plant.save()
+}
+
+/// `n` start states drawn from the plant's reset distribution with `stream` of `seed`.
+pub fn start_states(plant: &dyn Plant, seed: u64, which: Stream, n: usize) -> Vec<PlantState> {
+    let mut rng = stream(seed, which, 0);
+    let mut scratch = plant.clone_box();
+    (0..n).map(|_| draw_start_state(scratch.as_mut(), &mut rng)).collect()
+}
+
+/// The start states of the final evaluation, and of `dtpo-train eval --seed`.
+pub fn final_start_states(plant: &dyn Plant, seed: u64, n: usize) -> Vec<PlantState> {
+    start_states(plant, seed, Stream::FinalEval, n)
 }
 
 /// Fresh environments, reset from `rng`.
@@ -410,8 +422,8 @@ fn evaluate_lockstep(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::EnvPlant;
     use crate::rng::{Stream, stream};
+    use crate::sim::plant::EnvPlant;
     use dtpo_core::env::Pendulum;
 
     #[test]

@@ -1,8 +1,8 @@
 //! Turning a policy into a `tree.json` document and back, and writing files atomically.
 
-use crate::plant::{Actions, Plant};
-use crate::policy::Policy;
-use crate::registry;
+use crate::sim::plant::{Actions, Plant};
+use crate::sim::policy::Policy;
+use crate::sim::registry;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::OwnedTree;

@@ -4,14 +4,14 @@
 //! training episode), `rpo-checkpoint.bin` (after every iteration) and, at the end,
 //! `summary.json` with the final evaluation on the same start states as every tree.
 
-use crate::artifacts::write_atomic;
-use crate::dtpo::{final_start_states, start_states};
-use crate::plant::Plant;
-use crate::registry;
+use crate::algo::rpo::{RpoCheckpoint, RpoConfig, RpoIterationMetrics, RpoTrainer, first_moving_average_at_least};
 use crate::rng::Stream;
-use crate::rollout::Evaluation;
-use crate::rpo::{RpoCheckpoint, RpoConfig, RpoIterationMetrics, RpoTrainer, first_moving_average_at_least};
-use crate::run::{CONFIG, SUMMARY, first_reach_key};
+use crate::sim::plant::Plant;
+use crate::sim::registry;
+use crate::sim::rollout::Evaluation;
+use crate::sim::rollout::{final_start_states, start_states};
+use crate::store::artifacts::write_atomic;
+use crate::store::run::{CONFIG, SUMMARY, first_reach_key};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use std::fs::OpenOptions;
@@ -31,7 +31,7 @@ pub fn is_rpo_run(dir: &Path) -> bool {
 }
 
 fn save_checkpoint(dir: &Path, t: &RpoTrainer) -> Result<()> {
-    let bytes = crate::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
+    let bytes = crate::store::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
@@ -75,7 +75,7 @@ pub fn start(config: RpoConfig, dir: &Path) -> Result<RpoTrainer> {
 
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
 pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<RpoTrainer> {
-    if is_rpo_run(dir) || dir.join(crate::run::CHECKPOINT).exists() {
+    if is_rpo_run(dir) || dir.join(crate::store::run::CHECKPOINT).exists() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
             dir.display()
@@ -110,7 +110,7 @@ fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
 fn read_checkpoint(dir: &Path) -> Result<RpoCheckpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes = std::fs::read(&path).with_context(|| format!("{}", path.display()))?;
-    crate::checkpoint_file::decode(&bytes, &path)
+    crate::store::checkpoint_file::decode(&bytes, &path)
 }
 
 /// Reopens an RPO/PPO run on the registered plant its config names; rows after the checkpoint
@@ -212,12 +212,12 @@ pub fn run_to_end_every(
         })
     });
     let eps_text = std::fs::read_to_string(dir.join("episodes.csv"))?;
-    let eps: Vec<crate::rpo::TrainingEpisode> = eps_text
+    let eps: Vec<crate::algo::rpo::TrainingEpisode> = eps_text
         .lines()
         .skip(1)
         .filter_map(|l| {
             let v: Vec<&str> = l.split(',').collect();
-            Some(crate::rpo::TrainingEpisode {
+            Some(crate::algo::rpo::TrainingEpisode {
                 global_step: v.first()?.parse().ok()?,
                 episodic_return: v.get(1)?.parse().ok()?,
                 length: v.get(2)?.parse().ok()?,
@@ -227,7 +227,7 @@ pub fn run_to_end_every(
     let ma = target.and_then(|target| first_moving_average_at_least(&eps, 20, target));
     let final_eval = trainer.evaluate(&final_start_states(trainer.plant(), seed, evaluation_rollouts), gamma);
     let summary = json!({
-        "algo": match trainer.config().variant { crate::rpo::Variant::Rpo => "rpo", crate::rpo::Variant::Ppo => "ppo" },
+        "algo": match trainer.config().variant { crate::algo::rpo::Variant::Rpo => "rpo", crate::algo::rpo::Variant::Ppo => "ppo" },
         "seed": seed,
         "env": trainer.config().env_id,
         "episodes": evaluation_rollouts,
@@ -249,3 +249,6 @@ pub fn run_to_end_every(
     )?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests;

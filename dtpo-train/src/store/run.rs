@@ -2,10 +2,10 @@
 //! (one row per iteration), `config.json`, and `checkpoint.bin` (written after every iteration,
 //! so a killed run loses at most the iteration in flight and `--resume` continues it exactly).
 
-use crate::artifacts::{document, write_atomic};
+use crate::algo::dtpo::{Checkpoint, IterationMetrics, Trainer};
 use crate::config::TrainConfig;
-use crate::dtpo::{Checkpoint, IterationMetrics, Trainer};
-use crate::plant::Plant;
+use crate::sim::plant::Plant;
+use crate::store::artifacts::{document, write_atomic};
 use anyhow::{Context, Result, bail};
 use serde_json::{Map, Value, json};
 use std::fs::OpenOptions;
@@ -166,7 +166,7 @@ fn save_tree(dir: &Path, trainer: &Trainer, final_eval: Option<(usize, f64, f64)
 fn save_policy_tree(
     dir: &Path,
     trainer: &Trainer,
-    policy: &crate::policy::Policy,
+    policy: &crate::sim::policy::Policy,
     samples: &[u64],
     training: Map<String, Value>,
 ) -> Result<()> {
@@ -175,7 +175,7 @@ fn save_policy_tree(
 }
 
 fn save_checkpoint(dir: &Path, trainer: &Trainer) -> Result<()> {
-    let bytes = crate::checkpoint_file::encode(&trainer.checkpoint()).context("encoding the checkpoint")?;
+    let bytes = crate::store::checkpoint_file::encode(&trainer.checkpoint()).context("encoding the checkpoint")?;
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
@@ -184,7 +184,7 @@ pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes =
         std::fs::read(&path).with_context(|| format!("{}: cannot read (is this a run directory?)", path.display()))?;
-    crate::checkpoint_file::decode(&bytes, &path)
+    crate::store::checkpoint_file::decode(&bytes, &path)
 }
 
 /// The checkpoint must belong to the run whose `config.json` sits beside it: a checkpoint
@@ -235,12 +235,12 @@ fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
 /// Starts a run in `dir` (which must not hold one already) on the registered plant
 /// `config.env_name`.
 pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
-    let plant = crate::registry::make(&config.env_name).map_err(anyhow::Error::msg)?;
+    let plant = crate::sim::registry::make(&config.env_name).map_err(anyhow::Error::msg)?;
     start_with_plant(config, plant, dir)
 }
 
 /// [`start`] on the caller's own plant (a registered one, or any `Env` wrapped in
-/// [`EnvPlant`](crate::plant::EnvPlant)); `config.env_name` must be its id.
+/// [`EnvPlant`](crate::sim::plant::EnvPlant)); `config.env_name` must be its id.
 pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Trainer> {
     if dir.join(CHECKPOINT).exists() {
         bail!(
@@ -303,8 +303,8 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
     let unpolished = mean;
     let cfg = trainer.config().clone();
     let (best, samples) = trainer.best_policy();
-    if cfg.polish_episodes > 0 && matches!(best, crate::policy::Policy::Continuous { .. }) {
-        let (polished, report) = crate::polish::polish(
+    if cfg.polish_episodes > 0 && matches!(best, crate::sim::policy::Policy::Continuous { .. }) {
+        let (polished, report) = crate::algo::polish::polish(
             trainer.plant(),
             &best,
             trainer.encoding(),
@@ -314,11 +314,11 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
             episodes,
         )
         .map_err(anyhow::Error::msg)?;
-        eval = crate::rollout::evaluate(
+        eval = crate::sim::rollout::evaluate(
             trainer.plant(),
             &polished,
             trainer.encoding(),
-            &crate::dtpo::final_start_states(trainer.plant(), cfg.seed, episodes),
+            &crate::sim::rollout::final_start_states(trainer.plant(), cfg.seed, episodes),
             cfg.gamma,
         );
         (mean, sem) = (eval.mean_return(), eval.sem_return());
@@ -353,8 +353,8 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
             .map(|(t, s)| json!({"timesteps": t, "wall_seconds": s, "target_return": trainer.target_return()})),
         "leaves": trainer.best_policy().0.tree().n_leaves(),
         "num_discrete_actions": match trainer.policy() {
-            crate::policy::Policy::Discrete { commands, .. } => Some(commands.len()),
-            crate::policy::Policy::Continuous { .. } => None,
+            crate::sim::policy::Policy::Discrete { commands, .. } => Some(commands.len()),
+            crate::sim::policy::Policy::Continuous { .. } => None,
         },
     });
     write_atomic(
@@ -435,7 +435,7 @@ mod tests {
 
     #[test]
     fn a_run_resumes_only_on_the_plant_it_was_started_on() {
-        use crate::plant::EnvPlant;
+        use crate::sim::plant::EnvPlant;
         use dtpo_core::env::{CartPole, Pendulum};
         let dir = tempfile::tempdir().unwrap();
         start_with_plant(tiny(), EnvPlant::boxed(Pendulum::default()), dir.path()).unwrap();

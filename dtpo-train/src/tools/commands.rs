@@ -1,11 +1,12 @@
 //! The `eval`, `show` and `check` commands, and the training progress bar.
 
-use crate::artifacts::{LoadedTree, read_policy};
-use crate::dtpo::{IterationMetrics, Trainer, final_start_states};
-use crate::plant::{Plant, PlantState};
-use crate::policy::{Policy, tree_input};
-use crate::rollout::{self, Evaluation};
-use crate::run::Progress;
+use crate::algo::dtpo::{IterationMetrics, Trainer};
+use crate::sim::plant::{Plant, PlantState};
+use crate::sim::policy::{Policy, tree_input};
+use crate::sim::rollout::final_start_states;
+use crate::sim::rollout::{self, Evaluation};
+use crate::store::artifacts::{LoadedTree, read_policy};
+use crate::store::run::Progress;
 use anyhow::{Context, Result, bail};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::TreeDocument;
@@ -46,11 +47,11 @@ pub fn read_initial_states(path: &Path, plant: &dyn Plant) -> Result<Vec<PlantSt
 pub fn envs(as_json: bool) -> String {
     let mut rows = Vec::new();
     let mut table = String::from("env | observation | actions | algo | steps | solved at | summary\n");
-    for r in crate::registry::registered() {
+    for r in crate::sim::registry::registered() {
         let plant = (r.make)();
         let (lo, hi) = plant.observation_bounds();
         let actions = plant.actions();
-        let algo = json!(crate::registry::tree_algo_for(&actions));
+        let algo = json!(crate::sim::registry::tree_algo_for(&actions));
         let algo_name = algo.as_str().unwrap_or("?");
         let threshold = plant
             .reward_threshold()
@@ -311,8 +312,9 @@ pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize
         plant,
         doc,
     } = read_policy(tree)?;
-    let (polished, report) = crate::polish::polish(plant.as_ref(), &policy, encoding, seed, episodes, rounds, 1000)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
+    let (polished, report) =
+        crate::algo::polish::polish(plant.as_ref(), &policy, encoding, seed, episodes, rounds, 1000)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
     let mut training = doc.training.clone();
     training.insert(
         "polish".into(),
@@ -329,8 +331,9 @@ pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize
                "initial_states": format!("dtpo-train eval --seed {seed} --episodes 1000")}),
     );
     let samples = doc.samples.clone().unwrap_or_default();
-    let new_doc = crate::artifacts::document(plant.as_ref(), &polished, encoding, &samples, training);
-    crate::artifacts::write_atomic(out, new_doc.to_json().as_bytes()).with_context(|| format!("{}", out.display()))?;
+    let new_doc = crate::store::artifacts::document(plant.as_ref(), &polished, encoding, &samples, training);
+    crate::store::artifacts::write_atomic(out, new_doc.to_json().as_bytes())
+        .with_context(|| format!("{}", out.display()))?;
     println!(
         "{}",
         json!({"out": out.display().to_string(), "final_return_before": report.final_before, "final_return_after": report.final_after,
@@ -377,19 +380,19 @@ pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
             l.plant.id()
         ),
         (Some(l), _) => l.plant.clone(),
-        (None, env) => crate::registry::make(env.unwrap_or("Pendulum-v1")).map_err(anyhow::Error::msg)?,
+        (None, env) => crate::sim::registry::make(env.unwrap_or("Pendulum-v1")).map_err(anyhow::Error::msg)?,
     };
     let starts = match req.initial_states {
         Some(file) => read_initial_states(file, plant.as_ref())?,
         None => final_start_states(plant.as_ref(), req.seed, req.episodes),
     };
-    let noise = req.noise.map(|rate| crate::hil::Noise {
+    let noise = req.noise.map(|rate| crate::sim::hil::Noise {
         rate,
         seed: req.noise_seed,
     });
-    let report = crate::hil::fly(req.firmware, plant.as_ref(), &starts, noise)?;
+    let report = crate::sim::hil::fly(req.firmware, plant.as_ref(), &starts, noise)?;
     if let Some(path) = req.record {
-        crate::artifacts::write_atomic(path, &report.sent).with_context(|| format!("{}", path.display()))?;
+        crate::store::artifacts::write_atomic(path, &report.sent).with_context(|| format!("{}", path.display()))?;
     }
     let flight = Evaluation {
         returns: report.returns.clone(),
@@ -485,8 +488,8 @@ fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
         .map(|k| {
             let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
             match plant.actions() {
-                crate::plant::Actions::Discrete(m) => (u * f64::from(m)).floor() as f32,
-                crate::plant::Actions::Box { low, high } => {
+                crate::sim::plant::Actions::Discrete(m) => (u * f64::from(m)).floor() as f32,
+                crate::sim::plant::Actions::Box { low, high } => {
                     let (l, h) = (f64::from(low[k % dim]), f64::from(high[k % dim]));
                     (l + u * (h - l)) as f32
                 }
@@ -495,7 +498,7 @@ fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
         .collect();
     let obs_dim = plant.obs_dim();
     let (mut obs, mut reset_obs) = (vec![0.0f32; n * obs_dim], vec![0.0f32; n * obs_dim]);
-    let blank = crate::plant::Transition {
+    let blank = crate::sim::plant::Transition {
         reward: 0.0,
         terminated: false,
         truncated: false,
@@ -542,15 +545,15 @@ fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
 /// `repeat` times each, and the best of each is reported: on a shared machine the best of
 /// several is the figure least disturbed by other work.
 pub fn bench_bridge(env: &str, n: usize, steps: usize, repeat: usize) -> Result<()> {
-    let Some(gym_id) = crate::gym::gym_id(env) else {
+    let Some(gym_id) = crate::sim::gym::gym_id(env) else {
         bail!("--env {env}: not a bridged id (gym:ID)");
     };
     if n == 0 || repeat == 0 {
         bail!("--envs and --repeat must be at least 1");
     }
-    let plant = crate::gym::GymPlant::spawn(env).map_err(|e| anyhow::anyhow!("{env}: {e}"))?;
+    let plant = crate::sim::gym::GymPlant::spawn(env, None).map_err(|e| anyhow::anyhow!("{env}: {e}"))?;
     let versions = plant.versions().to_owned();
-    let python = crate::gym::python();
+    let python = crate::sim::gym::python();
     let (mut bridged_rate, mut direct_rate, mut bridged_steps) = (0.0f64, 0.0f64, 0);
     for _ in 0..repeat {
         let (s, secs) = lockstep_rate(&plant, n, steps);
@@ -584,7 +587,7 @@ pub fn bench_bridge(env: &str, n: usize, steps: usize, repeat: usize) -> Result<
         "best_of": repeat,
         "versions": versions,
     });
-    if let Some(native) = crate::registry::native_of(env) {
+    if let Some(native) = crate::sim::registry::native_of(env) {
         let (s, secs) = lockstep_rate((native.make)().as_ref(), n, steps);
         out["native_steps_per_second"] = json!((s as f64 / secs).round());
     }

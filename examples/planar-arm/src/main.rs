@@ -13,10 +13,12 @@ use anyhow::{Context, Result, bail};
 use dtpo_codegen::{ObsBounds, Options, generate_file};
 use dtpo_core::env::Env;
 use dtpo_core::format::{ReadOptions, read_tree_json};
+use dtpo_train::algo::dtpo::{IterationMetrics, Trainer};
 use dtpo_train::config::{Algo, Preset, TrainConfig};
-use dtpo_train::dtpo::{IterationMetrics, Trainer, final_start_states};
-use dtpo_train::plant::{EnvPlant, Plant};
-use dtpo_train::{rollout, run};
+use dtpo_train::sim::plant::{EnvPlant, Plant};
+use dtpo_train::sim::rollout;
+use dtpo_train::sim::rollout::final_start_states;
+use dtpo_train::store::run;
 use planar_arm_example::arm::PlanarArm;
 use planar_arm_example::spec;
 use std::path::{Path, PathBuf};
@@ -27,7 +29,7 @@ fn config() -> TrainConfig {
     // steps, 20 selection episodes, 1 000 final episodes. Its 500 iterations are more than the
     // arm needs: measured, 100 reach −27 in 6 s, 500 −28 in 25 s (the σ schedule decays over
     // the last quarter of either budget).
-    let mut c = TrainConfig::for_env(PlanarArm::ID, Preset::Default, Algo::DtpoC);
+    let mut c = dtpo_train::sim::registry::config_for(PlanarArm::ID, Preset::Default, Algo::DtpoC);
     c.max_iterations = 100;
     c
 }
@@ -60,7 +62,7 @@ fn fly(firmware: &Path, tree: &Path) -> Result<()> {
     let dtpo_core::format::ActionSpace::Continuous { low, high } = doc.action else {
         bail!("{}: not a continuous tree", tree.display())
     };
-    let policy = dtpo_train::policy::Policy::Continuous {
+    let policy = dtpo_train::sim::policy::Policy::Continuous {
         tree: doc.tree,
         low,
         high,
@@ -68,7 +70,7 @@ fn fly(firmware: &Path, tree: &Path) -> Result<()> {
     let plant = plant();
     let starts = final_start_states(plant.as_ref(), 1, 20);
     let eval = rollout::evaluate(plant.as_ref(), &policy, None, &starts, 0.99);
-    let flight = dtpo_train::hil::fly(firmware, plant.as_ref(), &starts, None)?;
+    let flight = dtpo_train::sim::hil::fly(firmware, plant.as_ref(), &starts, None)?;
     let same = eval
         .returns
         .iter()

@@ -5,11 +5,11 @@
 use dtpo_core::format::{ActionSpace, ReadOptions, read_tree_json};
 use dtpo_tests::firmware::build_firmware;
 use dtpo_tests::firmware_test;
-use dtpo_train::dtpo::final_start_states;
-use dtpo_train::hil::{Noise, fly};
-use dtpo_train::plant::{EnvPlant, Plant};
-use dtpo_train::policy::Policy;
-use dtpo_train::rollout;
+use dtpo_train::sim::hil::{Noise, fly};
+use dtpo_train::sim::plant::{EnvPlant, Plant};
+use dtpo_train::sim::policy::Policy;
+use dtpo_train::sim::rollout;
+use dtpo_train::sim::rollout::final_start_states;
 use planar_arm_example::arm::PlanarArm;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

@@ -7,10 +7,10 @@ use dtpo_core::env::Env;
 use dtpo_core::format::{ActionSpace, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::tree::Leaf;
 use dtpo_tests::inputs::{SPECIAL_F32, for_each_row, pick_f32, threshold_probes};
-use dtpo_train::dtpo::final_start_states;
-use dtpo_train::plant::{EnvPlant, Plant};
-use dtpo_train::policy::Policy;
-use dtpo_train::rollout;
+use dtpo_train::sim::plant::{EnvPlant, Plant};
+use dtpo_train::sim::policy::Policy;
+use dtpo_train::sim::rollout;
+use dtpo_train::sim::rollout::final_start_states;
 use planar_arm_example::arm::PlanarArm;
 use planar_arm_example::{policy, spec};
 

@@ -5,15 +5,17 @@
 use dtpo_core::env::Env;
 use dtpo_core::format::{ActionSpace, ReadOptions, read_tree_json};
 use dtpo_core::tree::ActionKind;
-use dtpo_train::config::{Algo, Preset, TrainConfig};
-use dtpo_train::dtpo::{IterationMetrics, Trainer, final_start_states};
-use dtpo_train::plant::EnvPlant;
-use dtpo_train::{rollout, run};
+use dtpo_train::algo::dtpo::{IterationMetrics, Trainer};
+use dtpo_train::config::{Algo, Preset};
+use dtpo_train::sim::plant::EnvPlant;
+use dtpo_train::sim::rollout;
+use dtpo_train::sim::rollout::final_start_states;
+use dtpo_train::store::run;
 use planar_arm_example::arm::PlanarArm;
 
 #[test]
 fn a_short_run_learns_a_two_torque_tree_that_beats_zero_torque() {
-    let mut config = TrainConfig::for_env(PlanarArm::ID, Preset::Default, Algo::DtpoC);
+    let mut config = dtpo_train::sim::registry::config_for(PlanarArm::ID, Preset::Default, Algo::DtpoC);
     (config.simulation_steps, config.max_iterations, config.max_leaf_nodes) = (2000, 6, 8);
     (config.eval_interval, config.eval_episodes, config.evaluation_rollouts) = (2, 5, 20);
     let dir = tempfile::tempdir().unwrap();

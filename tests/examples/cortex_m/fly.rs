@@ -1,9 +1,9 @@
 //! The closed loop on the emulated core: dtpo-core's Pendulum and dtpo-train's evaluation on
 //! this side, the generated policy on the other end of QEMU's serial port (`cortex-m/uart.rs`).
 //!
-//! The plant loop is `dtpo_train::rollout::evaluate_with`, the project's one evaluation
+//! The plant loop is `dtpo_train::sim::rollout::evaluate_with`, the project's one evaluation
 //! protocol, with a controller that asks the emulated core at every step; the expected returns
-//! are `dtpo_train::rollout::evaluate` on the same start states, which is what `dtpo-train eval`
+//! are `dtpo_train::sim::rollout::evaluate` on the same start states, which is what `dtpo-train eval`
 //! prints. The frame (documented in `cortex-m/README.md`) is fixed-size binary: a request is the
 //! tag `a` (`act`, f32 words) or `f` (`act_fixed`, i32 words), a sequence byte and the tree's
 //! input, `OBS_DIM` little-endian words; the answer repeats the tag and the sequence byte and
@@ -12,11 +12,11 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_train::artifacts::{LoadedTree, read_policy};
-use dtpo_train::dtpo::final_start_states;
-use dtpo_train::hil::ANSWER_TIMEOUT;
-use dtpo_train::policy::tree_input;
-use dtpo_train::rollout::{evaluate, evaluate_with};
+use dtpo_train::sim::hil::ANSWER_TIMEOUT;
+use dtpo_train::sim::policy::tree_input;
+use dtpo_train::sim::rollout::final_start_states;
+use dtpo_train::sim::rollout::{evaluate, evaluate_with};
+use dtpo_train::store::artifacts::{LoadedTree, read_policy};
 use std::io::{Read, Write};
 use std::path::Path;
 use std::process::{Child, ChildStdin, Command, Stdio};

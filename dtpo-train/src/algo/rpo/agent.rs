@@ -3,8 +3,8 @@
 //! log-std per action dimension) or a categorical one (`ppo.py`: the actor's outputs are the
 //! logits of the `n` actions), and the one Adam over all of them.
 
-use crate::mlp::{Adam, AdamVariant, CLEANRL_EPS, Mlp, MlpScratch, clip_grad_norm_many};
-use crate::plant::Actions;
+use crate::learn::mlp::{Adam, AdamVariant, CLEANRL_EPS, Mlp, MlpScratch, clip_grad_norm_many};
+use crate::sim::plant::Actions;
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 

@@ -27,7 +27,7 @@ pub fn entropy(logp: &[f64]) -> f64 {
 /// (torch draws with `multinomial`; the random streams differ anyway). Rounding that leaves the
 /// cumulative sum short of 1 falls to the last action with positive probability.
 pub fn sample<R: Rng + ?Sized>(logp: &[f64], rng: &mut R) -> usize {
-    let u = crate::mlp::init::uniform_f64(rng);
+    let u = crate::learn::mlp::init::uniform_f64(rng);
     let mut cum = 0.0;
     let mut last_possible = 0;
     for (i, &lp) in logp.iter().enumerate() {
@@ -136,7 +136,7 @@ mod tests {
         // One uniform draw per sample, so the stream stays in step with the rollout's other draws.
         let (mut a, mut b) = (TrainRng::seed_from_u64(9), TrainRng::seed_from_u64(9));
         sample(&lp, &mut a);
-        crate::mlp::init::uniform_f64(&mut b);
+        crate::learn::mlp::init::uniform_f64(&mut b);
         assert_eq!(a.next_u64(), b.next_u64());
     }
 

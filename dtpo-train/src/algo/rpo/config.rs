@@ -1,7 +1,7 @@
 //! The hyperparameters of CleanRL's `rpo_continuous_action.py` / `ppo_continuous_action.py`
 //! (the paper's Table 5) and `ppo.py` (discrete actions), and their checks.
 
-use crate::plant::{Actions, Plant};
+use crate::sim::plant::{Actions, Plant};
 use serde::{Deserialize, Serialize};
 
 /// Which CleanRL script is reproduced.

@@ -7,7 +7,7 @@ use serde::Serialize;
 use super::config::{RpoConfig, Variant};
 use super::trainer::{RpoIterationMetrics, RpoTrainer};
 use super::wrappers::TrainingEpisode;
-use crate::dtpo::final_start_states;
+use crate::sim::rollout::final_start_states;
 
 /// Episodes in the moving average of the acceptance criterion.
 pub const MOVING_AVERAGE_WINDOW: usize = 20;

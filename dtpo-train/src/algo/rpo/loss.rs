@@ -14,7 +14,7 @@
 //!   `∂H/∂lⱼ = −pⱼ(log pⱼ + H)` (the entropy depends on the state here, so it is a per-sample
 //!   mean, not a constant).
 
-use crate::mlp::clipped_value_loss;
+use crate::learn::mlp::clipped_value_loss;
 use dtpo_core::gaussian::LOG_2PI;
 use rand_core::Rng;
 
@@ -58,7 +58,7 @@ pub fn draw_noise<R: Rng + ?Sized>(alpha: Option<f32>, rng: &mut R, out: &mut [f
         Some(alpha) => {
             for z in out {
                 // torch `uniform_(a, b)`: a + (b − a)·u.
-                let u = crate::mlp::init::uniform_f64(rng) as f32;
+                let u = crate::learn::mlp::init::uniform_f64(rng) as f32;
                 *z = -alpha + (2.0 * alpha) * u;
             }
         }

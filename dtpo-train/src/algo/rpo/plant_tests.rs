@@ -6,17 +6,15 @@
 use dtpo_core::env::{ActionSpace, Env, Step};
 use rand_core::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 use super::agent::{Agent, AgentOptimizer, Head};
 use super::categorical;
 use super::loss::{LossCoefs, LossScratch, Minibatch, loss_and_grad};
 use super::wrappers::{Normalizers, ObsNormalizer, RMS_INITIAL_COUNT, RewardNormalizer, WrappedEnv};
 use super::*;
-use crate::mlp::init::uniform_f64;
-use crate::plant::{EnvPlant, Plant, PlantState};
+use crate::learn::mlp::init::uniform_f64;
 use crate::rng::TrainRng;
-use crate::rpo_run;
+use crate::sim::plant::{EnvPlant, Plant, PlantState};
 
 // ------------------------------------------------------------------ the plants
 
@@ -117,17 +115,17 @@ impl Env<3, 2> for Drift2 {
 
 /// Walk's state: the position on `0..=WALK_GOAL`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-struct WalkState {
+pub(crate) struct WalkState {
     pos: i32,
 }
 
 const WALK_GOAL: i32 = 6;
-const WALK_THRESHOLD: f64 = 0.9;
+pub(crate) const WALK_THRESHOLD: f64 = 0.9;
 
 /// A walk on `0..=6` from a random inner position: action 1 steps right, 0 left (0 is a wall);
 /// +1 and termination at 6, −0.01 per step otherwise; truncated after 30 steps.
 #[derive(Clone, Debug)]
-struct Walk {
+pub(crate) struct Walk {
     state: WalkState,
     elapsed: u32,
 }
@@ -140,7 +138,7 @@ impl Walk {
         }
     }
 
-    fn boxed() -> Box<dyn Plant> {
+    pub(crate) fn boxed() -> Box<dyn Plant> {
         EnvPlant::boxed(Self::new())
     }
 }
@@ -220,7 +218,7 @@ fn uniform(r: &mut TrainRng, lo: f64, hi: f64) -> f64 {
 
 /// ppo.py on the walk, shrunk to seconds: 4 environments of 32 steps, 4 minibatches of 32,
 /// 4 epochs, 4 iterations.
-fn walk_config() -> RpoConfig {
+pub(crate) fn walk_config() -> RpoConfig {
     RpoConfig {
         env_id: Walk::ID.into(),
         total_timesteps: 4 * 4 * 32,
@@ -245,13 +243,13 @@ fn drift2_config() -> RpoConfig {
 }
 
 /// The checkpoint as bytes, with the wall time (the one field allowed to differ) zeroed.
-fn state_bytes(t: &RpoTrainer) -> Vec<u8> {
+pub(crate) fn state_bytes(t: &RpoTrainer) -> Vec<u8> {
     let mut cp = t.checkpoint();
     cp.wall_seconds = 0.0;
     postcard::to_stdvec(&cp).unwrap()
 }
 
-fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
+pub(crate) fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
     m.wall_seconds = 0.0;
     m
 }
@@ -296,7 +294,7 @@ fn ppo_py_defaults_and_the_script_each_plant_gets() {
             ..RpoConfig::ppo_discrete()
         }
     );
-    let pendulum = crate::registry::make("Pendulum-v1").unwrap();
+    let pendulum = crate::sim::registry::make("Pendulum-v1").unwrap();
     assert_eq!(
         RpoConfig::for_plant(Variant::Rpo, pendulum.as_ref()).unwrap(),
         RpoConfig::rpo()
@@ -409,7 +407,7 @@ fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box(
         assert!((-1.0..=1.0).contains(&a[0]) && (0.0..=0.5).contains(&a[1]), "{a:?}");
     }
     // And the evaluation flies it (the plant would panic on an action outside its box).
-    let starts = crate::dtpo::final_start_states(t.plant(), 1, 4);
+    let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 4);
     let eval = t.evaluate(&starts, 0.99);
     assert_eq!(eval.returns.len(), 4);
     assert!(eval.returns.iter().all(|r| *r < 0.0 && r.is_finite()));
@@ -591,7 +589,7 @@ fn discrete_ppo_learns_to_walk_right() {
         ..walk_config()
     };
     let mut t = RpoTrainer::with_plant(config, Walk::boxed()).unwrap();
-    let starts = crate::dtpo::final_start_states(t.plant(), 1, 10);
+    let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 10);
     let before = t.evaluate(&starts, 0.99).mean_return();
     while t.step().is_some() {}
     let after = t.evaluate(&starts, 0.99);
@@ -600,89 +598,6 @@ fn discrete_ppo_learns_to_walk_right() {
         "before {before}, after {:?}",
         after.returns
     );
-}
-
-#[test]
-fn discrete_ppo_checkpoints_and_resumes_bit_identically() {
-    let mut whole = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
-    let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
-    assert_eq!(expected.len(), 4);
-
-    let mut first = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
-    let head: Vec<_> = (0..2).map(|_| without_wall(first.step().unwrap())).collect();
-    let bytes = crate::checkpoint_file::encode(&first.checkpoint()).unwrap();
-    drop(first);
-    let cp: RpoCheckpoint = crate::checkpoint_file::decode(&bytes, Path::new("walk")).unwrap();
-    assert!(cp.logstd.is_empty() && cp.envs.iter().all(|e| e.normalizers.is_none()));
-    let mut resumed = RpoTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap();
-    assert_eq!(resumed.iteration(), 2);
-    let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
-    assert_eq!([head, rest].concat(), expected);
-    assert_eq!(state_bytes(&resumed), state_bytes(&whole));
-}
-
-/// `metrics.csv` with the wall-time column zeroed.
-fn without_wall_time(csv: &str) -> String {
-    csv.lines()
-        .enumerate()
-        .map(|(i, l)| {
-            let mut v: Vec<&str> = l.split(',').collect();
-            if i > 0 {
-                v[2] = "0";
-            }
-            v.join(",") + "\n"
-        })
-        .collect()
-}
-
-fn files(dir: &Path) -> (String, String, serde_json::Value) {
-    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
-    let mut summary: serde_json::Value = serde_json::from_str(&read("summary.json")).unwrap();
-    summary["wall_seconds"] = serde_json::Value::Null;
-    if let Some(reach) = summary.get_mut("first_reach_target").and_then(|r| r.as_object_mut()) {
-        reach.remove("wall_seconds");
-    }
-    (without_wall_time(&read("metrics.csv")), read("episodes.csv"), summary)
-}
-
-#[test]
-fn a_discrete_run_on_disk_resumes_to_the_same_files() {
-    let (whole, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let trainer = rpo_run::start_with_plant(walk_config(), Walk::boxed(), whole.path()).unwrap();
-    // A run killed after writing iteration 3's rows but before its checkpoint: the checkpoint
-    // of iteration 2 beside the rows of iteration 3.
-    let copy = |names: &[&str]| {
-        for name in names {
-            std::fs::copy(whole.path().join(name), cut.path().join(name)).unwrap();
-        }
-    };
-    rpo_run::run_to_end(trainer, whole.path(), 5, &mut |t, _| match t.iteration() {
-        2 => copy(&[rpo_run::CHECKPOINT, "config.json"]),
-        3 => copy(&["metrics.csv", "episodes.csv"]),
-        _ => {}
-    })
-    .unwrap();
-    let resumed = rpo_run::resume_with_plant(cut.path(), Walk::boxed()).unwrap();
-    assert_eq!(resumed.iteration(), 2);
-    let metrics = std::fs::read_to_string(cut.path().join("metrics.csv")).unwrap();
-    assert_eq!(
-        metrics.lines().count(),
-        1 + 2,
-        "the rows after the checkpoint are dropped"
-    );
-    rpo_run::run_to_end(resumed, cut.path(), 5, &mut |_, _| {}).unwrap();
-    assert_eq!(files(cut.path()), files(whole.path()));
-
-    let (metrics, _, summary) = files(whole.path());
-    assert_eq!(metrics.lines().count(), 1 + 4);
-    // No log-std, so no action_std.
-    assert!(metrics.lines().skip(1).all(|l| l.ends_with(',')), "{metrics}");
-    assert_eq!(summary["algo"], "ppo");
-    assert_eq!(summary["env"], "Walk-test");
-    assert_eq!(summary["target_return"], WALK_THRESHOLD);
-    assert!(summary.get("first_reach_target").is_some() && summary.get("first_reach_minus_200").is_none());
-    assert!(summary.get("first_training_ma20_reach_target").is_some());
-    assert_eq!(summary["returns"].as_array().unwrap().len(), 5);
 }
 
 // ------------------------------------------------------------------ checkpoints that do not fit

@@ -9,9 +9,9 @@ use super::loss::{
 };
 use super::wrappers::{RMS_INITIAL_COUNT, RewardNormalizer, RunningMeanStd, WrappedEnv, clip_action};
 use super::*;
-use crate::mlp::init::uniform_f64;
-use crate::plant::{Actions, EnvPlant, Plant};
+use crate::learn::mlp::init::uniform_f64;
 use crate::rng::TrainRng;
+use crate::sim::plant::{Actions, EnvPlant, Plant};
 
 /// Pendulum's observation width.
 const OBS_DIM: usize = 3;
@@ -512,7 +512,7 @@ fn evaluation_is_deterministic_and_leaves_the_statistics_alone() {
     let mut t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
     t.step();
     let before = t.obs_normalizer().unwrap().clone();
-    let starts = crate::dtpo::final_start_states(t.plant(), 1, 5);
+    let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 5);
     let a = t.evaluate(&starts, 0.99);
     let b = t.evaluate(&starts, 0.99);
     assert_eq!(a, b);

@@ -14,13 +14,13 @@
 
 use std::time::Instant;
 
-use crate::gae;
-use crate::mlp::init::shuffle;
-use crate::mlp::{MlpScratch, explained_variance};
-use crate::plant::{Actions, Plant, PlantState};
-use crate::registry;
+use crate::learn::gae;
+use crate::learn::mlp::init::shuffle;
+use crate::learn::mlp::{MlpScratch, explained_variance};
 use crate::rng::{Stream, stream};
-use crate::rollout::Evaluation;
+use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::registry;
+use crate::sim::rollout::Evaluation;
 use dtpo_core::gaussian::standard_normal;
 use serde::{Deserialize, Serialize};
 
@@ -367,7 +367,7 @@ impl RpoTrainer {
     /// of `rollout::evaluate` (so returns compare with the trees'). The statistics stay frozen.
     pub fn evaluate(&self, starts: &[PlantState], gamma: f64) -> Evaluation {
         let mut scratch = PolicyScratch::default();
-        crate::rollout::evaluate_with(self.plant.as_ref(), starts, gamma, |obs, action| {
+        crate::sim::rollout::evaluate_with(self.plant.as_ref(), starts, gamma, |obs, action| {
             self.deterministic_action(obs, action, &mut scratch);
         })
     }

@@ -12,8 +12,8 @@
 //! normalizer's return accumulator is cut only by termination (never by the time limit), so on
 //! Pendulum it runs across episodes for the whole run.
 
-use crate::plant::{Actions, Plant, PlantState};
 use crate::rng::TrainRng;
+use crate::sim::plant::{Actions, Plant, PlantState};
 use serde::{Deserialize, Serialize};
 
 /// `RunningMeanStd`'s initial count (`epsilon` in gymnasium), so the first update does not

@@ -2,7 +2,7 @@
 //! `config.json`, every file read defensively (a missing key is `None`, a malformed row is
 //! skipped).
 
-use crate::run::{CONFIG, METRICS, SUMMARY, TREE};
+use crate::store::run::{CONFIG, METRICS, SUMMARY, TREE};
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -528,8 +528,8 @@ fn the_fixture_header_is_run_rs_header() {
     c.max_leaf_nodes = 4;
     c.eval_episodes = 1;
     let tmp = tempfile::tempdir().unwrap();
-    crate::run::start(c, tmp.path()).unwrap();
-    let text = std::fs::read_to_string(tmp.path().join(crate::run::METRICS)).unwrap();
+    crate::store::run::start(c, tmp.path()).unwrap();
+    let text = std::fs::read_to_string(tmp.path().join(crate::store::run::METRICS)).unwrap();
     assert_eq!(text.lines().next(), Some(TREE_HEADER));
 }
 

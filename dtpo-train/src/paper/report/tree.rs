@@ -6,7 +6,7 @@
 //! never overlap; the slot width is chosen from the widest text.
 
 use super::plots::{Figure, GREY, SANS, register_font, text_size};
-use crate::policy::Policy;
+use crate::sim::policy::Policy;
 use anyhow::{Result, anyhow};
 use dtpo_core::format::TreeDocument;
 use dtpo_core::tree::{Leaf, Node};
