@@ -13,6 +13,9 @@
 //! - [`gaussian`]: the diagonal Gaussian of DTPO-c's leaves (sampling through a `rand_core` RNG,
 //!   log-probability).
 //! - [`blob`]: a compact postcard encoding of a tree for devices.
+//! - [`wire`]: the frames between a controller and its plant (sensor frames of `N`
+//!   measurements, actuator frames of `M` commands; postcard, COBS, CRC-16) and the safe answer
+//!   to a bad frame.
 //! - `format` (feature `alloc`): `tree.json` format 1 — reading, validating, writing.
 //!
 //! # Features

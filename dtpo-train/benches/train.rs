@@ -39,9 +39,9 @@ fn measure(name: &str, config: TrainConfig, full: usize, iters: usize) {
 
 /// RPO (Table 5) environment steps per second, including its updates.
 fn measure_rpo(iters: usize) {
-    let mut cfg = dtpo_train::algo::rpo::RpoConfig::rpo();
+    let mut cfg = dtpo_train::algo::baselines::BaselineConfig::rpo();
     cfg.total_timesteps = 1_000_000;
-    let mut trainer = dtpo_train::algo::rpo::RpoTrainer::new(cfg).expect("valid config");
+    let mut trainer = dtpo_train::algo::baselines::BaselineTrainer::new(cfg).expect("valid config");
     let clock = Instant::now();
     for _ in 0..iters {
         if trainer.step().is_none() {

@@ -90,8 +90,10 @@ fn paper_sigma_decay_start() -> f64 {
 /// Every knob of a training run. Names follow the paper's tables.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
-    /// The plant's id: a registered plant (`dtpo-train envs`) or the caller's own.
-    pub env_name: String,
+    /// The plant's id: a registered plant (`dtpo-train envs`) or the caller's own. (Read from
+    /// `env_name` too, the key of config.json files written before it was renamed.)
+    #[serde(alias = "env_name")]
+    pub env_id: String,
     /// Algorithm.
     pub algo: Algo,
     /// Discrete actions K (DTPO only).
@@ -195,7 +197,7 @@ impl TrainConfig {
         let faithful = preset == Preset::Paper;
         let best = preset == Preset::Best;
         TrainConfig {
-            env_name: "Pendulum-v1".into(),
+            env_id: "Pendulum-v1".into(),
             algo,
             num_discrete_actions: 2,
             add_zero_action: false,
@@ -312,6 +314,8 @@ mod tests {
         let map = json.as_object_mut().unwrap();
         assert!(map.remove("sigma_decay_start").is_some());
         assert!(map.remove("bootstrap_truncation").is_some());
+        let name = map.remove("env_id").unwrap();
+        map.insert("env_name".into(), name);
         let back: TrainConfig = serde_json::from_value(json).unwrap();
         assert_eq!(back, paper);
     }

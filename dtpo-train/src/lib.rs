@@ -15,8 +15,8 @@
 //!   firmware rig ([`sim::hil`]).
 //! - [`algo`]: [`algo::dtpo::Trainer`] runs the loop one iteration at a time and checkpoints it;
 //!   the [`algo::surrogate`], the leaf [`algo::polish`], and the neural baselines
-//!   [`algo::rpo`].
-//! - [`store`]: run directories ([`store::run`], [`store::rpo_run`]), checkpoints
+//!   [`algo::baselines`].
+//! - [`store`]: run directories ([`store::run`], [`store::baseline_run`]), checkpoints
 //!   ([`store::checkpoint_file`]), tree.json documents ([`store::artifacts`]).
 //! - With feature `cli` (on by default; the binary needs it): [`tools`] (the subcommands, the
 //!   only code that prints) and [`paper`] (the paper's sweeps and report). Without it the

@@ -2,11 +2,11 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
-use dtpo_train::algo::rpo::{RpoConfig, Variant};
+use dtpo_train::algo::baselines::{BaselineConfig, Variant};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, TrainConfig};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::plant::PlantFailure;
-use dtpo_train::store::{rpo_run, run};
+use dtpo_train::store::{baseline_run, run};
 use dtpo_train::tools::commands;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,7 +23,7 @@ struct Cli {
 enum Command {
     /// Train a tree; writes DIR/tree.json, DIR/metrics.csv, DIR/config.json and a checkpoint.
     Train(Box<TrainArgs>),
-    /// Fly the deterministic policy of a tree.json and print its returns as JSON.
+    /// Simulate the deterministic policy of a tree.json on its plant and print its returns as JSON.
     Eval(EvalArgs),
     /// Print a tree as readable rules (or Graphviz with --dot).
     Show(ShowArgs),
@@ -47,7 +47,7 @@ enum Command {
 struct BenchBridgeArgs {
     /// The bridged environment.
     #[arg(long = "env", default_value = "gym:CartPole-v1")]
-    env_name: String,
+    env_id: String,
     /// Environments stepped per message (and in gymnasium's vector env).
     #[arg(long, default_value_t = 16)]
     envs: usize,
@@ -191,7 +191,7 @@ struct TrainArgs {
     algo: Option<AlgoArg>,
     /// Environment.
     #[arg(long = "env", alias = "env-name", default_value = "Pendulum-v1")]
-    env_name: String,
+    env_id: String,
     /// Discrete actions K (with --algo dtpo).
     #[arg(long = "actions", alias = "num-discrete-actions")]
     num_discrete_actions: Option<usize>,
@@ -341,14 +341,14 @@ struct TrainArgs {
 impl TrainArgs {
     /// The defaults of the CleanRL script for `--algo` on `--env` (`rpo_continuous_action.py`,
     /// `ppo_continuous_action.py`, or `ppo.py` on a discrete plant), with the flags given.
-    fn rpo_config(&self) -> Result<RpoConfig> {
+    fn rpo_config(&self) -> Result<BaselineConfig> {
         let variant = if self.algo == Some(AlgoArg::Ppo) {
             Variant::Ppo
         } else {
             Variant::Rpo
         };
-        let plant = dtpo_train::sim::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
-        let mut c = RpoConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
+        let plant = dtpo_train::sim::registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+        let mut c = BaselineConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
         macro_rules! set {
             ($($f:ident),*) => { $( if let Some(v) = self.$f { c.$f = v; } )* };
         }
@@ -383,20 +383,20 @@ impl TrainArgs {
 
     fn config(&self) -> Result<TrainConfig> {
         let preset = self.preset.unwrap_or(Preset::Best);
-        let mut c = if dtpo_train::sim::gym::gym_id(&self.env_name).is_some() {
+        let mut c = if dtpo_train::sim::gym::gym_id(&self.env_id).is_some() {
             // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
             let algo = match self.algo {
                 Some(AlgoArg::Dtpo) => Algo::Dtpo,
                 Some(_) => Algo::DtpoC,
                 None => {
-                    let plant = dtpo_train::sim::registry::make(&self.env_name).map_err(anyhow::Error::msg)?;
+                    let plant = dtpo_train::sim::registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
                     dtpo_train::sim::registry::tree_algo_for(&plant.actions())
                 }
             };
-            dtpo_train::sim::registry::config_for(&self.env_name, preset, algo)
+            dtpo_train::sim::registry::config_for(&self.env_id, preset, algo)
         } else {
-            let plant = dtpo_train::sim::registry::lookup(&self.env_name)
-                .map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_name))?;
+            let plant = dtpo_train::sim::registry::lookup(&self.env_id)
+                .map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
             let algo = match self.algo {
                 Some(AlgoArg::Dtpo) => Algo::Dtpo,
                 Some(_) => Algo::DtpoC,
@@ -471,7 +471,7 @@ impl TrainArgs {
 
 #[derive(Debug, Args)]
 struct EvalArgs {
-    /// The tree.json to fly.
+    /// The tree.json to evaluate.
     tree: PathBuf,
     /// Episodes (start states drawn from --seed like training's final evaluation).
     #[arg(long, default_value_t = 1000)]
@@ -479,7 +479,7 @@ struct EvalArgs {
     /// Seed of the start states.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// A JSON list of [θ, θ̇] start states instead.
+    /// A JSON list of the plant's start states instead (Pendulum-v1: [θ, θ̇] pairs).
     #[arg(long, conflicts_with_all = ["episodes", "seed"])]
     initial_states: Option<PathBuf>,
     /// Also print every episode's return.
@@ -573,7 +573,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             per_episode: a.per_episode,
             record: a.record.as_deref(),
         }),
-        Command::BenchBridge(a) => commands::bench_bridge(&a.env_name, a.envs, a.steps, a.repeat),
+        Command::BenchBridge(a) => commands::bench_bridge(&a.env_id, a.envs, a.steps, a.repeat),
     }
 }
 
@@ -606,10 +606,10 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
 
 fn train_rpo(args: &TrainArgs) -> Result<()> {
     let (trainer, dir) = match &args.resume {
-        Some(dir) => (rpo_run::resume(dir)?, dir.clone()),
+        Some(dir) => (baseline_run::resume(dir)?, dir.clone()),
         None => {
             let dir = args.out.clone().context("--out DIR is required")?;
-            (rpo_run::start(args.rpo_config()?, &dir)?, dir)
+            (baseline_run::start(args.rpo_config()?, &dir)?, dir)
         }
     };
     let total = trainer.config().num_iterations() as u64;
@@ -620,7 +620,7 @@ fn train_rpo(args: &TrainArgs) -> Result<()> {
     };
     let episodes = args.evaluation_rollouts.unwrap_or(1000);
     let every = args.eval_interval.unwrap_or(1);
-    let summary = rpo_run::run_to_end_every(trainer, &dir, episodes, every, &mut |t, ret| {
+    let summary = baseline_run::run_to_end_every(trainer, &dir, episodes, every, &mut |t, ret| {
         bar.set_position(t.iteration() as u64);
         if let Some(r) = ret {
             bar.set_message(format!("eval return {r:.1}"));
@@ -636,7 +636,7 @@ fn train_rpo(args: &TrainArgs) -> Result<()> {
 }
 
 fn train(args: TrainArgs) -> Result<()> {
-    let resuming_rpo = args.resume.as_deref().is_some_and(rpo_run::is_rpo_run);
+    let resuming_rpo = args.resume.as_deref().is_some_and(baseline_run::is_baseline_run);
     if resuming_rpo || (args.resume.is_none() && matches!(args.algo, Some(AlgoArg::Rpo | AlgoArg::Ppo))) {
         return train_rpo(&args);
     }

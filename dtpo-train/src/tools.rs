@@ -1,4 +1,5 @@
-//! The command-line tools over the library (`eval`, `show`, `check`, `polish`, `fly`, `envs`)
-//! and the progress bar: the only part of the library that prints (feature `cli`).
+//! The command-line tools over the library (`envs`, `eval`, `show`, `check`, `polish`, `fly`,
+//! `bench-bridge`) and the progress bar: the only part of the library that prints (feature
+//! `cli`).
 
 pub mod commands;

@@ -5,9 +5,9 @@
 mod common;
 
 use common::{dtpo_train, refused, stderr};
-use dtpo_train::algo::rpo::RpoCheckpoint;
+use dtpo_train::algo::baselines::BaselineCheckpoint;
+use dtpo_train::store::baseline_run::CHECKPOINT;
 use dtpo_train::store::checkpoint_file;
-use dtpo_train::store::rpo_run::CHECKPOINT;
 use std::path::Path;
 
 /// Two 2048-step RPO iterations on Pendulum in `dir`.
@@ -59,7 +59,7 @@ fn a_checkpoint_that_does_not_fit_the_plant_is_refused_naming_the_part() {
     let dir = tmp.path().join("rpo");
     tiny_rpo_run(&dir);
     let path = dir.join(CHECKPOINT);
-    let mut cp: RpoCheckpoint = checkpoint_file::decode(&std::fs::read(&path).unwrap(), &path).unwrap();
+    let mut cp: BaselineCheckpoint = checkpoint_file::decode(&std::fs::read(&path).unwrap(), &path).unwrap();
     cp.logstd.push(0.0);
     std::fs::write(&path, checkpoint_file::encode(&cp).unwrap()).unwrap();
     let out = dtpo_train(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);

@@ -183,12 +183,12 @@ pub struct Trainer {
 
 /// The config names the plant it is run on (so that a checkpoint or tree.json says which).
 fn check_plant(config: &TrainConfig, plant: &dyn Plant) -> Result<(), String> {
-    if config.env_name == plant.id() {
+    if config.env_id == plant.id() {
         Ok(())
     } else {
         Err(format!(
             "the config is for {:?}, the plant is {:?}",
-            config.env_name,
+            config.env_id,
             plant.id()
         ))
     }
@@ -242,13 +242,13 @@ pub fn encoding_of(config: &TrainConfig) -> Option<FixedPoint> {
 }
 
 impl Trainer {
-    /// A new run on the registered plant `config.env_name`.
+    /// A new run on the registered plant `config.env_id`.
     pub fn new(config: TrainConfig) -> Result<Self, String> {
-        let plant = registry::make(&config.env_name)?;
+        let plant = registry::make(&config.env_id)?;
         Self::with_plant(config, plant)
     }
 
-    /// A new run on `plant` (a registered one, or the caller's own); `config.env_name` must be
+    /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
     /// its id.
     pub fn with_plant(config: TrainConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
         config.validate()?;
@@ -303,7 +303,7 @@ impl Trainer {
     /// (a damaged file, or one written by a build with other network sizes): every size is
     /// checked here, so that nothing further down can panic on it or silently fall back.
     pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, String> {
-        let plant = registry::make(&cp.config.env_name)?;
+        let plant = registry::make(&cp.config.env_id)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 

@@ -27,7 +27,7 @@ impl Registered {
     /// any plant.
     pub fn config(&self, preset: Preset, algo: Algo) -> TrainConfig {
         let mut c = TrainConfig::preset(preset, algo);
-        c.env_name = self.id.to_owned();
+        c.env_id = self.id.to_owned();
         if preset != Preset::Paper {
             (self.tune)(&mut c, preset);
         }
@@ -55,11 +55,11 @@ pub fn config_for(id: &str, preset: Preset, algo: Algo) -> TrainConfig {
     }
     if let Some(native) = native_of(id) {
         let mut c = native.config(preset, algo);
-        c.env_name = id.to_owned();
+        c.env_id = id.to_owned();
         return c;
     }
     let mut c = TrainConfig::preset(preset, algo);
-    c.env_name = id.to_owned();
+    c.env_id = id.to_owned();
     if preset != Preset::Paper {
         bridged_tune(id).unwrap_or(classic_control_tune)(&mut c, preset);
     }
@@ -229,7 +229,7 @@ mod tests {
     #[test]
     fn a_plant_outside_the_registry_gets_the_classic_control_adjustments() {
         let mine = config_for("Arm-v0", Preset::Best, Algo::DtpoC);
-        assert_eq!(mine.env_name, "Arm-v0");
+        assert_eq!(mine.env_id, "Arm-v0");
         assert_eq!(
             (mine.max_leaf_nodes, mine.max_iterations, mine.eval_episodes),
             (16, 300, 20)

@@ -288,7 +288,7 @@ pub fn sem(x: &[f64]) -> f64 {
     (var / x.len() as f64).sqrt()
 }
 
-/// Flies the deterministic policy (leaf means, or argmax action) for one full episode from each
+/// Simulates the deterministic policy (leaf means, or argmax action) for one full episode from each
 /// start state. This is the one evaluation of the project: training's selection and final report,
 /// `dtpo-train eval`, and the firmware loop test all compute returns this way.
 pub fn evaluate(
@@ -349,7 +349,7 @@ pub fn evaluate_with(
     out
 }
 
-/// Episodes an evaluation on a lockstep plant flies at once (each is one environment in the
+/// Episodes an evaluation on a lockstep plant simulates at once (each is one environment in the
 /// plant's process; more per message amortizes the pipe, fewer bound the process's memory).
 pub const LOCKSTEP_EPISODES: usize = 64;
 

@@ -58,7 +58,7 @@ pub fn document(
     doc
 }
 
-/// A tree.json read for flying: the policy, the plant it was made for, and the document.
+/// A tree.json read to run it: the policy, the plant it was made for, and the document.
 #[derive(Debug)]
 pub struct LoadedTree {
     /// The policy.
@@ -82,7 +82,7 @@ pub fn read_policy(path: &Path) -> anyhow::Result<LoadedTree> {
 
 /// Checks that `doc` was made for `plant` (its `env`, `features` and action space) and builds
 /// its policy: a tree is only meaningful on the plant it was trained on, and a tree for another
-/// plant that happens to read as many floats would otherwise fly on the wrong observations.
+/// plant that happens to read as many floats would otherwise run on the wrong observations.
 pub fn read_policy_for(path: &Path, doc: TreeDocument, plant: Box<dyn Plant>) -> anyhow::Result<LoadedTree> {
     let p = path.display();
     let id = plant.id();

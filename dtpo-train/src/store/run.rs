@@ -198,6 +198,12 @@ fn check_config_matches(dir: &Path, config: &TrainConfig) -> Result<()> {
         Err(e) => bail!("{}: {e}", path.display()),
     };
     let on_disk: Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    // Read as a configuration and written back, so that a config.json of an older version (a
+    // renamed key, a field added since with its default) compares by what it means.
+    let on_disk = serde_json::from_value::<TrainConfig>(on_disk.clone())
+        .ok()
+        .and_then(|c| serde_json::to_value(c).ok())
+        .unwrap_or(on_disk);
     let in_checkpoint = serde_json::to_value(config)?;
     if on_disk == in_checkpoint {
         return Ok(());
@@ -233,14 +239,14 @@ fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
 }
 
 /// Starts a run in `dir` (which must not hold one already) on the registered plant
-/// `config.env_name`.
+/// `config.env_id`.
 pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
-    let plant = crate::sim::registry::make(&config.env_name).map_err(anyhow::Error::msg)?;
+    let plant = crate::sim::registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
     start_with_plant(config, plant, dir)
 }
 
 /// [`start`] on the caller's own plant (a registered one, or any `Env` wrapped in
-/// [`EnvPlant`](crate::sim::plant::EnvPlant)); `config.env_name` must be its id.
+/// [`EnvPlant`](crate::sim::plant::EnvPlant)); `config.env_id` must be its id.
 pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Trainer> {
     if dir.join(CHECKPOINT).exists() {
         bail!(
@@ -347,7 +353,7 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
         "iterations": trainer.iteration(),
         "timesteps": trainer.timesteps(),
         "wall_seconds": trainer.wall_seconds(),
-        "env": cfg.env_name,
+        "env": cfg.env_id,
         (first_reach_key(trainer.target_return())): trainer
             .first_reach_target()
             .map(|(t, s)| json!({"timesteps": t, "wall_seconds": s, "target_return": trainer.target_return()})),

@@ -1,4 +1,5 @@
-//! The `eval`, `show` and `check` commands, and the training progress bar.
+//! The subcommands other than `train`, `sweep` and `report`: `envs`, `eval`, `show`, `check`,
+//! `polish`, `fly` and `bench-bridge`; and the training progress bar.
 
 use crate::algo::dtpo::{IterationMetrics, Trainer};
 use crate::sim::plant::{Plant, PlantState};

@@ -101,7 +101,7 @@ fn tree_run(dir: &Path, setting: &str, r: &TreeRun<'_>) {
     let (k, zero) = r.k.unwrap_or((2, false));
     write_json(
         &run.join("config.json"),
-        &json!({"env_name": "Pendulum-v1", "algo": r.algo, "num_discrete_actions": k, "add_zero_action": zero,
+        &json!({"env_id": "Pendulum-v1", "algo": r.algo, "num_discrete_actions": k, "add_zero_action": zero,
                 "max_leaf_nodes": if r.algo == "dtpo" { 16 } else { 32 }, "simulation_steps": batch,
                 "max_iterations": r.iterations, "eval_interval": 10, "eval_episodes": 50,
                 "evaluation_rollouts": 1000, "seed": r.seed}),

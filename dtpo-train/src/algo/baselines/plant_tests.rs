@@ -218,38 +218,38 @@ fn uniform(r: &mut TrainRng, lo: f64, hi: f64) -> f64 {
 
 /// ppo.py on the walk, shrunk to seconds: 4 environments of 32 steps, 4 minibatches of 32,
 /// 4 epochs, 4 iterations.
-pub(crate) fn walk_config() -> RpoConfig {
-    RpoConfig {
+pub(crate) fn walk_config() -> BaselineConfig {
+    BaselineConfig {
         env_id: Walk::ID.into(),
         total_timesteps: 4 * 4 * 32,
         num_steps: 32,
         seed: 3,
-        ..RpoConfig::ppo_discrete()
+        ..BaselineConfig::ppo_discrete()
     }
 }
 
 /// RPO on the two-dimensional box: one environment of 128 steps, 4 minibatches, 2 epochs,
 /// 3 iterations.
-fn drift2_config() -> RpoConfig {
-    RpoConfig {
+fn drift2_config() -> BaselineConfig {
+    BaselineConfig {
         env_id: Drift2::ID.into(),
         total_timesteps: 3 * 128,
         num_steps: 128,
         num_minibatches: 4,
         update_epochs: 2,
         seed: 5,
-        ..RpoConfig::rpo()
+        ..BaselineConfig::rpo()
     }
 }
 
 /// The checkpoint as bytes, with the wall time (the one field allowed to differ) zeroed.
-pub(crate) fn state_bytes(t: &RpoTrainer) -> Vec<u8> {
+pub(crate) fn state_bytes(t: &BaselineTrainer) -> Vec<u8> {
     let mut cp = t.checkpoint();
     cp.wall_seconds = 0.0;
     postcard::to_stdvec(&cp).unwrap()
 }
 
-pub(crate) fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
+pub(crate) fn without_wall(mut m: BaselineIterationMetrics) -> BaselineIterationMetrics {
     m.wall_seconds = 0.0;
     m
 }
@@ -258,7 +258,7 @@ pub(crate) fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
 
 #[test]
 fn ppo_py_defaults_and_the_script_each_plant_gets() {
-    let c = RpoConfig::ppo_discrete();
+    let c = BaselineConfig::ppo_discrete();
     c.validate().unwrap();
     assert_eq!(
         (
@@ -286,65 +286,65 @@ fn ppo_py_defaults_and_the_script_each_plant_gets() {
     assert!(c.norm_adv && c.clip_vloss);
 
     let walk = Walk::boxed();
-    let ppo = RpoConfig::for_plant(Variant::Ppo, walk.as_ref()).unwrap();
+    let ppo = BaselineConfig::for_plant(Variant::Ppo, walk.as_ref()).unwrap();
     assert_eq!(
         ppo,
-        RpoConfig {
+        BaselineConfig {
             env_id: "Walk-test".into(),
-            ..RpoConfig::ppo_discrete()
+            ..BaselineConfig::ppo_discrete()
         }
     );
     let pendulum = crate::sim::registry::make("Pendulum-v1").unwrap();
     assert_eq!(
-        RpoConfig::for_plant(Variant::Rpo, pendulum.as_ref()).unwrap(),
-        RpoConfig::rpo()
+        BaselineConfig::for_plant(Variant::Rpo, pendulum.as_ref()).unwrap(),
+        BaselineConfig::rpo()
     );
     assert_eq!(
-        RpoConfig::for_plant(Variant::Ppo, pendulum.as_ref()).unwrap(),
-        RpoConfig::ppo()
+        BaselineConfig::for_plant(Variant::Ppo, pendulum.as_ref()).unwrap(),
+        BaselineConfig::ppo()
     );
-    let drift = RpoConfig::for_plant(Variant::Rpo, Drift2::boxed().as_ref()).unwrap();
+    let drift = BaselineConfig::for_plant(Variant::Rpo, Drift2::boxed().as_ref()).unwrap();
     assert_eq!((drift.env_id.as_str(), drift.num_steps), ("Drift2-test", 2048));
 }
 
 #[test]
 fn rpo_on_a_discrete_plant_is_refused_with_the_way_out() {
-    let e = RpoConfig::for_plant(Variant::Rpo, Walk::boxed().as_ref()).unwrap_err();
+    let e = BaselineConfig::for_plant(Variant::Rpo, Walk::boxed().as_ref()).unwrap_err();
     assert!(
         e.contains("Walk-test has a Discrete(2) action space") && e.contains("--algo ppo"),
         "{e}"
     );
-    let rpo = RpoConfig {
+    let rpo = BaselineConfig {
         variant: Variant::Rpo,
         rpo_alpha: 0.5,
         ..walk_config()
     };
-    let e = RpoTrainer::with_plant(rpo, Walk::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(rpo, Walk::boxed()).unwrap_err();
     assert!(e.contains("Discrete(2)") && e.contains("--algo ppo"), "{e}");
 }
 
 #[test]
 fn a_box_plant_runs_one_environment_and_the_config_names_its_plant() {
-    let two = RpoConfig {
+    let two = BaselineConfig {
         num_envs: 2,
         ..drift2_config()
     };
-    let e = RpoTrainer::with_plant(two, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(two, Drift2::boxed()).unwrap_err();
     assert!(e.contains("num_envs 2") && e.contains("Drift2-test"), "{e}");
-    let e = RpoTrainer::with_plant(drift2_config(), Walk::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(drift2_config(), Walk::boxed()).unwrap_err();
     assert!(e.contains("\"Drift2-test\"") && e.contains("\"Walk-test\""), "{e}");
     // Not registered: only with_plant can run it.
-    let e = RpoTrainer::new(drift2_config()).unwrap_err();
+    let e = BaselineTrainer::new(drift2_config()).unwrap_err();
     assert!(e.contains("unknown environment \"Drift2-test\""), "{e}");
 }
 
 #[test]
 fn the_target_return_is_the_registrys_or_the_plants_threshold() {
-    let walk = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let walk = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     assert_eq!(walk.target_return(), Some(WALK_THRESHOLD));
-    let drift = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let drift = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     assert_eq!(drift.target_return(), None);
-    let pendulum = RpoTrainer::new(RpoConfig::ppo()).unwrap();
+    let pendulum = BaselineTrainer::new(BaselineConfig::ppo()).unwrap();
     assert_eq!(pendulum.target_return(), Some(-200.0));
 }
 
@@ -372,7 +372,7 @@ fn wrapped_two_dimensional_box_clips_each_dimension_and_normalizes_every_observa
 
 #[test]
 fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box() {
-    let mut t = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let mut t = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     assert_eq!(t.agent().head(), Head::Gaussian { dim: 2 });
     assert_eq!(t.agent().actor().sizes(), &[3, 64, 64, 2]);
     assert_eq!(t.agent().critic().sizes(), &[3, 64, 64, 1]);
@@ -406,7 +406,7 @@ fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box(
         t.deterministic_action(&raw, &mut a, &mut scratch);
         assert!((-1.0..=1.0).contains(&a[0]) && (0.0..=0.5).contains(&a[1]), "{a:?}");
     }
-    // And the evaluation flies it (the plant would panic on an action outside its box).
+    // And the evaluation runs it (the plant would panic on an action outside its box).
     let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 4);
     let eval = t.evaluate(&starts, 0.99);
     assert_eq!(eval.returns.len(), 4);
@@ -420,12 +420,12 @@ fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box(
 
 #[test]
 fn rpo_on_a_two_dimensional_box_resumes_bit_identically() {
-    let mut whole = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let mut whole = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
-    let mut first = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let mut first = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let m1 = without_wall(first.step().unwrap());
-    let cp: RpoCheckpoint = postcard::from_bytes(&postcard::to_stdvec(&first.checkpoint()).unwrap()).unwrap();
-    let mut resumed = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap();
+    let cp: BaselineCheckpoint = postcard::from_bytes(&postcard::to_stdvec(&first.checkpoint()).unwrap()).unwrap();
+    let mut resumed = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap();
     let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
     assert_eq!([vec![m1], rest].concat(), expected);
     assert_eq!(state_bytes(&resumed), state_bytes(&whole));
@@ -547,7 +547,7 @@ fn categorical_loss_gradient_matches_finite_differences() {
 
 #[test]
 fn categorical_rollout_stores_valid_indices_and_their_log_probabilities() {
-    let mut t = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let mut t = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     assert_eq!(t.agent().head(), Head::Categorical { n: 2 });
     assert_eq!(t.agent().actor().sizes(), &[2, 64, 64, 2]);
     assert!(t.obs_normalizer().is_none(), "ppo.py does not normalize observations");
@@ -584,11 +584,11 @@ fn categorical_rollout_stores_valid_indices_and_their_log_probabilities() {
 #[test]
 fn discrete_ppo_learns_to_walk_right() {
     // 20 iterations of 128 steps: the greedy policy reaches the goal from every start.
-    let config = RpoConfig {
+    let config = BaselineConfig {
         total_timesteps: 20 * 4 * 32,
         ..walk_config()
     };
-    let mut t = RpoTrainer::with_plant(config, Walk::boxed()).unwrap();
+    let mut t = BaselineTrainer::with_plant(config, Walk::boxed()).unwrap();
     let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 10);
     let before = t.evaluate(&starts, 0.99).mean_return();
     while t.step().is_some() {}
@@ -604,11 +604,11 @@ fn discrete_ppo_learns_to_walk_right() {
 
 #[test]
 fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
-    let walk = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
-    let refused = |edit: &dyn Fn(&mut RpoCheckpoint), needle: &str| {
+    let walk = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let refused = |edit: &dyn Fn(&mut BaselineCheckpoint), needle: &str| {
         let mut cp = walk.checkpoint();
         edit(&mut cp);
-        let e = RpoTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap_err();
+        let e = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap_err();
         assert!(e.contains(needle), "expected {needle:?} in: {e}");
     };
     refused(&|cp| cp.logstd.push(0.0), "checkpoint log-std: 1 parameters");
@@ -656,20 +656,20 @@ fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
     );
 
     // A box plant's checkpoint needs its statistics, of the plant's width.
-    let drift = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let drift = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let mut cp = drift.checkpoint();
     cp.envs[0].normalizers.as_mut().unwrap().obs.rms.var.pop();
-    let e = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
     assert!(
         e.contains("checkpoint observation statistics: 3 means and 2 variances"),
         "{e}"
     );
     let mut cp = drift.checkpoint();
     cp.envs[0].normalizers = None;
-    let e = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
     assert!(e.contains("no normalizer statistics"), "{e}");
     let mut cp = drift.checkpoint();
     cp.optimizer = AgentOptimizer::new(walk.agent(), 1e-3);
-    let e = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
     assert!(e.contains("optimizer"), "{e}");
 }

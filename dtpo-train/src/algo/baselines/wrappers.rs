@@ -28,7 +28,7 @@ pub const REWARD_CLIP: f64 = 10.0;
 
 /// ClipAction: `np.clip(a, low, high)` per dimension into `out` (NaN stays NaN, as in NumPy;
 /// the plant clips again anyway, so this only matters for what a caller sees). The bounds are
-/// ordered and not NaN (`RpoConfig::validate_for` checks the plant's box).
+/// ordered and not NaN (`BaselineConfig::validate_for` checks the plant's box).
 pub fn clip_action(action: &[f32], low: &[f32], high: &[f32], out: &mut [f32]) {
     debug_assert!(action.len() == low.len() && low.len() == high.len() && high.len() == out.len());
     for (((o, a), l), h) in out.iter_mut().zip(action).zip(low).zip(high) {

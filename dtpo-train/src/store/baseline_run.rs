@@ -4,7 +4,9 @@
 //! training episode), `rpo-checkpoint.bin` (after every iteration) and, at the end,
 //! `summary.json` with the final evaluation on the same start states as every tree.
 
-use crate::algo::rpo::{RpoCheckpoint, RpoConfig, RpoIterationMetrics, RpoTrainer, first_moving_average_at_least};
+use crate::algo::baselines::{
+    BaselineCheckpoint, BaselineConfig, BaselineIterationMetrics, BaselineTrainer, first_moving_average_at_least,
+};
 use crate::rng::Stream;
 use crate::sim::plant::Plant;
 use crate::sim::registry;
@@ -18,7 +20,8 @@ use std::fs::OpenOptions;
 use std::io::Write;
 use std::path::Path;
 
-/// The resumable state of an RPO/PPO run.
+/// The resumable state of an RPO/PPO run. The name predates PPO; it stays because the run
+/// directories and sweeps already on disk carry it, and a run's kind is told by it.
 pub const CHECKPOINT: &str = "rpo-checkpoint.bin";
 /// The columns of `metrics.csv`.
 pub const HEADER: &str = "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std";
@@ -26,23 +29,23 @@ pub const HEADER: &str = "iteration,timesteps,wall_seconds,eval_return,eval_disc
 pub const EVAL_EPISODES: usize = 50;
 
 /// True when `dir` holds an RPO/PPO run.
-pub fn is_rpo_run(dir: &Path) -> bool {
+pub fn is_baseline_run(dir: &Path) -> bool {
     dir.join(CHECKPOINT).exists()
 }
 
-fn save_checkpoint(dir: &Path, t: &RpoTrainer) -> Result<()> {
+fn save_checkpoint(dir: &Path, t: &BaselineTrainer) -> Result<()> {
     let bytes = crate::store::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
 /// One `metrics.csv` row: iteration `m` and the in-training evaluation after it (`action_std`
 /// is empty for a categorical head).
-pub fn csv_row(m: &RpoIterationMetrics, eval: &Evaluation) -> String {
+pub fn csv_row(m: &BaselineIterationMetrics, eval: &Evaluation) -> String {
     csv_row_maybe(m, Some(eval))
 }
 
 /// [`csv_row`], with the evaluation's two cells empty for an iteration that was not evaluated.
-fn csv_row_maybe(m: &RpoIterationMetrics, eval: Option<&Evaluation>) -> String {
+fn csv_row_maybe(m: &BaselineIterationMetrics, eval: Option<&Evaluation>) -> String {
     let (ret, disc) = eval.map_or((String::new(), String::new()), |e| {
         (e.mean_return().to_string(), e.mean_discounted().to_string())
     });
@@ -68,21 +71,21 @@ fn csv_row_maybe(m: &RpoIterationMetrics, eval: Option<&Evaluation>) -> String {
 }
 
 /// Starts an RPO/PPO run in `dir` on the registered plant `config.env_id`.
-pub fn start(config: RpoConfig, dir: &Path) -> Result<RpoTrainer> {
+pub fn start(config: BaselineConfig, dir: &Path) -> Result<BaselineTrainer> {
     let plant = registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
     start_with_plant(config, plant, dir)
 }
 
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
-pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<RpoTrainer> {
-    if is_rpo_run(dir) || dir.join(crate::store::run::CHECKPOINT).exists() {
+pub fn start_with_plant(config: BaselineConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<BaselineTrainer> {
+    if is_baseline_run(dir) || dir.join(crate::store::run::CHECKPOINT).exists() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
             dir.display()
         );
     }
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let trainer = RpoTrainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
+    let trainer = BaselineTrainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(trainer.config())? + "\n").as_bytes(),
@@ -107,7 +110,7 @@ fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
     write_atomic(path, out.as_bytes()).with_context(|| format!("{}", path.display()))
 }
 
-fn read_checkpoint(dir: &Path) -> Result<RpoCheckpoint> {
+fn read_checkpoint(dir: &Path) -> Result<BaselineCheckpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes = std::fs::read(&path).with_context(|| format!("{}", path.display()))?;
     crate::store::checkpoint_file::decode(&bytes, &path)
@@ -115,23 +118,23 @@ fn read_checkpoint(dir: &Path) -> Result<RpoCheckpoint> {
 
 /// Reopens an RPO/PPO run on the registered plant its config names; rows after the checkpoint
 /// are dropped.
-pub fn resume(dir: &Path) -> Result<RpoTrainer> {
+pub fn resume(dir: &Path) -> Result<BaselineTrainer> {
     let cp = read_checkpoint(dir)?;
-    let trainer = RpoTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let trainer = BaselineTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     drop_rows_after_checkpoint(dir, trainer)
 }
 
 /// [`resume`] on the caller's own plant.
-pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<RpoTrainer> {
+pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<BaselineTrainer> {
     let cp = read_checkpoint(dir)?;
-    let trainer =
-        RpoTrainer::from_checkpoint_with_plant(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let trainer = BaselineTrainer::from_checkpoint_with_plant(cp, plant)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     drop_rows_after_checkpoint(dir, trainer)
 }
 
 /// Rows written after the checkpoint (by a run stopped before its next checkpoint) would be
 /// written again by the resumed run.
-fn drop_rows_after_checkpoint(dir: &Path, trainer: RpoTrainer) -> Result<RpoTrainer> {
+fn drop_rows_after_checkpoint(dir: &Path, trainer: BaselineTrainer) -> Result<BaselineTrainer> {
     let (iters, steps) = (trainer.iteration(), trainer.timesteps());
     keep_lines(&dir.join("metrics.csv"), |l| {
         l.split(',')
@@ -163,10 +166,10 @@ fn ma_reach_key(target: Option<f64>) -> &'static str {
 /// tree of the seed). The first reach is of the plant's target return
 /// ([`registry::target_return`]). Returns the summary JSON.
 pub fn run_to_end(
-    trainer: RpoTrainer,
+    trainer: BaselineTrainer,
     dir: &Path,
     evaluation_rollouts: usize,
-    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+    progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
 ) -> Result<serde_json::Value> {
     run_to_end_every(trainer, dir, evaluation_rollouts, 1, progress)
 }
@@ -177,11 +180,11 @@ pub fn run_to_end(
 /// evaluation's cells empty; which iterations are evaluated depends only on their number, so a
 /// resumed run writes the same rows.
 pub fn run_to_end_every(
-    mut trainer: RpoTrainer,
+    mut trainer: BaselineTrainer,
     dir: &Path,
     evaluation_rollouts: usize,
     eval_interval: usize,
-    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+    progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
 ) -> Result<serde_json::Value> {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
@@ -212,12 +215,12 @@ pub fn run_to_end_every(
         })
     });
     let eps_text = std::fs::read_to_string(dir.join("episodes.csv"))?;
-    let eps: Vec<crate::algo::rpo::TrainingEpisode> = eps_text
+    let eps: Vec<crate::algo::baselines::TrainingEpisode> = eps_text
         .lines()
         .skip(1)
         .filter_map(|l| {
             let v: Vec<&str> = l.split(',').collect();
-            Some(crate::algo::rpo::TrainingEpisode {
+            Some(crate::algo::baselines::TrainingEpisode {
                 global_step: v.first()?.parse().ok()?,
                 episodic_return: v.get(1)?.parse().ok()?,
                 length: v.get(2)?.parse().ok()?,
@@ -227,7 +230,7 @@ pub fn run_to_end_every(
     let ma = target.and_then(|target| first_moving_average_at_least(&eps, 20, target));
     let final_eval = trainer.evaluate(&final_start_states(trainer.plant(), seed, evaluation_rollouts), gamma);
     let summary = json!({
-        "algo": match trainer.config().variant { crate::algo::rpo::Variant::Rpo => "rpo", crate::algo::rpo::Variant::Ppo => "ppo" },
+        "algo": match trainer.config().variant { crate::algo::baselines::Variant::Rpo => "rpo", crate::algo::baselines::Variant::Ppo => "ppo" },
         "seed": seed,
         "env": trainer.config().env_id,
         "episodes": evaluation_rollouts,

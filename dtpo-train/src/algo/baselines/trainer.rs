@@ -26,15 +26,15 @@ use serde::{Deserialize, Serialize};
 
 use super::agent::{Agent, AgentOptimizer, Head};
 use super::categorical;
-use super::config::RpoConfig;
+use super::config::BaselineConfig;
 use super::loss::{LossCoefs, LossScratch, Minibatch, MinibatchStats, draw_noise, log_prob, loss_and_grad};
 use super::wrappers::{EnvSnapshot, ObsNormalizer, TrainingEpisode, WrappedEnv, clip_action};
 
 /// Everything needed to continue a run bit-identically.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RpoCheckpoint {
+pub struct BaselineCheckpoint {
     /// The run's configuration.
-    pub config: RpoConfig,
+    pub config: BaselineConfig,
     /// Iterations completed.
     pub iteration: usize,
     /// Environment steps taken.
@@ -58,7 +58,7 @@ pub struct RpoCheckpoint {
 /// What one iteration reports (CleanRL's TensorBoard scalars). The losses and KLs are those of
 /// the last minibatch, as CleanRL logs them; `clipfrac` is the mean over all minibatches.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct RpoIterationMetrics {
+pub struct BaselineIterationMetrics {
     /// 1-based iteration just completed.
     pub iteration: usize,
     /// Environment steps so far (`global_step`).
@@ -90,7 +90,7 @@ pub struct RpoIterationMetrics {
     pub episodes: Vec<TrainingEpisode>,
 }
 
-impl RpoIterationMetrics {
+impl BaselineIterationMetrics {
     /// Mean raw return of the episodes that ended in this iteration.
     pub fn mean_episodic_return(&self) -> Option<f64> {
         let n = self.episodes.len();
@@ -120,7 +120,7 @@ impl Rollout {
     }
 }
 
-/// Buffers of [`RpoTrainer::deterministic_action`], reused from step to step.
+/// Buffers of [`BaselineTrainer::deterministic_action`], reused from step to step.
 #[derive(Clone, Debug, Default)]
 pub struct PolicyScratch {
     mlp: MlpScratch,
@@ -130,8 +130,8 @@ pub struct PolicyScratch {
 
 /// A CleanRL RPO/PPO run in progress.
 #[derive(Debug)]
-pub struct RpoTrainer {
-    config: RpoConfig,
+pub struct BaselineTrainer {
+    config: BaselineConfig,
     plant: Box<dyn Plant>,
     /// The plant's action box (ClipAction of the deterministic policy); `None` when discrete.
     action_box: Option<(Vec<f32>, Vec<f32>)>,
@@ -152,7 +152,7 @@ pub struct RpoTrainer {
 }
 
 /// The config names the plant it runs on, and fits its action space.
-fn check_plant(config: &RpoConfig, plant: &dyn Plant) -> Result<(), String> {
+fn check_plant(config: &BaselineConfig, plant: &dyn Plant) -> Result<(), String> {
     if config.env_id != plant.id() {
         return Err(format!(
             "the config is for {:?}, the plant is {:?}",
@@ -163,9 +163,9 @@ fn check_plant(config: &RpoConfig, plant: &dyn Plant) -> Result<(), String> {
     config.validate_for(&config.env_id, &plant.actions())
 }
 
-impl RpoTrainer {
+impl BaselineTrainer {
     /// A new run on the registered plant `config.env_id`.
-    pub fn new(config: RpoConfig) -> Result<Self, String> {
+    pub fn new(config: BaselineConfig) -> Result<Self, String> {
         let plant = registry::make(&config.env_id)?;
         Self::with_plant(config, plant)
     }
@@ -173,7 +173,7 @@ impl RpoTrainer {
     /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
     /// its id. Initial parameters from `Init`; the environments are reset in order from
     /// `Rollout` at `u64::MAX`.
-    pub fn with_plant(config: RpoConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
+    pub fn with_plant(config: BaselineConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
         config.validate()?;
         check_plant(&config, plant.as_ref())?;
         let head = Head::for_actions(&plant.actions());
@@ -194,7 +194,7 @@ impl RpoTrainer {
     }
 
     fn assemble(
-        config: RpoConfig,
+        config: BaselineConfig,
         plant: Box<dyn Plant>,
         agent: Agent,
         optimizer: AgentOptimizer,
@@ -205,7 +205,7 @@ impl RpoTrainer {
             Actions::Box { low, high } => Some((low, high)),
             Actions::Discrete(_) => None,
         };
-        RpoTrainer {
+        BaselineTrainer {
             config,
             action_box,
             target_return: registry::target_return(plant.as_ref()),
@@ -227,15 +227,15 @@ impl RpoTrainer {
     }
 
     /// Continues a run from a checkpoint, on the registered plant its config names.
-    pub fn from_checkpoint(cp: RpoCheckpoint) -> Result<Self, String> {
+    pub fn from_checkpoint(cp: BaselineCheckpoint) -> Result<Self, String> {
         let plant = registry::make(&cp.config.env_id)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 
-    /// [`RpoTrainer::from_checkpoint`] on the caller's own plant. Every size is checked against
+    /// [`BaselineTrainer::from_checkpoint`] on the caller's own plant. Every size is checked against
     /// the plant and the config (a damaged file, or one from another plant or build, is an error
     /// naming the part, never a panic further down).
-    pub fn from_checkpoint_with_plant(cp: RpoCheckpoint, plant: Box<dyn Plant>) -> Result<Self, String> {
+    pub fn from_checkpoint_with_plant(cp: BaselineCheckpoint, plant: Box<dyn Plant>) -> Result<Self, String> {
         cp.config.validate()?;
         check_plant(&cp.config, plant.as_ref())?;
         if cp.iteration > cp.config.num_iterations() || cp.timesteps != (cp.iteration * cp.config.batch_size()) as u64 {
@@ -278,8 +278,8 @@ impl RpoTrainer {
     }
 
     /// The state after the iterations run so far.
-    pub fn checkpoint(&self) -> RpoCheckpoint {
-        RpoCheckpoint {
+    pub fn checkpoint(&self) -> BaselineCheckpoint {
+        BaselineCheckpoint {
             config: self.config.clone(),
             iteration: self.iteration,
             timesteps: self.timesteps,
@@ -294,7 +294,7 @@ impl RpoTrainer {
     }
 
     /// The configuration.
-    pub fn config(&self) -> &RpoConfig {
+    pub fn config(&self) -> &BaselineConfig {
         &self.config
     }
 
@@ -363,7 +363,7 @@ impl RpoTrainer {
         }
     }
 
-    /// Flies the deterministic policy for one full episode from each start state, the protocol
+    /// Runs the deterministic policy for one full episode from each start state, the protocol
     /// of `rollout::evaluate` (so returns compare with the trees'). The statistics stay frozen.
     pub fn evaluate(&self, starts: &[PlantState], gamma: f64) -> Evaluation {
         let mut scratch = PolicyScratch::default();
@@ -373,7 +373,7 @@ impl RpoTrainer {
     }
 
     /// Runs one iteration. Returns `None` when the run is finished (nothing was done).
-    pub fn step(&mut self) -> Option<RpoIterationMetrics> {
+    pub fn step(&mut self) -> Option<BaselineIterationMetrics> {
         if self.finished() {
             return None;
         }
@@ -390,7 +390,7 @@ impl RpoTrainer {
         let logstd = self.agent.logstd();
         let action_std =
             (!logstd.is_empty()).then(|| logstd.iter().map(|s| f64::from(*s).exp()).sum::<f64>() / logstd.len() as f64);
-        Some(RpoIterationMetrics {
+        Some(BaselineIterationMetrics {
             iteration: k,
             timesteps: self.timesteps,
             wall_seconds: self.wall_seconds(),

@@ -17,11 +17,11 @@ pub enum Variant {
 
 /// Every hyperparameter of Table 5 that changes the computation. Names are CleanRL's `Args`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RpoConfig {
+pub struct BaselineConfig {
     /// RPO or PPO.
     pub variant: Variant,
-    /// Environment id: a registered plant's (`RpoTrainer::new`), or the id of the plant given to
-    /// `RpoTrainer::with_plant`.
+    /// Environment id: a registered plant's (`BaselineTrainer::new`), or the id of the plant given to
+    /// `BaselineTrainer::with_plant`.
     pub env_id: String,
     /// Environment steps of the whole run; also the horizon of the learning-rate annealing.
     pub total_timesteps: u64,
@@ -61,11 +61,11 @@ pub struct RpoConfig {
     pub seed: u64,
 }
 
-impl RpoConfig {
+impl BaselineConfig {
     /// Table 5, RPO: CleanRL's `rpo_continuous_action.py` defaults on Pendulum-v1
     /// (8 M steps, `rpo_alpha` 0.5).
     pub fn rpo() -> Self {
-        RpoConfig {
+        BaselineConfig {
             variant: Variant::Rpo,
             env_id: "Pendulum-v1".into(),
             total_timesteps: 8_000_000,
@@ -92,7 +92,7 @@ impl RpoConfig {
     /// Table 5, PPO: CleanRL's `ppo_continuous_action.py` defaults on Pendulum-v1 (1 M steps,
     /// no noise).
     pub fn ppo() -> Self {
-        RpoConfig {
+        BaselineConfig {
             variant: Variant::Ppo,
             total_timesteps: 1_000_000,
             rpo_alpha: 0.0,
@@ -105,7 +105,7 @@ impl RpoConfig {
     /// (annealed), entropy coefficient 0.01, and no observation or reward normalization. Its
     /// `env_id` default, CartPole-v1, and its 500 000 steps.
     pub fn ppo_discrete() -> Self {
-        RpoConfig {
+        BaselineConfig {
             variant: Variant::Ppo,
             env_id: "CartPole-v1".into(),
             total_timesteps: 500_000,
@@ -129,8 +129,8 @@ impl RpoConfig {
         }
     }
 
-    /// The defaults of the CleanRL script `variant` runs on `plant` ([`RpoConfig::rpo`] or
-    /// [`RpoConfig::ppo`] on a box, [`RpoConfig::ppo_discrete`] on `Discrete(n)`), for that
+    /// The defaults of the CleanRL script `variant` runs on `plant` ([`BaselineConfig::rpo`] or
+    /// [`BaselineConfig::ppo`] on a box, [`BaselineConfig::ppo_discrete`] on `Discrete(n)`), for that
     /// plant. RPO on a discrete plant is refused: its noise perturbs a Gaussian mean, which a
     /// categorical head does not have.
     pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, String> {
@@ -140,7 +140,7 @@ impl RpoConfig {
             (Variant::Ppo, Actions::Discrete(_)) => Self::ppo_discrete(),
             (Variant::Rpo, Actions::Discrete(n)) => return Err(rpo_on_discrete(&plant.id(), n)),
         };
-        Ok(RpoConfig {
+        Ok(BaselineConfig {
             env_id: plant.id(),
             ..base
         })
@@ -228,7 +228,7 @@ impl RpoConfig {
         Ok(())
     }
 
-    /// [`RpoConfig::validate`], and that the configuration can run on a plant with `actions`:
+    /// [`BaselineConfig::validate`], and that the configuration can run on a plant with `actions`:
     /// RPO needs a box, and a box plant runs one environment (CleanRL normalizes observations per
     /// environment, and the evaluation freezes the statistics of the one there is).
     pub fn validate_for(&self, env_id: &str, actions: &Actions) -> Result<(), String> {

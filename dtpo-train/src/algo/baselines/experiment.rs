@@ -4,8 +4,8 @@
 
 use serde::Serialize;
 
-use super::config::{RpoConfig, Variant};
-use super::trainer::{RpoIterationMetrics, RpoTrainer};
+use super::config::{BaselineConfig, Variant};
+use super::trainer::{BaselineIterationMetrics, BaselineTrainer};
 use super::wrappers::TrainingEpisode;
 use crate::sim::rollout::final_start_states;
 
@@ -65,11 +65,11 @@ pub struct ExperimentReport {
 /// Trains `config` to the end (calling `progress` after every iteration), then evaluates the
 /// deterministic policy on `eval_episodes` final start states of the run's seed.
 pub fn run_experiment(
-    config: RpoConfig,
+    config: BaselineConfig,
     eval_episodes: usize,
-    progress: &mut dyn FnMut(&RpoIterationMetrics),
+    progress: &mut dyn FnMut(&BaselineIterationMetrics),
 ) -> Result<ExperimentReport, String> {
-    let mut trainer = RpoTrainer::new(config)?;
+    let mut trainer = BaselineTrainer::new(config)?;
     let mut episodes = Vec::new();
     while let Some(m) = trainer.step() {
         progress(&m);
@@ -108,7 +108,7 @@ mod acceptance {
 
     use super::*;
 
-    fn run(config: RpoConfig) -> ExperimentReport {
+    fn run(config: BaselineConfig) -> ExperimentReport {
         let mut last_print = 0;
         let report = run_experiment(config, 1000, &mut |m| {
             if m.timesteps >= last_print + 50_000 {
@@ -134,10 +134,10 @@ mod acceptance {
     #[ignore = "long: about a minute per seed in release"]
     fn rpo_reaches_minus_200_within_500k_steps() {
         for seed in 1..=3 {
-            let report = run(RpoConfig {
+            let report = run(BaselineConfig {
                 total_timesteps: 1_000_000,
                 seed,
-                ..RpoConfig::rpo()
+                ..BaselineConfig::rpo()
             });
             assert!(
                 report.first_reach_target.is_some_and(|s| s <= 500_000),
@@ -150,6 +150,6 @@ mod acceptance {
     #[test]
     #[ignore = "long: about a minute in release"]
     fn ppo_seed_1() {
-        run(RpoConfig::ppo());
+        run(BaselineConfig::ppo());
     }
 }

@@ -27,12 +27,12 @@ fn uniform(r: &mut TrainRng, lo: f64, hi: f64) -> f64 {
 }
 
 /// A few-second configuration: 256-step batches, 4 minibatches, 2 epochs, 4 iterations.
-fn small(variant: Variant) -> RpoConfig {
+fn small(variant: Variant) -> BaselineConfig {
     let base = match variant {
-        Variant::Rpo => RpoConfig::rpo(),
-        Variant::Ppo => RpoConfig::ppo(),
+        Variant::Rpo => BaselineConfig::rpo(),
+        Variant::Ppo => BaselineConfig::ppo(),
     };
-    RpoConfig {
+    BaselineConfig {
         total_timesteps: 4 * 256,
         num_steps: 256,
         num_minibatches: 4,
@@ -43,13 +43,13 @@ fn small(variant: Variant) -> RpoConfig {
 }
 
 /// The checkpoint as bytes, with the wall time (the one field allowed to differ) zeroed.
-fn state_bytes(t: &RpoTrainer) -> Vec<u8> {
+fn state_bytes(t: &BaselineTrainer) -> Vec<u8> {
     let mut cp = t.checkpoint();
     cp.wall_seconds = 0.0;
     postcard::to_stdvec(&cp).unwrap()
 }
 
-fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
+fn without_wall(mut m: BaselineIterationMetrics) -> BaselineIterationMetrics {
     m.wall_seconds = 0.0;
     m
 }
@@ -58,7 +58,7 @@ fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
 
 #[test]
 fn table_5_defaults() {
-    let rpo = RpoConfig::rpo();
+    let rpo = BaselineConfig::rpo();
     rpo.validate().unwrap();
     assert_eq!(
         (rpo.batch_size(), rpo.minibatch_size(), rpo.num_iterations()),
@@ -69,85 +69,85 @@ fn table_5_defaults() {
         (rpo.learning_rate, rpo.clip_coef, rpo.vf_coef, rpo.max_grad_norm),
         (3e-4, 0.2, 0.5, 0.5)
     );
-    let ppo = RpoConfig::ppo();
+    let ppo = BaselineConfig::ppo();
     ppo.validate().unwrap();
     assert_eq!(
         (ppo.total_timesteps, ppo.num_iterations(), ppo.noise_alpha()),
         (1_000_000, 488, None)
     );
     let json = serde_json::to_string(&rpo).unwrap();
-    assert_eq!(serde_json::from_str::<RpoConfig>(&json).unwrap(), rpo);
+    assert_eq!(serde_json::from_str::<BaselineConfig>(&json).unwrap(), rpo);
 }
 
 #[test]
 fn bad_configurations_are_errors() {
     let bad = [
-        RpoConfig {
+        BaselineConfig {
             num_minibatches: 0,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             num_minibatches: 3,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             num_minibatches: 2048,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             total_timesteps: 100,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             num_envs: 2,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             env_id: "HalfCheetah-v4".into(),
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             num_envs: 0,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             learning_rate: f64::NAN,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             max_grad_norm: 0.0,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             target_kl: Some(-1.0),
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
-        RpoConfig {
+        BaselineConfig {
             rpo_alpha: 0.5,
-            ..RpoConfig::ppo()
+            ..BaselineConfig::ppo()
         },
-        RpoConfig {
+        BaselineConfig {
             gamma: 1.5,
-            ..RpoConfig::rpo()
+            ..BaselineConfig::rpo()
         },
     ];
     for c in bad {
-        assert!(RpoTrainer::new(c.clone()).is_err(), "{c:?}");
+        assert!(BaselineTrainer::new(c.clone()).is_err(), "{c:?}");
     }
 }
 
 #[test]
 fn learning_rate_is_annealed_from_the_first_iteration() {
-    let c = RpoConfig {
+    let c = BaselineConfig {
         total_timesteps: 4 * 2048,
-        ..RpoConfig::rpo()
+        ..BaselineConfig::rpo()
     };
     let lrs: Vec<f64> = (1..=4).map(|k| c.learning_rate_at(k)).collect();
     assert_eq!(lrs, [3e-4, 0.75 * 3e-4, 0.5 * 3e-4, 0.25 * 3e-4]);
-    let flat = RpoConfig { anneal_lr: false, ..c };
+    let flat = BaselineConfig { anneal_lr: false, ..c };
     assert!((1..=4).all(|k| flat.learning_rate_at(k) == 3e-4));
 
-    let mut t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+    let mut t = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
     let used: Vec<f64> = std::iter::from_fn(|| t.step()).map(|m| m.learning_rate).collect();
     let lr0 = t.config().learning_rate;
     assert_eq!(used, [lr0, 0.75 * lr0, 0.5 * lr0, 0.25 * lr0]);
@@ -406,7 +406,7 @@ fn rpo_noise_is_absent_in_ppo() {
     // PPO draws nothing and perturbs nothing.
     let mut r = rng(2);
     let mut z = vec![1.0f32; 8];
-    draw_noise(RpoConfig::ppo().noise_alpha(), &mut r, &mut z);
+    draw_noise(BaselineConfig::ppo().noise_alpha(), &mut r, &mut z);
     assert!(z.iter().all(|&x| x == 0.0));
     let mut untouched = rng(2);
     assert_eq!(
@@ -415,19 +415,19 @@ fn rpo_noise_is_absent_in_ppo() {
     );
     // RPO draws U(−α, α).
     let mut z = vec![0.0f32; 1000];
-    draw_noise(RpoConfig::rpo().noise_alpha(), &mut r, &mut z);
+    draw_noise(BaselineConfig::rpo().noise_alpha(), &mut r, &mut z);
     assert!(z.iter().all(|x| x.abs() <= 0.5) && z.iter().any(|x| x.abs() > 0.4));
 
     // One epoch of one full-batch minibatch: its statistics are computed before any step, so
     // PPO's ratio is 1 up to rounding and RPO's perturbed mean moves it.
     let first_kl = |variant| {
-        let c = RpoConfig {
+        let c = BaselineConfig {
             num_minibatches: 1,
             update_epochs: 1,
             total_timesteps: 256,
             ..small(variant)
         };
-        RpoTrainer::new(c).unwrap().step().unwrap().approx_kl
+        BaselineTrainer::new(c).unwrap().step().unwrap().approx_kl
     };
     let (ppo, rpo) = (first_kl(Variant::Ppo), first_kl(Variant::Rpo));
     assert!(ppo.abs() < 1e-9, "PPO approx_kl {ppo}");
@@ -439,7 +439,7 @@ fn rpo_noise_is_absent_in_ppo() {
 #[test]
 fn same_seed_gives_identical_parameters() {
     let run = || {
-        let mut t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+        let mut t = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
         let metrics: Vec<_> = (0..2).map(|_| without_wall(t.step().unwrap())).collect();
         (state_bytes(&t), metrics, t.agent().actor().params().to_vec())
     };
@@ -447,10 +447,10 @@ fn same_seed_gives_identical_parameters() {
     let (b, mb, _) = run();
     assert_eq!(a, b);
     assert_eq!(ma, mb);
-    let initial = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+    let initial = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
     assert_ne!(initial.agent().actor().params(), &actor[..], "training changed nothing");
     // Another seed trains differently.
-    let mut other = RpoTrainer::new(RpoConfig {
+    let mut other = BaselineTrainer::new(BaselineConfig {
         seed: 8,
         ..small(Variant::Rpo)
     })
@@ -462,15 +462,15 @@ fn same_seed_gives_identical_parameters() {
 
 #[test]
 fn resumed_run_equals_uninterrupted_run() {
-    let mut whole = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+    let mut whole = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
     let expected: Vec<_> = (0..3).map(|_| without_wall(whole.step().unwrap())).collect();
 
-    let mut first = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+    let mut first = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
     let m1 = without_wall(first.step().unwrap());
     let bytes = postcard::to_stdvec(&first.checkpoint()).unwrap();
     drop(first);
-    let cp: RpoCheckpoint = postcard::from_bytes(&bytes).unwrap();
-    let mut resumed = RpoTrainer::from_checkpoint(cp).unwrap();
+    let cp: BaselineCheckpoint = postcard::from_bytes(&bytes).unwrap();
+    let mut resumed = BaselineTrainer::from_checkpoint(cp).unwrap();
     assert_eq!(resumed.iteration(), 1);
     let rest: Vec<_> = (0..2).map(|_| without_wall(resumed.step().unwrap())).collect();
 
@@ -480,21 +480,21 @@ fn resumed_run_equals_uninterrupted_run() {
 
 #[test]
 fn corrupt_checkpoints_are_errors() {
-    let t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+    let t = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
     let mut cp = t.checkpoint();
     cp.actor.pop();
-    assert!(RpoTrainer::from_checkpoint(cp).is_err());
+    assert!(BaselineTrainer::from_checkpoint(cp).is_err());
     let mut cp = t.checkpoint();
     cp.envs[0].normalizers.as_mut().unwrap().obs.rms.mean.pop();
-    assert!(RpoTrainer::from_checkpoint(cp).is_err());
+    assert!(BaselineTrainer::from_checkpoint(cp).is_err());
     let mut cp = t.checkpoint();
     cp.timesteps = 5;
-    assert!(RpoTrainer::from_checkpoint(cp).is_err());
+    assert!(BaselineTrainer::from_checkpoint(cp).is_err());
 }
 
 #[test]
 fn iteration_metrics_report_training_episodes() {
-    let mut t = RpoTrainer::new(small(Variant::Ppo)).unwrap();
+    let mut t = BaselineTrainer::new(small(Variant::Ppo)).unwrap();
     let all: Vec<TrainingEpisode> = std::iter::from_fn(|| t.step()).flat_map(|m| m.episodes).collect();
     // 1024 steps of 200-step episodes.
     assert_eq!(
@@ -509,7 +509,7 @@ fn iteration_metrics_report_training_episodes() {
 
 #[test]
 fn evaluation_is_deterministic_and_leaves_the_statistics_alone() {
-    let mut t = RpoTrainer::new(small(Variant::Rpo)).unwrap();
+    let mut t = BaselineTrainer::new(small(Variant::Rpo)).unwrap();
     t.step();
     let before = t.obs_normalizer().unwrap().clone();
     let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 5);
@@ -519,7 +519,7 @@ fn evaluation_is_deterministic_and_leaves_the_statistics_alone() {
     assert_eq!(t.obs_normalizer(), Some(&before));
     assert_eq!(a.returns.len(), 5);
     assert!(a.returns.iter().zip(&a.discounted).all(|(r, d)| *r <= 0.0 && *r <= *d));
-    // The same episode flown by hand.
+    // The same episode run by hand.
     let mut env = Pendulum::default();
     let mut obs = env.reset_to(starts[2].decode().unwrap());
     let mut scratch = PolicyScratch::default();

@@ -1,23 +1,23 @@
 //! An RPO/PPO run on disk, resumed: the same files as an uninterrupted run.
 
 use super::*;
-use crate::algo::rpo::plant_tests::{WALK_THRESHOLD, Walk, state_bytes, walk_config, without_wall};
-use crate::algo::rpo::{RpoCheckpoint, RpoTrainer};
+use crate::algo::baselines::plant_tests::{WALK_THRESHOLD, Walk, state_bytes, walk_config, without_wall};
+use crate::algo::baselines::{BaselineCheckpoint, BaselineTrainer};
 use std::path::Path;
 
 #[test]
 fn discrete_ppo_checkpoints_and_resumes_bit_identically() {
-    let mut whole = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let mut whole = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
     assert_eq!(expected.len(), 4);
 
-    let mut first = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let mut first = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     let head: Vec<_> = (0..2).map(|_| without_wall(first.step().unwrap())).collect();
     let bytes = crate::store::checkpoint_file::encode(&first.checkpoint()).unwrap();
     drop(first);
-    let cp: RpoCheckpoint = crate::store::checkpoint_file::decode(&bytes, Path::new("walk")).unwrap();
+    let cp: BaselineCheckpoint = crate::store::checkpoint_file::decode(&bytes, Path::new("walk")).unwrap();
     assert!(cp.logstd.is_empty() && cp.envs.iter().all(|e| e.normalizers.is_none()));
-    let mut resumed = RpoTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap();
+    let mut resumed = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap();
     assert_eq!(resumed.iteration(), 2);
     let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
     assert_eq!([head, rest].concat(), expected);

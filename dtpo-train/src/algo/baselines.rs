@@ -4,11 +4,11 @@
 //! ([reference notes](../../docs/reference-algorithm.md) §12).
 //!
 //! # Brief overview
-//! - [`RpoConfig`]: CleanRL's hyperparameters ([`RpoConfig::rpo`], [`RpoConfig::ppo`]: Table 5;
-//!   [`RpoConfig::ppo_discrete`]: `ppo.py`; [`RpoConfig::for_plant`] picks the script's).
-//! - [`RpoTrainer`]: one iteration per [`RpoTrainer::step`] on a `Box<dyn Plant>`
-//!   ([`RpoTrainer::new`] looks `env_id` up in the registry, [`RpoTrainer::with_plant`] takes the
-//!   caller's), checkpoint/resume ([`RpoCheckpoint`]), and [`RpoTrainer::evaluate`], the
+//! - [`BaselineConfig`]: CleanRL's hyperparameters ([`BaselineConfig::rpo`], [`BaselineConfig::ppo`]: Table 5;
+//!   [`BaselineConfig::ppo_discrete`]: `ppo.py`; [`BaselineConfig::for_plant`] picks the script's).
+//! - [`BaselineTrainer`]: one iteration per [`BaselineTrainer::step`] on a `Box<dyn Plant>`
+//!   ([`BaselineTrainer::new`] looks `env_id` up in the registry, [`BaselineTrainer::with_plant`] takes the
+//!   caller's), checkpoint/resume ([`BaselineCheckpoint`]), and [`BaselineTrainer::evaluate`], the
 //!   deterministic evaluation on given start states (the protocol of `rollout::evaluate`).
 //! - [`wrappers`]: gymnasium 0.29.1's wrapper stacks (episode statistics, action clip,
 //!   observation and reward normalization with their clips, autoreset).
@@ -52,7 +52,7 @@ pub(crate) mod plant_tests;
 #[cfg(test)]
 mod tests;
 
-pub use config::{RpoConfig, Variant};
+pub use config::{BaselineConfig, Variant};
 pub use experiment::{ExperimentReport, first_moving_average_at_least, run_experiment};
-pub use trainer::{PolicyScratch, RpoCheckpoint, RpoIterationMetrics, RpoTrainer};
+pub use trainer::{BaselineCheckpoint, BaselineIterationMetrics, BaselineTrainer, PolicyScratch};
 pub use wrappers::TrainingEpisode;
