@@ -1,6 +1,7 @@
 //! Training configuration: every hyperparameter of the paper's Tables 3–4, the presets, and the
 //! switches between the reference's behaviour and its fixes.
 
+use crate::error::Error;
 use serde::{Deserialize, Serialize};
 
 /// Which algorithm trains the tree.
@@ -244,46 +245,55 @@ impl TrainConfig {
         }
     }
 
-    /// Checks the combination is usable, naming the offending flag.
-    pub fn validate(&self) -> Result<(), String> {
-        let fail = |m: &str| Err(m.to_owned());
+    /// Checks the combination is usable, naming the offending field.
+    pub fn validate(&self) -> Result<(), Error> {
+        let fail = |field, reason: &str| Err(Error::config(field, reason));
         if self.max_leaf_nodes < 2 {
-            return fail("--max-leaf-nodes must be at least 2");
+            return fail("max_leaf_nodes", "must be at least 2");
         }
         if self.num_envs == 0 || self.simulation_steps < self.num_envs {
-            return fail("--simulation-steps must be at least --num-envs, and --num-envs at least 1");
+            return fail(
+                "simulation_steps",
+                "must be at least `num_envs`, and `num_envs` at least 1",
+            );
         }
         if !self.simulation_steps.is_multiple_of(self.num_envs) {
-            return fail("--simulation-steps must be a multiple of --num-envs");
+            return fail("simulation_steps", "must be a multiple of `num_envs`");
         }
         if self.max_iterations == 0 {
-            return fail("--max-iterations must be at least 1");
+            return fail("max_iterations", "must be at least 1");
         }
         if self.max_policy_updates == 0 {
-            return fail("--max-policy-updates must be at least 1");
+            return fail("max_policy_updates", "must be at least 1");
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0 && (0.0..=1.0).contains(&self.gae_lambda)) {
-            return fail("--gamma must be in (0, 1] and --gae-lambda in [0, 1]");
+            return fail("gamma", "must be in (0, 1] and `gae_lambda` in [0, 1]");
         }
         if self.algo == Algo::Dtpo && !(2..=255).contains(&self.num_discrete_actions) {
-            return fail("--actions must be between 2 and 255");
+            return fail("num_discrete_actions", "must be between 2 and 255");
         }
-        if self.eval_interval == 0 || self.eval_episodes == 0 || self.evaluation_rollouts == 0 {
-            return fail("--eval-interval, --eval-episodes and --evaluation-rollouts must be at least 1");
+        for (field, n) in [
+            ("eval_interval", self.eval_interval),
+            ("eval_episodes", self.eval_episodes),
+            ("evaluation_rollouts", self.evaluation_rollouts),
+        ] {
+            if n == 0 {
+                return fail(field, "must be at least 1");
+            }
         }
         if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
-            return fail("--reward-scale must be a positive number");
+            return fail("reward_scale", "must be a positive number");
         }
         if let SigmaMode::Learned { min_std } = self.sigma
             && !(min_std > 0.0 && min_std <= 7.0)
         {
-            return fail("--min-std must be in (0, 7]");
+            return fail("min_std", "must be in (0, 7]");
         }
         if !(0.0..=1.0).contains(&self.sigma_decay_start) {
-            return fail("--sigma-decay-start must be in [0, 1]");
+            return fail("sigma_decay_start", "must be in [0, 1]");
         }
         if self.value_minibatch == 0 {
-            return fail("--value-minibatch must be at least 1");
+            return fail("value_minibatch", "must be at least 1");
         }
         Ok(())
     }

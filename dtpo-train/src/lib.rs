@@ -6,7 +6,7 @@
 //! The modules are layered; each imports only from the layers above it in this list (and from
 //! modules of its own layer without cycles), and `tests/layering.rs` checks it:
 //! - [`config`] holds every hyperparameter ([`config::TrainConfig`]) and the presets; [`rng`]
-//!   the per-iteration random streams.
+//!   the per-iteration random streams; [`error`] the typed [`Error`].
 //! - [`learn`]: the sklearn-exact best-first regression tree ([`learn::cart`],
 //!   [`learn::convert`]), the value network and Adam ([`learn::mlp`]), [`learn::gae`].
 //! - [`sim`]: [`sim::plant::Plant`] over any dtpo-core `Env`, the tree [`sim::policy`],
@@ -123,8 +123,11 @@
 //! # }
 //! ```
 
+#![deny(missing_docs)]
+
 pub mod algo;
 pub mod config;
+pub mod error;
 pub mod learn;
 #[cfg(feature = "cli")]
 pub mod paper;
@@ -133,3 +136,5 @@ pub mod sim;
 pub mod store;
 #[cfg(feature = "cli")]
 pub mod tools;
+
+pub use error::Error;

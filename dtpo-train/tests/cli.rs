@@ -237,3 +237,61 @@ fn fly_refuses_what_it_cannot_fly_in_one_line() {
     let out = dtpo_train(&["fly", "--firmware", "/nonexistent", "--env", "CartPole-v1"]);
     refused(&out, &["/nonexistent", "cannot start the firmware"]);
 }
+
+#[test]
+fn the_old_spellings_of_merged_flags_still_set_the_same_fields() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("config.json")).unwrap()).unwrap()
+    };
+    let (new, old) = (tmp.path().join("new"), tmp.path().join("old"));
+    tiny_run(
+        &new,
+        &[
+            "--ppo-epsilon",
+            "0.3",
+            "--normalize-advantage",
+            "false",
+            "--anneal-lr",
+            "--grad-clip-norm",
+            "50",
+        ],
+    );
+    tiny_run(
+        &old,
+        &[
+            "--clip-coef",
+            "0.3",
+            "--norm-adv",
+            "false",
+            "--anneal",
+            "true",
+            "--max-grad-norm",
+            "50",
+        ],
+    );
+    let (new, old) = (config(&new), config(&old));
+    assert_eq!(new, old);
+    assert_eq!(
+        (
+            &new["ppo_epsilon"],
+            &new["normalize_advantage"],
+            &new["anneal_lr"],
+            &new["grad_clip_norm"]
+        ),
+        (
+            &serde_json::json!(0.3),
+            &serde_json::json!(false),
+            &serde_json::json!(true),
+            &serde_json::json!(50.0)
+        )
+    );
+}
+
+#[test]
+fn a_config_error_names_the_flag() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("x");
+    let out = dtpo_train(&["train", "--out", dir.to_str().unwrap(), "--num-envs", "3"]);
+    refused(&out, &["--simulation-steps must be a multiple of --num-envs"]);
+}

@@ -85,7 +85,7 @@ fn configurations_the_plant_cannot_run_are_refused() {
         "--out",
         out_dir.to_str().unwrap(),
     ]);
-    refused(&out, &["num_envs 2", "Pendulum-v1"]);
+    refused(&out, &["--num-envs 2", "Pendulum-v1"]);
     let out = dtpo_train(&[
         "train",
         "--algo",

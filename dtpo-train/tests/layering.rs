@@ -50,7 +50,7 @@ fn edges() -> Vec<(String, String, String)> {
     for file in files {
         let rel = file.strip_prefix(&src).unwrap().with_extension("");
         let rel = rel.to_str().unwrap().replace('\\', "/");
-        if rel == "main" || rel == "lib" || GROUPS.contains(&rel.as_str()) {
+        if rel == "main" || rel == "cli" || rel == "lib" || GROUPS.contains(&rel.as_str()) {
             continue; // the binary, and the files that only declare modules
         }
         let from = node(&rel.split('/').collect::<Vec<_>>());

@@ -1,6 +1,7 @@
 //! The hyperparameters of CleanRL's `rpo_continuous_action.py` / `ppo_continuous_action.py`
 //! (the paper's Table 5) and `ppo.py` (discrete actions), and their checks.
 
+use crate::error::Error;
 use crate::sim::plant::{Actions, Plant};
 use serde::{Deserialize, Serialize};
 
@@ -182,48 +183,63 @@ impl BaselineConfig {
     }
 
     /// Checks the combination is usable, naming the offending field.
-    pub fn validate(&self) -> Result<(), String> {
-        let fail = |m: &str| Err(m.to_owned());
+    pub fn validate(&self) -> Result<(), Error> {
+        let fail = |field, reason: &str| Err(Error::config(field, reason));
         let finite_non_negative = |x: f64| x.is_finite() && x >= 0.0;
-        if self.num_envs == 0 || self.num_steps == 0 || self.num_minibatches == 0 {
-            return fail("num_envs, num_steps and num_minibatches must be at least 1");
+        for (field, n) in [
+            ("num_envs", self.num_envs),
+            ("num_steps", self.num_steps),
+            ("num_minibatches", self.num_minibatches),
+        ] {
+            if n == 0 {
+                return fail(field, "must be at least 1");
+            }
         }
         // CleanRL would run a short last minibatch; refusing it keeps every minibatch the same
         // size and avoids a one-sample minibatch, whose unbiased std is NaN.
         if !self.batch_size().is_multiple_of(self.num_minibatches) {
-            return fail("num_steps · num_envs must be a multiple of num_minibatches");
+            return fail("num_minibatches", "must divide `num_steps` · `num_envs`");
         }
         if self.norm_adv && self.minibatch_size() < 2 {
-            return fail("minibatches need at least 2 samples to normalize advantages");
+            return fail(
+                "norm_adv",
+                "needs minibatches of at least 2 samples (`num_steps` · `num_envs` / `num_minibatches`)",
+            );
         }
         if self.num_iterations() == 0 {
-            return fail("total_timesteps must be at least num_steps · num_envs");
+            return fail("total_timesteps", "must be at least `num_steps` · `num_envs`");
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return fail("learning_rate must be positive");
+            return fail("learning_rate", "must be positive");
         }
-        if !((0.0..=1.0).contains(&self.gamma) && (0.0..=1.0).contains(&self.gae_lambda)) {
-            return fail("gamma and gae_lambda must be in [0, 1]");
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return fail("gamma", "must be in [0, 1]");
         }
-        if !(finite_non_negative(self.clip_coef)
-            && finite_non_negative(self.ent_coef)
-            && finite_non_negative(self.vf_coef))
-        {
-            return fail("clip_coef, ent_coef and vf_coef must be finite and non-negative");
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return fail("gae_lambda", "must be in [0, 1]");
+        }
+        for (field, x) in [
+            ("clip_coef", self.clip_coef),
+            ("ent_coef", self.ent_coef),
+            ("vf_coef", self.vf_coef),
+        ] {
+            if !finite_non_negative(x) {
+                return fail(field, "must be finite and non-negative");
+            }
         }
         if !(self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0) {
-            return fail("max_grad_norm must be positive");
+            return fail("max_grad_norm", "must be positive");
         }
         if let Some(kl) = self.target_kl
             && !(kl.is_finite() && kl > 0.0)
         {
-            return fail("target_kl must be positive when set");
+            return fail("target_kl", "must be positive when set");
         }
         if !finite_non_negative(self.rpo_alpha) {
-            return fail("rpo_alpha must be finite and non-negative");
+            return fail("rpo_alpha", "must be finite and non-negative");
         }
         if self.variant == Variant::Ppo && self.rpo_alpha != 0.0 {
-            return fail("rpo_alpha must be 0 for PPO (PPO has no mean noise)");
+            return fail("rpo_alpha", "must be 0 for PPO (PPO has no mean noise)");
         }
         Ok(())
     }
@@ -231,26 +247,33 @@ impl BaselineConfig {
     /// [`BaselineConfig::validate`], and that the configuration can run on a plant with `actions`:
     /// RPO needs a box, and a box plant runs one environment (CleanRL normalizes observations per
     /// environment, and the evaluation freezes the statistics of the one there is).
-    pub fn validate_for(&self, env_id: &str, actions: &Actions) -> Result<(), String> {
+    pub fn validate_for(&self, env_id: &str, actions: &Actions) -> Result<(), Error> {
         self.validate()?;
         match actions {
-            Actions::Discrete(n) if self.variant == Variant::Rpo => Err(rpo_on_discrete(env_id, *n)),
-            Actions::Discrete(0) => Err(format!("{env_id}: a Discrete(0) action space has no action to take")),
+            Actions::Discrete(n) if self.variant == Variant::Rpo => Err(Error::Plant(rpo_on_discrete(env_id, *n))),
+            Actions::Discrete(0) => Err(Error::Plant(format!(
+                "{env_id}: a Discrete(0) action space has no action to take"
+            ))),
             Actions::Discrete(_) => Ok(()),
-            Actions::Box { .. } if self.num_envs != 1 => Err(format!(
-                "num_envs {}: a box plant ({env_id}) runs one environment (each has its own \
-                 observation statistics, and the evaluation freezes the one there is)",
-                self.num_envs
+            Actions::Box { .. } if self.num_envs != 1 => Err(Error::config(
+                "num_envs",
+                format!(
+                    "{}: a box plant ({env_id}) runs one environment (each has its own \
+                     observation statistics, and the evaluation freezes the one there is)",
+                    self.num_envs
+                ),
             )),
             Actions::Box { low, high } => {
                 if low.is_empty() || low.len() != high.len() {
-                    return Err(format!(
+                    return Err(Error::Plant(format!(
                         "{env_id}: an action box needs one low and one high bound per dimension"
-                    ));
+                    )));
                 }
                 // ClipAction clamps to the box; `f32::clamp` needs ordered, non-NaN bounds.
                 if low.iter().zip(high).any(|(l, h)| l.is_nan() || h.is_nan() || l > h) {
-                    return Err(format!("{env_id}: action box {low:?}..{high:?} is not ordered"));
+                    return Err(Error::Plant(format!(
+                        "{env_id}: action box {low:?}..{high:?} is not ordered"
+                    )));
                 }
                 Ok(())
             }

@@ -160,7 +160,9 @@ fn check_plant(config: &BaselineConfig, plant: &dyn Plant) -> Result<(), String>
             plant.id()
         ));
     }
-    config.validate_for(&config.env_id, &plant.actions())
+    config
+        .validate_for(&config.env_id, &plant.actions())
+        .map_err(String::from)
 }
 
 impl BaselineTrainer {

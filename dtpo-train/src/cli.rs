@@ -1,0 +1,525 @@
+//! The command line: the raw flags of every subcommand (clap), grouped in the help, and their
+//! translation into validated library configurations with the library's field names spelled
+//! as flags in errors.
+
+use anyhow::{Result, bail};
+use clap::{Args, Parser, Subcommand};
+use dtpo_train::algo::baselines::{BaselineConfig, Variant};
+use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, SigmaMode, TrainConfig};
+use dtpo_train::paper::sweep;
+use dtpo_train::sim::{gym, registry};
+use std::path::PathBuf;
+
+/// Train, evaluate and inspect decision-tree policies (DTPO-c and DTPO) on gymnasium-exact plants.
+#[derive(Debug, Parser)]
+#[command(name = "dtpo-train", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a tree; writes DIR/tree.json, DIR/metrics.csv, DIR/config.json and a checkpoint.
+    Train(Box<TrainArgs>),
+    /// Simulate the deterministic policy of a tree.json on its plant and print its returns as JSON.
+    Eval(EvalArgs),
+    /// Print a tree as readable rules (or Graphviz with --dot).
+    Show(ShowArgs),
+    /// Tell whether an f32 tree survives fixed-point observations on a device.
+    Check(CheckArgs),
+    /// Fly a firmware binary in the simulated hardware-in-the-loop rig (frames over its stdin/stdout).
+    Fly(FlyArgs),
+    /// Tune a DTPO-c tree's leaf means on fixed start states, keeping its structure.
+    Polish(PolishArgs),
+    /// Run one of the paper's experiment grids (restartable; one run per core).
+    Sweep(SweepArgs),
+    /// Write DIR/report.md with the paper's tables and plots for a sweep directory.
+    Report(ReportArgs),
+    /// List the plants `--env` knows: spaces, episode length, solve threshold.
+    Envs(EnvsArgs),
+    /// Steps per second of a gymnasium env through the bridge against gymnasium's own vector env.
+    BenchBridge(BenchBridgeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchBridgeArgs {
+    /// The bridged environment.
+    #[arg(long = "env", default_value = "gym:CartPole-v1")]
+    pub env_id: String,
+    /// Environments stepped per message (and in gymnasium's vector env).
+    #[arg(long, default_value_t = 16)]
+    pub envs: usize,
+    /// Environment steps to time, in all.
+    #[arg(long, default_value_t = 200_000)]
+    pub steps: usize,
+    /// Timings of each, in turns; the best of each is reported.
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct EnvsArgs {
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Every algorithm `train` knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum AlgoArg {
+    /// DTPO-c: Gaussian leaves on the continuous torque.
+    #[value(name = "dtpo-c")]
+    DtpoC,
+    /// Discrete DTPO on K evenly spaced torques.
+    Dtpo,
+    /// CleanRL's RPO (neural baseline, Table 5; box action spaces).
+    Rpo,
+    /// CleanRL's PPO (neural baseline): Gaussian on a box plant, categorical (ppo.py) on a
+    /// discrete one.
+    Ppo,
+}
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Which grid.
+    #[arg(long, value_enum)]
+    pub study: sweep::Study,
+    /// Seeds, e.g. 1-6 or 1,2,3.
+    #[arg(long, default_value = "1-6")]
+    pub seeds: String,
+    /// The sweep directory (DIR/<setting>/seed<N>).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Print one command per line instead of running (for GNU parallel or a Slurm array).
+    #[arg(long)]
+    pub print_commands: bool,
+    /// Reduced budget: iterations of tree runs.
+    #[arg(long)]
+    pub max_iterations: Option<usize>,
+    /// Reduced budget: steps per iteration of tree runs.
+    #[arg(long)]
+    pub simulation_steps: Option<usize>,
+    /// Reduced budget: total steps of RPO/PPO runs.
+    #[arg(long)]
+    pub total_timesteps: Option<u64>,
+    /// Episodes of every final evaluation.
+    #[arg(long)]
+    pub evaluation_rollouts: Option<usize>,
+    /// Write the report when the sweep ends.
+    #[arg(long)]
+    pub report: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PolishArgs {
+    /// The tree.json to polish.
+    pub tree: PathBuf,
+    /// Where to write the polished tree.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Search start states (the training selection set of --seed); `--preset best` polishes with
+    /// the same number.
+    #[arg(long, default_value_t = dtpo_train::config::POLISH_EPISODES)]
+    pub episodes: usize,
+    /// Seed of the search and final start states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Passes over the leaves (as `--preset best`).
+    #[arg(long, default_value_t = dtpo_train::config::POLISH_ROUNDS)]
+    pub rounds: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The sweep directory.
+    pub dir: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct FlyArgs {
+    /// The freestanding firmware binary.
+    #[arg(long)]
+    pub firmware: PathBuf,
+    /// A tree.json to compare with: every episode's return must equal `dtpo-train eval`'s.
+    #[arg(long)]
+    pub tree: Option<PathBuf>,
+    /// The plant to fly (`dtpo-train envs`): the tree's by default, else Pendulum-v1.
+    #[arg(long)]
+    pub env: Option<String>,
+    /// Episodes (start states drawn from --seed like `eval`).
+    #[arg(long, default_value_t = 20)]
+    pub episodes: usize,
+    /// Seed of the start states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// A JSON list of the plant's start states instead (Pendulum-v1: [θ, θ̇] pairs).
+    #[arg(long, conflicts_with_all = ["episodes", "seed"])]
+    pub initial_states: Option<PathBuf>,
+    /// Corrupt this share of the sensor frames.
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Seed of the corruption.
+    #[arg(long, default_value_t = 7)]
+    pub noise_seed: u64,
+    /// Also print every episode's return.
+    #[arg(long)]
+    pub per_episode: bool,
+    /// Save the bytes sent to the firmware here (to replay them under callgrind).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Output directory.
+    #[arg(long, required_unless_present = "resume", help_heading = "Run")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its checkpoint (other flags are ignored).
+    #[arg(long, conflicts_with = "out", help_heading = "Run")]
+    pub resume: Option<PathBuf>,
+    /// Starting point: `paper` reproduces the reference, `default` fixes its defects, `best`
+    /// adds the measured improvements [default: best, tuned for the plant].
+    #[arg(long, value_enum, help_heading = "Run")]
+    pub preset: Option<Preset>,
+    /// Algorithm [default: dtpo-c for continuous actions, dtpo for discrete ones].
+    #[arg(long, value_enum, help_heading = "Run")]
+    pub algo: Option<AlgoArg>,
+    /// Environment.
+    #[arg(
+        long = "env",
+        alias = "env-name",
+        default_value = "Pendulum-v1",
+        help_heading = "Run"
+    )]
+    pub env_id: String,
+    /// Discrete actions K (with --algo dtpo).
+    #[arg(
+        long = "actions",
+        alias = "num-discrete-actions",
+        help_heading = "Tree (--algo dtpo-c, dtpo)"
+    )]
+    pub num_discrete_actions: Option<usize>,
+    /// Add a zero torque when the K-grid lacks one.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub add_zero_action: bool,
+    /// Depth limit of the tree.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub max_depth: Option<usize>,
+    /// Leaf budget.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub max_leaf_nodes: Option<usize>,
+    /// Iterations.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub max_iterations: Option<usize>,
+    /// Environment steps per iteration.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub simulation_steps: Option<usize>,
+    /// Parallel environments.
+    #[arg(long, help_heading = "Shared by the tree and the neural baselines")]
+    pub num_envs: Option<usize>,
+    /// Tree candidates per iteration.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub max_policy_updates: Option<usize>,
+    /// PPO clip ε of the policy surrogate (the tree's, or RPO/PPO's `clip_coef`).
+    #[arg(
+        long,
+        alias = "clip-coef",
+        help_heading = "Shared by the tree and the neural baselines"
+    )]
+    pub ppo_epsilon: Option<f64>,
+    /// The learning rate: the tree's target step η (dtpo-c, dtpo), or the networks' Adam rate
+    /// (rpo, ppo). The tree's critic has its own, --value-learning-rate.
+    #[arg(long, help_heading = "Shared by the tree and the neural baselines")]
+    pub learning_rate: Option<f64>,
+    /// Discount γ.
+    #[arg(long, help_heading = "Shared by the tree and the neural baselines")]
+    pub gamma: Option<f64>,
+    /// GAE λ.
+    #[arg(long, help_heading = "Shared by the tree and the neural baselines")]
+    pub gae_lambda: Option<f64>,
+    /// Normalize advantages (true/false): over the batch for a tree, per minibatch for RPO/PPO.
+    #[arg(
+        long,
+        alias = "norm-adv",
+        help_heading = "Shared by the tree and the neural baselines"
+    )]
+    pub normalize_advantage: Option<bool>,
+    /// Entropy early-stop threshold (the paper preset hard-codes 0.01 like the reference).
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub early_stop_entropy: Option<f64>,
+    /// Episodes of the final evaluation.
+    #[arg(long, help_heading = "Run")]
+    pub evaluation_rollouts: Option<usize>,
+    /// Iterations before the first tree update.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub warmup_iterations: Option<usize>,
+    /// Anneal the learning rate linearly to 0 (alone: true) [default: false for a tree, true for
+    /// RPO/PPO].
+    #[arg(long, alias = "anneal", num_args = 0..=1, default_missing_value = "true", help_heading = "Shared by the tree and the neural baselines")]
+    pub anneal_lr: Option<bool>,
+    /// Linear value function.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub use_linear_value_function: bool,
+    /// Global L2 clip of the gradient: DTPO-c's per-sample gradient matrix (`none` to disable),
+    /// or RPO/PPO's network gradient.
+    #[arg(
+        long,
+        alias = "max-grad-norm",
+        help_heading = "Shared by the tree and the neural baselines"
+    )]
+    pub grad_clip_norm: Option<Limit>,
+    /// Seed.
+    #[arg(long, help_heading = "Run")]
+    pub seed: Option<u64>,
+    /// What the tree sees: f32, or fixed:N (N fraction bits, default 16).
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub obs_encoding: Option<ObsEncodingConfig>,
+    /// Evaluate every this many iterations (RPO/PPO too, default 1 there; give it again on --resume).
+    #[arg(long, help_heading = "Run")]
+    pub eval_interval: Option<usize>,
+    /// Episodes per in-training evaluation.
+    #[arg(long, help_heading = "Run")]
+    pub eval_episodes: Option<usize>,
+    /// Candidate scoring: fresh start states each time (reference) or a fixed set.
+    #[arg(long, value_enum, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub selection: Option<Selection>,
+    /// Clip of the value update around V_old, in reward units (reference 0.2); `none` = off.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub value_clip: Option<Limit>,
+    /// Multiply rewards by this for GAE and the critic.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub reward_scale: Option<f64>,
+    /// DTPO-c leaf σ: the reference's schedule, or learned per leaf.
+    #[arg(long, value_parser = ["schedule", "learned"], help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub sigma: Option<String>,
+    /// Floor of a learned σ.
+    #[arg(long, default_value_t = 0.1, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub min_std: f64,
+    /// Fraction of the run after which the σ schedule decays linearly to 0.1 (reference 0.75).
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub sigma_decay_start: Option<f64>,
+    /// Bootstrap with V(final observation) at the time limit instead of treating it as terminal.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub bootstrap_truncation: Option<bool>,
+    /// Also try the current structure with re-estimated leaves each iteration.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub refine: bool,
+    /// Value-function epochs per iteration.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub value_epochs: Option<usize>,
+    /// After training, polish the leaf means on this many search start states (0 = off).
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub polish_episodes: Option<usize>,
+    /// Value-function Adam learning rate.
+    #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
+    pub value_learning_rate: Option<f64>,
+    /// RPO/PPO: total environment steps.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub total_timesteps: Option<u64>,
+    /// RPO/PPO: steps per iteration.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub num_steps: Option<usize>,
+    /// RPO/PPO: minibatches per epoch.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub num_minibatches: Option<usize>,
+    /// RPO/PPO: epochs per iteration.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub update_epochs: Option<usize>,
+    /// RPO/PPO: clipped value loss (true/false).
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub clip_vloss: Option<bool>,
+    /// RPO/PPO: entropy coefficient.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub ent_coef: Option<f64>,
+    /// RPO/PPO: value-loss coefficient.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub vf_coef: Option<f64>,
+    /// RPO/PPO: early stop of the epochs above this approximate KL.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub target_kl: Option<f64>,
+    /// RPO: uniform noise ±alpha on the mean during the update.
+    #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
+    pub rpo_alpha: Option<f64>,
+    /// No progress bar.
+    #[arg(long, help_heading = "Run")]
+    pub quiet: bool,
+}
+
+/// `Some(v)` of each listed flag overwrites the config's field of the same name (or, with
+/// `flag => field`, of that name).
+macro_rules! set {
+    ($args:expr => $c:expr; $($flag:ident $(=> $field:ident)?),* $(,)?) => {
+        $( set!(@one $args, $c, $flag $(, $field)?); )*
+    };
+    (@one $args:expr, $c:expr, $flag:ident) => {
+        if let Some(v) = $args.$flag {
+            $c.$flag = v;
+        }
+    };
+    (@one $args:expr, $c:expr, $flag:ident, $field:ident) => {
+        if let Some(v) = $args.$flag {
+            $c.$field = v;
+        }
+    };
+}
+
+/// A flag's number, or `none` for no limit.
+#[derive(Clone, Copy, Debug)]
+pub struct Limit(pub Option<f64>);
+
+impl std::str::FromStr for Limit {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(Limit(None)),
+            x => x
+                .parse()
+                .map(|v| Limit(Some(v)))
+                .map_err(|_| format!("expected a number or none, got {x:?}")),
+        }
+    }
+}
+
+/// The flag that sets a configuration field (of [`TrainConfig`] or [`BaselineConfig`]).
+pub fn flag(field: &str) -> String {
+    let name = match field {
+        "env_id" => "env",
+        "num_discrete_actions" => "actions",
+        "clip_coef" => "ppo-epsilon",
+        "norm_adv" => "normalize-advantage",
+        "max_grad_norm" => "grad-clip-norm",
+        other => return format!("--{}", other.replace('_', "-")),
+    };
+    format!("--{name}")
+}
+
+/// A library error as the command line says it: configuration fields spelled as flags.
+pub fn flagged(e: dtpo_train::Error) -> anyhow::Error {
+    anyhow::anyhow!(e.with_field_names(flag))
+}
+
+impl TrainArgs {
+    /// The algorithm of a new run.
+    pub fn is_baseline(&self) -> bool {
+        matches!(self.algo, Some(AlgoArg::Rpo | AlgoArg::Ppo))
+    }
+
+    /// The defaults of the CleanRL script for `--algo` on `--env` (`rpo_continuous_action.py`,
+    /// `ppo_continuous_action.py`, or `ppo.py` on a discrete plant), with the flags given.
+    pub fn baseline_config(&self) -> Result<BaselineConfig> {
+        let variant = if self.algo == Some(AlgoArg::Ppo) {
+            Variant::Ppo
+        } else {
+            Variant::Rpo
+        };
+        let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+        let mut c = BaselineConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
+        set!(self => c;
+            total_timesteps, num_envs, num_steps, num_minibatches, update_epochs,
+            normalize_advantage => norm_adv, ppo_epsilon => clip_coef, clip_vloss, ent_coef,
+            vf_coef, learning_rate, gamma, gae_lambda, seed, rpo_alpha, anneal_lr,
+        );
+        match self.grad_clip_norm {
+            Some(Limit(Some(v))) => c.max_grad_norm = v,
+            Some(Limit(None)) => bail!("--grad-clip-norm none: RPO/PPO always clip the gradient norm"),
+            None => {}
+        }
+        c.target_kl = self.target_kl.or(c.target_kl);
+        c.validate_for(&c.env_id, &plant.actions()).map_err(flagged)?;
+        Ok(c)
+    }
+
+    /// The preset (`--preset`, default `best`) for `--env` and `--algo`, with the flags given.
+    pub fn tree_config(&self) -> Result<TrainConfig> {
+        let preset = self.preset.unwrap_or(Preset::Best);
+        let algo = |natural: &dyn Fn() -> Result<Algo>| match self.algo {
+            Some(AlgoArg::Dtpo) => Ok(Algo::Dtpo),
+            Some(_) => Ok(Algo::DtpoC),
+            None => natural(),
+        };
+        let mut c = if gym::gym_id(&self.env_id).is_some() {
+            // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
+            let algo = algo(&|| {
+                let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+                Ok(registry::tree_algo_for(&plant.actions()))
+            })?;
+            registry::config_for(&self.env_id, preset, algo)
+        } else {
+            let plant = registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
+            plant.config(preset, algo(&|| Ok(plant.natural_algo()))?)
+        };
+        set!(self => c;
+            num_discrete_actions, max_leaf_nodes, max_iterations, simulation_steps, num_envs,
+            max_policy_updates, ppo_epsilon, learning_rate, gamma, gae_lambda,
+            normalize_advantage, early_stop_entropy, evaluation_rollouts, warmup_iterations,
+            seed, obs_encoding, eval_interval, eval_episodes, selection, reward_scale,
+            value_epochs, value_learning_rate, polish_episodes, sigma_decay_start,
+            bootstrap_truncation, anneal_lr,
+        );
+        if let Some(Limit(v)) = self.value_clip {
+            c.value_clip = v;
+        }
+        if let Some(Limit(v)) = self.grad_clip_norm {
+            c.grad_clip_norm = v;
+        }
+        match self.sigma.as_deref() {
+            Some("learned") => c.sigma = SigmaMode::Learned { min_std: self.min_std },
+            Some(_) => c.sigma = SigmaMode::Schedule,
+            None => {}
+        }
+        c.refine |= self.refine;
+        if self.max_depth.is_some() {
+            c.max_depth = self.max_depth;
+        }
+        c.add_zero_action |= self.add_zero_action;
+        c.use_linear_value_function |= self.use_linear_value_function;
+        c.validate().map_err(flagged)?;
+        Ok(c)
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The tree.json to evaluate.
+    pub tree: PathBuf,
+    /// Episodes (start states drawn from --seed like training's final evaluation).
+    #[arg(long, default_value_t = 1000)]
+    pub episodes: usize,
+    /// Seed of the start states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// A JSON list of the plant's start states instead (Pendulum-v1: [θ, θ̇] pairs).
+    #[arg(long, conflicts_with_all = ["episodes", "seed"])]
+    pub initial_states: Option<PathBuf>,
+    /// Also print every episode's return.
+    #[arg(long)]
+    pub per_episode: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    /// The tree.json.
+    pub tree: PathBuf,
+    /// Graphviz DOT instead of rules.
+    #[arg(long)]
+    pub dot: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The tree.json.
+    pub tree: PathBuf,
+    /// Fraction bits of the device's fixed point.
+    #[arg(long, default_value_t = 16)]
+    pub frac_bits: u8,
+    /// Closed-loop episodes to visit states with.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Seed of their start states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
