@@ -278,7 +278,7 @@ pub struct TrainArgs {
     /// What the tree sees: f32, or fixed:N (N fraction bits, default 16).
     #[arg(long, help_heading = "Tree (--algo dtpo-c, dtpo)")]
     pub obs_encoding: Option<ObsEncodingConfig>,
-    /// Evaluate every this many iterations (RPO/PPO too, default 1 there; give it again on --resume).
+    /// Evaluate every this many iterations (RPO/PPO too, default 1 there; recorded for --resume).
     #[arg(long, help_heading = "Run")]
     pub eval_interval: Option<usize>,
     /// Episodes per in-training evaluation.

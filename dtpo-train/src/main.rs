@@ -8,6 +8,7 @@ use clap::Parser;
 use cli::{Cli, Command, SweepArgs, TrainArgs};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::plant::PlantFailure;
+use dtpo_train::store::layout::{RunKind, run_kind};
 use dtpo_train::store::{baseline_run, run};
 use dtpo_train::tools::commands;
 use std::process::ExitCode;
@@ -106,11 +107,22 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
 }
 
 fn train_baseline(args: &TrainArgs) -> Result<()> {
-    let (trainer, dir) = match &args.resume {
-        Some(dir) => (baseline_run::resume(dir)?, dir.clone()),
+    let (trainer, dir, evaluations) = match &args.resume {
+        Some(dir) => (
+            baseline_run::resume(dir)?,
+            dir.clone(),
+            baseline_run::recorded_evaluations(dir),
+        ),
         None => {
             let dir = args.out.clone().context("--out DIR is required")?;
-            (baseline_run::start(args.baseline_config()?, &dir)?, dir)
+            let trainer = baseline_run::start(args.baseline_config()?, &dir)?;
+            let d = baseline_run::Evaluations::default();
+            let evaluations = baseline_run::Evaluations {
+                eval_interval: args.eval_interval.unwrap_or(d.eval_interval),
+                evaluation_rollouts: args.evaluation_rollouts.unwrap_or(d.evaluation_rollouts),
+            };
+            baseline_run::record_evaluations(&dir, evaluations)?;
+            (trainer, dir, evaluations)
         }
     };
     let total = trainer.config().num_iterations() as u64;
@@ -119,8 +131,7 @@ fn train_baseline(args: &TrainArgs) -> Result<()> {
     } else {
         indicatif::ProgressBar::new(total)
     };
-    let episodes = args.evaluation_rollouts.unwrap_or(1000);
-    let every = args.eval_interval.unwrap_or(1);
+    let (episodes, every) = (evaluations.evaluation_rollouts, evaluations.eval_interval);
     let summary = baseline_run::run_to_end_every(trainer, &dir, episodes, every, &mut |t, ret| {
         bar.set_position(t.iteration() as u64);
         if let Some(r) = ret {
@@ -137,7 +148,7 @@ fn train_baseline(args: &TrainArgs) -> Result<()> {
 }
 
 fn train(args: TrainArgs) -> Result<()> {
-    let resuming_baseline = args.resume.as_deref().is_some_and(baseline_run::is_baseline_run);
+    let resuming_baseline = args.resume.as_deref().and_then(run_kind) == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
         return train_baseline(&args);
     }

@@ -1,8 +1,10 @@
 //! What goes to disk: a tree run's directory ([`run`]) and an RPO/PPO run's ([`baseline_run`]), the
-//! versioned checkpoint envelope ([`checkpoint_file`]), tree.json documents and atomic writes
+//! versioned checkpoint envelope ([`checkpoint_file`]), which kind of run a directory holds
+//! ([`layout`]), tree.json documents and atomic writes
 //! ([`artifacts`]).
 
 pub mod artifacts;
 pub mod baseline_run;
 pub mod checkpoint_file;
+pub mod layout;
 pub mod run;

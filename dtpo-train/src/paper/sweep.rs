@@ -156,7 +156,7 @@ pub fn run_dir(root: &Path, job: &Job) -> PathBuf {
 /// The shell command of a job (for `--print-commands`).
 pub fn command_line(exe: &str, root: &Path, job: &Job) -> String {
     let dir = run_dir(root, job);
-    let resume = dir.join(crate::store::run::CHECKPOINT).exists() || crate::store::baseline_run::is_baseline_run(&dir);
+    let resume = crate::store::layout::run_kind(&dir).is_some();
     if resume {
         format!("{exe} train --resume {} --quiet", dir.display())
     } else {
@@ -189,9 +189,7 @@ pub fn run(root: &Path, jobs: &[Job], parallel: usize) -> Result<(usize, usize)>
                 while let Some(job) = next_job() {
                     let dir = run_dir(root, job);
                     let mut cmd = Command::new(&exe);
-                    if dir.join(crate::store::run::CHECKPOINT).exists()
-                        || crate::store::baseline_run::is_baseline_run(&dir)
-                    {
+                    if crate::store::layout::run_kind(&dir).is_some() {
                         cmd.args(["train", "--resume"]).arg(&dir).arg("--quiet");
                     } else {
                         cmd.arg("train").args(&job.args).arg("--out").arg(&dir);

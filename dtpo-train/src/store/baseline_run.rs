@@ -20,22 +20,69 @@ use std::fs::OpenOptions;
 use std::io::Write;
 use std::path::Path;
 
-/// The resumable state of an RPO/PPO run. The name predates PPO; it stays because the run
-/// directories and sweeps already on disk carry it, and a run's kind is told by it.
-pub const CHECKPOINT: &str = "rpo-checkpoint.bin";
+/// The resumable state of an RPO/PPO run.
+pub const CHECKPOINT: &str = crate::store::layout::BASELINE_CHECKPOINT;
 /// The columns of `metrics.csv`.
 pub const HEADER: &str = "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std";
 /// Episodes of the in-training evaluation (as many as a tree run's).
 pub const EVAL_EPISODES: usize = 50;
 
-/// True when `dir` holds an RPO/PPO run.
-pub fn is_baseline_run(dir: &Path) -> bool {
-    dir.join(CHECKPOINT).exists()
-}
-
 fn save_checkpoint(dir: &Path, t: &BaselineTrainer) -> Result<()> {
     let bytes = crate::store::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
     write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
+}
+
+/// How a baseline run evaluates, recorded in its config.json beside the [`BaselineConfig`]
+/// fields (`eval_interval`, `evaluation_rollouts`), so that `--resume` needs no flag again.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Evaluations {
+    /// The in-training evaluation runs every this many iterations (and after the last).
+    pub eval_interval: usize,
+    /// Episodes of the final evaluation.
+    pub evaluation_rollouts: usize,
+}
+
+impl Default for Evaluations {
+    /// What a config.json written before they were recorded means: every iteration, 1000
+    /// episodes.
+    fn default() -> Self {
+        Evaluations {
+            eval_interval: 1,
+            evaluation_rollouts: 1000,
+        }
+    }
+}
+
+/// Records `e` in `dir/config.json`.
+pub fn record_evaluations(dir: &Path, e: Evaluations) -> Result<()> {
+    let path = dir.join(CONFIG);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    if let Some(m) = v.as_object_mut() {
+        m.insert("eval_interval".into(), json!(e.eval_interval));
+        m.insert("evaluation_rollouts".into(), json!(e.evaluation_rollouts));
+    }
+    write_atomic(&path, (serde_json::to_string_pretty(&v)? + "\n").as_bytes())
+        .with_context(|| format!("{}", path.display()))
+}
+
+/// What `dir/config.json` records ([`Evaluations::default`] for what it lacks).
+pub fn recorded_evaluations(dir: &Path) -> Evaluations {
+    let v: Option<serde_json::Value> = std::fs::read_to_string(dir.join(CONFIG))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let key = |k: &str| {
+        v.as_ref()
+            .and_then(|v| v.get(k)?.as_u64())
+            .and_then(|n| usize::try_from(n).ok())
+            .filter(|n| *n > 0)
+    };
+    let d = Evaluations::default();
+    Evaluations {
+        eval_interval: key("eval_interval").unwrap_or(d.eval_interval),
+        evaluation_rollouts: key("evaluation_rollouts").unwrap_or(d.evaluation_rollouts),
+    }
 }
 
 /// One `metrics.csv` row: iteration `m` and the in-training evaluation after it (`action_std`
@@ -78,7 +125,7 @@ pub fn start(config: BaselineConfig, dir: &Path) -> Result<BaselineTrainer> {
 
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
 pub fn start_with_plant(config: BaselineConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<BaselineTrainer> {
-    if is_baseline_run(dir) || dir.join(crate::store::run::CHECKPOINT).exists() {
+    if crate::store::layout::run_kind(dir).is_some() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
             dir.display()

@@ -19,7 +19,7 @@ pub const METRICS: &str = "metrics.csv";
 /// The configuration.
 pub const CONFIG: &str = "config.json";
 /// The resumable state.
-pub const CHECKPOINT: &str = "checkpoint.bin";
+pub const CHECKPOINT: &str = crate::store::layout::TREE_CHECKPOINT;
 /// Written when a run is complete: what reports and sweeps read.
 pub const SUMMARY: &str = "summary.json";
 
@@ -248,7 +248,7 @@ pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
 /// [`start`] on the caller's own plant (a registered one, or any `Env` wrapped in
 /// [`EnvPlant`](crate::sim::plant::EnvPlant)); `config.env_id` must be its id.
 pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Trainer> {
-    if dir.join(CHECKPOINT).exists() {
+    if crate::store::layout::run_kind(dir).is_some() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
             dir.display()

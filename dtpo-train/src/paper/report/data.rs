@@ -106,11 +106,12 @@ pub(crate) struct Summary {
     pub iterations: Option<u64>,
     pub timesteps: Option<u64>,
     pub wall_seconds: Option<f64>,
-    /// `first_reach_minus_200`: (timesteps, wall seconds).
+    /// `first_reach_minus_200` (Pendulum-v1) or `first_reach_target`: (timesteps, wall seconds).
     pub first_reach: Option<(Option<u64>, Option<f64>)>,
     pub leaves: Option<u64>,
     pub num_discrete_actions: Option<u64>,
-    /// RPO/PPO: the step at which the 20-episode moving average of training returns first reached −200.
+    /// RPO/PPO: the step at which the 20-episode moving average of training returns first
+    /// reached the plant's target.
     pub ma20_reach: Option<u64>,
 }
 
@@ -139,9 +140,11 @@ impl Summary {
             .and_then(Value::as_array)
             .map(|a| a.iter().filter_map(Value::as_f64).filter(|x| x.is_finite()).collect())
             .unwrap_or_default();
-        let first_reach = v
-            .get("first_reach_minus_200")
-            .filter(|r| r.is_object())
+        // Pendulum's runs record it under the paper's name, every other plant's under the
+        // generic one.
+        let first_reach = ["first_reach_minus_200", "first_reach_target"]
+            .iter()
+            .find_map(|k| v.get(*k).filter(|r| r.is_object()))
             .map(|r| (u64_key(r, "timesteps"), f64_key(r, "wall_seconds")));
         Ok(Summary {
             algo: str_key(&v, "algo"),
@@ -155,7 +158,8 @@ impl Summary {
             first_reach,
             leaves: u64_key(&v, "leaves"),
             num_discrete_actions: u64_key(&v, "num_discrete_actions"),
-            ma20_reach: u64_key(&v, "first_training_ma20_reach_minus_200"),
+            ma20_reach: u64_key(&v, "first_training_ma20_reach_minus_200")
+                .or_else(|| u64_key(&v, "first_training_ma20_reach_target")),
         })
     }
 

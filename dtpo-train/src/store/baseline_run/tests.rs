@@ -87,3 +87,23 @@ fn a_discrete_run_on_disk_resumes_to_the_same_files() {
     assert!(summary.get("first_training_ma20_reach_target").is_some());
     assert_eq!(summary["returns"].as_array().unwrap().len(), 5);
 }
+
+#[test]
+fn the_evaluation_settings_are_recorded_in_config_json_and_older_files_mean_the_defaults() {
+    let dir = tempfile::tempdir().unwrap();
+    start_with_plant(walk_config(), Walk::boxed(), dir.path()).unwrap();
+    assert_eq!(
+        crate::store::layout::run_kind(dir.path()),
+        Some(crate::store::layout::RunKind::Baseline)
+    );
+    assert_eq!(recorded_evaluations(dir.path()), Evaluations::default());
+    let e = Evaluations {
+        eval_interval: 5,
+        evaluation_rollouts: 20,
+    };
+    record_evaluations(dir.path(), e).unwrap();
+    assert_eq!(recorded_evaluations(dir.path()), e);
+    let config: BaselineConfig =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(CONFIG)).unwrap()).unwrap();
+    assert_eq!(config, walk_config());
+}
