@@ -1,6 +1,7 @@
 //! Training configuration: every hyperparameter of the paper's Tables 3–4, the presets, and the
 //! switches between the reference's behaviour and its fixes.
 
+use crate::error::Error;
 use serde::{Deserialize, Serialize};
 
 /// Which algorithm trains the tree.
@@ -73,6 +74,13 @@ pub enum SigmaMode {
     },
 }
 
+/// Search start states of a leaf polish, in `--preset best` and in `dtpo-train polish`: the one
+/// setting the README's polish figures were measured with.
+pub const POLISH_EPISODES: usize = 200;
+
+/// Passes of a leaf polish over the leaves, likewise.
+pub const POLISH_ROUNDS: usize = 4;
+
 /// Where the reference's σ schedule starts to decay.
 pub const PAPER_SIGMA_DECAY_START: f64 = 0.75;
 
@@ -83,8 +91,10 @@ fn paper_sigma_decay_start() -> f64 {
 /// Every knob of a training run. Names follow the paper's tables.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
-    /// The plant's id: a registered plant (`dtpo-train envs`) or the caller's own.
-    pub env_name: String,
+    /// The plant's id: a registered plant (`dtpo-train envs`) or the caller's own. (Read from
+    /// `env_name` too, the key of config.json files written before it was renamed.)
+    #[serde(alias = "env_name")]
+    pub env_id: String,
     /// Algorithm.
     pub algo: Algo,
     /// Discrete actions K (DTPO only).
@@ -181,13 +191,14 @@ pub enum Preset {
 }
 
 impl TrainConfig {
-    /// Table 4 (DTPO-c) or Table 3 (DTPO, discretization study) under a preset.
+    /// Table 4 (DTPO-c) or Table 3 (DTPO, discretization study) under a preset, on Pendulum-v1.
+    /// [`registry::config_for`](crate::sim::registry::config_for) adds a plant's adjustments.
     pub fn preset(preset: Preset, algo: Algo) -> Self {
         let discrete = algo == Algo::Dtpo;
         let faithful = preset == Preset::Paper;
         let best = preset == Preset::Best;
         TrainConfig {
-            env_name: "Pendulum-v1".into(),
+            env_id: "Pendulum-v1".into(),
             algo,
             num_discrete_actions: 2,
             add_zero_action: false,
@@ -229,93 +240,60 @@ impl TrainConfig {
             sigma_decay_start: PAPER_SIGMA_DECAY_START,
             bootstrap_truncation: !faithful,
             refine: false,
-            polish_episodes: if best && !discrete {
-                crate::polish::DEFAULT_EPISODES
-            } else {
-                0
-            },
-            polish_rounds: crate::polish::DEFAULT_ROUNDS,
+            polish_episodes: if best && !discrete { POLISH_EPISODES } else { 0 },
+            polish_rounds: POLISH_ROUNDS,
         }
     }
 
-    /// `preset` for the registered plant `plant`: the preset's values, then the plant's own
-    /// adjustments (episode lengths, budgets, γ) for `default` and `best`. `paper` stays the
-    /// reference's settings on any plant.
-    pub fn for_plant(plant: &crate::registry::Registered, preset: Preset, algo: Algo) -> Self {
-        let mut c = Self::preset(preset, algo);
-        c.env_name = plant.id.to_owned();
-        if preset != Preset::Paper {
-            (plant.tune)(&mut c, preset);
-        }
-        c
-    }
-
-    /// `preset` for the plant with id `id`, registered or not: a registered plant gets
-    /// [`for_plant`](TrainConfig::for_plant)'s adjustments; any other plant (the caller's own
-    /// `Env`) gets those of the classic-control plants under `default` and `best` (a 16-leaf
-    /// tree, 20 selection episodes, 500 or 300 iterations), which suit episodes of a few hundred
-    /// steps; `paper` stays the reference's settings. Set any field afterwards.
-    ///
-    /// A bridged id (`gym:ID`) whose gymnasium id is registered natively gets the native plant's
-    /// adjustments, so the two runs differ only in who steps the plant; LunarLander gets its own
-    /// (`registry::bridged_tune`).
-    pub fn for_env(id: &str, preset: Preset, algo: Algo) -> Self {
-        if let Ok(plant) = crate::registry::lookup(id) {
-            return Self::for_plant(plant, preset, algo);
-        }
-        if let Some(native) = crate::registry::native_of(id) {
-            let mut c = Self::for_plant(native, preset, algo);
-            c.env_name = id.to_owned();
-            return c;
-        }
-        let mut c = Self::preset(preset, algo);
-        c.env_name = id.to_owned();
-        if preset != Preset::Paper {
-            crate::registry::bridged_tune(id).unwrap_or(crate::registry::classic_control_tune)(&mut c, preset);
-        }
-        c
-    }
-
-    /// Checks the combination is usable, naming the offending flag.
-    pub fn validate(&self) -> Result<(), String> {
-        let fail = |m: &str| Err(m.to_owned());
+    /// Checks the combination is usable, naming the offending field.
+    pub fn validate(&self) -> Result<(), Error> {
+        let fail = |field, reason: &str| Err(Error::config(field, reason));
         if self.max_leaf_nodes < 2 {
-            return fail("--max-leaf-nodes must be at least 2");
+            return fail("max_leaf_nodes", "must be at least 2");
         }
         if self.num_envs == 0 || self.simulation_steps < self.num_envs {
-            return fail("--simulation-steps must be at least --num-envs, and --num-envs at least 1");
+            return fail(
+                "simulation_steps",
+                "must be at least `num_envs`, and `num_envs` at least 1",
+            );
         }
         if !self.simulation_steps.is_multiple_of(self.num_envs) {
-            return fail("--simulation-steps must be a multiple of --num-envs");
+            return fail("simulation_steps", "must be a multiple of `num_envs`");
         }
         if self.max_iterations == 0 {
-            return fail("--max-iterations must be at least 1");
+            return fail("max_iterations", "must be at least 1");
         }
         if self.max_policy_updates == 0 {
-            return fail("--max-policy-updates must be at least 1");
+            return fail("max_policy_updates", "must be at least 1");
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0 && (0.0..=1.0).contains(&self.gae_lambda)) {
-            return fail("--gamma must be in (0, 1] and --gae-lambda in [0, 1]");
+            return fail("gamma", "must be in (0, 1] and `gae_lambda` in [0, 1]");
         }
         if self.algo == Algo::Dtpo && !(2..=255).contains(&self.num_discrete_actions) {
-            return fail("--actions must be between 2 and 255");
+            return fail("num_discrete_actions", "must be between 2 and 255");
         }
-        if self.eval_interval == 0 || self.eval_episodes == 0 || self.evaluation_rollouts == 0 {
-            return fail("--eval-interval, --eval-episodes and --evaluation-rollouts must be at least 1");
+        for (field, n) in [
+            ("eval_interval", self.eval_interval),
+            ("eval_episodes", self.eval_episodes),
+            ("evaluation_rollouts", self.evaluation_rollouts),
+        ] {
+            if n == 0 {
+                return fail(field, "must be at least 1");
+            }
         }
         if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
-            return fail("--reward-scale must be a positive number");
+            return fail("reward_scale", "must be a positive number");
         }
         if let SigmaMode::Learned { min_std } = self.sigma
             && !(min_std > 0.0 && min_std <= 7.0)
         {
-            return fail("--min-std must be in (0, 7]");
+            return fail("min_std", "must be in (0, 7]");
         }
         if !(0.0..=1.0).contains(&self.sigma_decay_start) {
-            return fail("--sigma-decay-start must be in [0, 1]");
+            return fail("sigma_decay_start", "must be in [0, 1]");
         }
         if self.value_minibatch == 0 {
-            return fail("--value-minibatch must be at least 1");
+            return fail("value_minibatch", "must be at least 1");
         }
         Ok(())
     }
@@ -340,32 +318,14 @@ mod tests {
     }
 
     #[test]
-    fn a_plant_outside_the_registry_gets_the_classic_control_adjustments() {
-        let mine = TrainConfig::for_env("Arm-v0", Preset::Best, Algo::DtpoC);
-        assert_eq!(mine.env_name, "Arm-v0");
-        assert_eq!(
-            (mine.max_leaf_nodes, mine.max_iterations, mine.eval_episodes),
-            (16, 300, 20)
-        );
-        let paper = TrainConfig::for_env("Arm-v0", Preset::Paper, Algo::DtpoC);
-        assert_eq!(
-            paper.max_leaf_nodes,
-            TrainConfig::preset(Preset::Paper, Algo::DtpoC).max_leaf_nodes
-        );
-        let cartpole = crate::registry::lookup("CartPole-v1").unwrap();
-        assert_eq!(
-            TrainConfig::for_env("CartPole-v1", Preset::Best, Algo::Dtpo),
-            TrainConfig::for_plant(cartpole, Preset::Best, Algo::Dtpo)
-        );
-    }
-
-    #[test]
     fn a_config_json_written_before_the_new_fields_still_reads_as_the_reference() {
         let paper = TrainConfig::preset(Preset::Paper, Algo::DtpoC);
         let mut json = serde_json::to_value(&paper).unwrap();
         let map = json.as_object_mut().unwrap();
         assert!(map.remove("sigma_decay_start").is_some());
         assert!(map.remove("bootstrap_truncation").is_some());
+        let name = map.remove("env_id").unwrap();
+        map.insert("env_name".into(), name);
         let back: TrainConfig = serde_json::from_value(json).unwrap();
         assert_eq!(back, paper);
     }

@@ -6,17 +6,17 @@
 //! (gradient, clip, targets, refit from scratch, acceptance) → every `eval_interval` iterations,
 //! deterministic evaluation of the post-update tree and best-tree selection.
 
-use crate::cart::{CartParams, CartWorkspace};
+use crate::algo::surrogate::{self, sigma_schedule_from};
 use crate::config::{Algo, ObsEncodingConfig, Selection, SigmaMode, TrainConfig};
-use crate::convert::to_tree;
-use crate::gae;
-use crate::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
-use crate::plant::{Actions, Plant, PlantState};
-use crate::policy::Policy;
-use crate::registry;
+use crate::learn::cart::{CartParams, CartWorkspace};
+use crate::learn::convert::to_tree;
+use crate::learn::gae;
+use crate::learn::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
 use crate::rng::{Stream, stream};
-use crate::rollout::{self, EnvSlot, Evaluation};
-use crate::surrogate::{self, sigma_schedule_from};
+use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::policy::Policy;
+use crate::sim::registry;
+use crate::sim::rollout::{self, EnvSlot, Evaluation, final_start_states, start_states};
 use dtpo_core::env::DiscreteActions;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
@@ -181,28 +181,14 @@ pub struct Trainer {
     pub times: PhaseTimes,
 }
 
-/// `n` start states drawn from the plant's reset distribution with `stream` of `seed`.
-pub fn start_states(plant: &dyn Plant, seed: u64, which: Stream, n: usize) -> Vec<PlantState> {
-    let mut rng = stream(seed, which, 0);
-    let mut scratch = plant.clone_box();
-    (0..n)
-        .map(|_| rollout::draw_start_state(scratch.as_mut(), &mut rng))
-        .collect()
-}
-
-/// The start states of the final evaluation, and of `dtpo-train eval --seed`.
-pub fn final_start_states(plant: &dyn Plant, seed: u64, n: usize) -> Vec<PlantState> {
-    start_states(plant, seed, Stream::FinalEval, n)
-}
-
 /// The config names the plant it is run on (so that a checkpoint or tree.json says which).
 fn check_plant(config: &TrainConfig, plant: &dyn Plant) -> Result<(), String> {
-    if config.env_name == plant.id() {
+    if config.env_id == plant.id() {
         Ok(())
     } else {
         Err(format!(
             "the config is for {:?}, the plant is {:?}",
-            config.env_name,
+            config.env_id,
             plant.id()
         ))
     }
@@ -256,13 +242,13 @@ pub fn encoding_of(config: &TrainConfig) -> Option<FixedPoint> {
 }
 
 impl Trainer {
-    /// A new run on the registered plant `config.env_name`.
+    /// A new run on the registered plant `config.env_id`.
     pub fn new(config: TrainConfig) -> Result<Self, String> {
-        let plant = registry::make(&config.env_name)?;
+        let plant = registry::make(&config.env_id)?;
         Self::with_plant(config, plant)
     }
 
-    /// A new run on `plant` (a registered one, or the caller's own); `config.env_name` must be
+    /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
     /// its id.
     pub fn with_plant(config: TrainConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
         config.validate()?;
@@ -317,7 +303,7 @@ impl Trainer {
     /// (a damaged file, or one written by a build with other network sizes): every size is
     /// checked here, so that nothing further down can panic on it or silently fall back.
     pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, String> {
-        let plant = registry::make(&cp.config.env_name)?;
+        let plant = registry::make(&cp.config.env_id)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 

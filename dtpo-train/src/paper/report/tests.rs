@@ -101,7 +101,7 @@ fn tree_run(dir: &Path, setting: &str, r: &TreeRun<'_>) {
     let (k, zero) = r.k.unwrap_or((2, false));
     write_json(
         &run.join("config.json"),
-        &json!({"env_name": "Pendulum-v1", "algo": r.algo, "num_discrete_actions": k, "add_zero_action": zero,
+        &json!({"env_id": "Pendulum-v1", "algo": r.algo, "num_discrete_actions": k, "add_zero_action": zero,
                 "max_leaf_nodes": if r.algo == "dtpo" { 16 } else { 32 }, "simulation_steps": batch,
                 "max_iterations": r.iterations, "eval_interval": 10, "eval_episodes": 50,
                 "evaluation_rollouts": 1000, "seed": r.seed}),
@@ -528,8 +528,8 @@ fn the_fixture_header_is_run_rs_header() {
     c.max_leaf_nodes = 4;
     c.eval_episodes = 1;
     let tmp = tempfile::tempdir().unwrap();
-    crate::run::start(c, tmp.path()).unwrap();
-    let text = std::fs::read_to_string(tmp.path().join(crate::run::METRICS)).unwrap();
+    crate::store::run::start(c, tmp.path()).unwrap();
+    let text = std::fs::read_to_string(tmp.path().join(crate::store::run::METRICS)).unwrap();
     assert_eq!(text.lines().next(), Some(TREE_HEADER));
 }
 

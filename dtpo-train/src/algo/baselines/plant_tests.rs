@@ -6,17 +6,15 @@
 use dtpo_core::env::{ActionSpace, Env, Step};
 use rand_core::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 use super::agent::{Agent, AgentOptimizer, Head};
 use super::categorical;
 use super::loss::{LossCoefs, LossScratch, Minibatch, loss_and_grad};
 use super::wrappers::{Normalizers, ObsNormalizer, RMS_INITIAL_COUNT, RewardNormalizer, WrappedEnv};
 use super::*;
-use crate::mlp::init::uniform_f64;
-use crate::plant::{EnvPlant, Plant, PlantState};
+use crate::learn::mlp::init::uniform_f64;
 use crate::rng::TrainRng;
-use crate::rpo_run;
+use crate::sim::plant::{EnvPlant, Plant, PlantState};
 
 // ------------------------------------------------------------------ the plants
 
@@ -117,17 +115,17 @@ impl Env<3, 2> for Drift2 {
 
 /// Walk's state: the position on `0..=WALK_GOAL`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-struct WalkState {
+pub(crate) struct WalkState {
     pos: i32,
 }
 
 const WALK_GOAL: i32 = 6;
-const WALK_THRESHOLD: f64 = 0.9;
+pub(crate) const WALK_THRESHOLD: f64 = 0.9;
 
 /// A walk on `0..=6` from a random inner position: action 1 steps right, 0 left (0 is a wall);
 /// +1 and termination at 6, −0.01 per step otherwise; truncated after 30 steps.
 #[derive(Clone, Debug)]
-struct Walk {
+pub(crate) struct Walk {
     state: WalkState,
     elapsed: u32,
 }
@@ -140,7 +138,7 @@ impl Walk {
         }
     }
 
-    fn boxed() -> Box<dyn Plant> {
+    pub(crate) fn boxed() -> Box<dyn Plant> {
         EnvPlant::boxed(Self::new())
     }
 }
@@ -220,38 +218,38 @@ fn uniform(r: &mut TrainRng, lo: f64, hi: f64) -> f64 {
 
 /// ppo.py on the walk, shrunk to seconds: 4 environments of 32 steps, 4 minibatches of 32,
 /// 4 epochs, 4 iterations.
-fn walk_config() -> RpoConfig {
-    RpoConfig {
+pub(crate) fn walk_config() -> BaselineConfig {
+    BaselineConfig {
         env_id: Walk::ID.into(),
         total_timesteps: 4 * 4 * 32,
         num_steps: 32,
         seed: 3,
-        ..RpoConfig::ppo_discrete()
+        ..BaselineConfig::ppo_discrete()
     }
 }
 
 /// RPO on the two-dimensional box: one environment of 128 steps, 4 minibatches, 2 epochs,
 /// 3 iterations.
-fn drift2_config() -> RpoConfig {
-    RpoConfig {
+fn drift2_config() -> BaselineConfig {
+    BaselineConfig {
         env_id: Drift2::ID.into(),
         total_timesteps: 3 * 128,
         num_steps: 128,
         num_minibatches: 4,
         update_epochs: 2,
         seed: 5,
-        ..RpoConfig::rpo()
+        ..BaselineConfig::rpo()
     }
 }
 
 /// The checkpoint as bytes, with the wall time (the one field allowed to differ) zeroed.
-fn state_bytes(t: &RpoTrainer) -> Vec<u8> {
+pub(crate) fn state_bytes(t: &BaselineTrainer) -> Vec<u8> {
     let mut cp = t.checkpoint();
     cp.wall_seconds = 0.0;
     postcard::to_stdvec(&cp).unwrap()
 }
 
-fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
+pub(crate) fn without_wall(mut m: BaselineIterationMetrics) -> BaselineIterationMetrics {
     m.wall_seconds = 0.0;
     m
 }
@@ -260,7 +258,7 @@ fn without_wall(mut m: RpoIterationMetrics) -> RpoIterationMetrics {
 
 #[test]
 fn ppo_py_defaults_and_the_script_each_plant_gets() {
-    let c = RpoConfig::ppo_discrete();
+    let c = BaselineConfig::ppo_discrete();
     c.validate().unwrap();
     assert_eq!(
         (
@@ -288,65 +286,65 @@ fn ppo_py_defaults_and_the_script_each_plant_gets() {
     assert!(c.norm_adv && c.clip_vloss);
 
     let walk = Walk::boxed();
-    let ppo = RpoConfig::for_plant(Variant::Ppo, walk.as_ref()).unwrap();
+    let ppo = BaselineConfig::for_plant(Variant::Ppo, walk.as_ref()).unwrap();
     assert_eq!(
         ppo,
-        RpoConfig {
+        BaselineConfig {
             env_id: "Walk-test".into(),
-            ..RpoConfig::ppo_discrete()
+            ..BaselineConfig::ppo_discrete()
         }
     );
-    let pendulum = crate::registry::make("Pendulum-v1").unwrap();
+    let pendulum = crate::sim::registry::make("Pendulum-v1").unwrap();
     assert_eq!(
-        RpoConfig::for_plant(Variant::Rpo, pendulum.as_ref()).unwrap(),
-        RpoConfig::rpo()
+        BaselineConfig::for_plant(Variant::Rpo, pendulum.as_ref()).unwrap(),
+        BaselineConfig::rpo()
     );
     assert_eq!(
-        RpoConfig::for_plant(Variant::Ppo, pendulum.as_ref()).unwrap(),
-        RpoConfig::ppo()
+        BaselineConfig::for_plant(Variant::Ppo, pendulum.as_ref()).unwrap(),
+        BaselineConfig::ppo()
     );
-    let drift = RpoConfig::for_plant(Variant::Rpo, Drift2::boxed().as_ref()).unwrap();
+    let drift = BaselineConfig::for_plant(Variant::Rpo, Drift2::boxed().as_ref()).unwrap();
     assert_eq!((drift.env_id.as_str(), drift.num_steps), ("Drift2-test", 2048));
 }
 
 #[test]
 fn rpo_on_a_discrete_plant_is_refused_with_the_way_out() {
-    let e = RpoConfig::for_plant(Variant::Rpo, Walk::boxed().as_ref()).unwrap_err();
+    let e = BaselineConfig::for_plant(Variant::Rpo, Walk::boxed().as_ref()).unwrap_err();
     assert!(
         e.contains("Walk-test has a Discrete(2) action space") && e.contains("--algo ppo"),
         "{e}"
     );
-    let rpo = RpoConfig {
+    let rpo = BaselineConfig {
         variant: Variant::Rpo,
         rpo_alpha: 0.5,
         ..walk_config()
     };
-    let e = RpoTrainer::with_plant(rpo, Walk::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(rpo, Walk::boxed()).unwrap_err();
     assert!(e.contains("Discrete(2)") && e.contains("--algo ppo"), "{e}");
 }
 
 #[test]
 fn a_box_plant_runs_one_environment_and_the_config_names_its_plant() {
-    let two = RpoConfig {
+    let two = BaselineConfig {
         num_envs: 2,
         ..drift2_config()
     };
-    let e = RpoTrainer::with_plant(two, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(two, Drift2::boxed()).unwrap_err();
     assert!(e.contains("num_envs 2") && e.contains("Drift2-test"), "{e}");
-    let e = RpoTrainer::with_plant(drift2_config(), Walk::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(drift2_config(), Walk::boxed()).unwrap_err();
     assert!(e.contains("\"Drift2-test\"") && e.contains("\"Walk-test\""), "{e}");
     // Not registered: only with_plant can run it.
-    let e = RpoTrainer::new(drift2_config()).unwrap_err();
+    let e = BaselineTrainer::new(drift2_config()).unwrap_err();
     assert!(e.contains("unknown environment \"Drift2-test\""), "{e}");
 }
 
 #[test]
 fn the_target_return_is_the_registrys_or_the_plants_threshold() {
-    let walk = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let walk = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     assert_eq!(walk.target_return(), Some(WALK_THRESHOLD));
-    let drift = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let drift = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     assert_eq!(drift.target_return(), None);
-    let pendulum = RpoTrainer::new(RpoConfig::ppo()).unwrap();
+    let pendulum = BaselineTrainer::new(BaselineConfig::ppo()).unwrap();
     assert_eq!(pendulum.target_return(), Some(-200.0));
 }
 
@@ -374,7 +372,7 @@ fn wrapped_two_dimensional_box_clips_each_dimension_and_normalizes_every_observa
 
 #[test]
 fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box() {
-    let mut t = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let mut t = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     assert_eq!(t.agent().head(), Head::Gaussian { dim: 2 });
     assert_eq!(t.agent().actor().sizes(), &[3, 64, 64, 2]);
     assert_eq!(t.agent().critic().sizes(), &[3, 64, 64, 1]);
@@ -408,8 +406,8 @@ fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box(
         t.deterministic_action(&raw, &mut a, &mut scratch);
         assert!((-1.0..=1.0).contains(&a[0]) && (0.0..=0.5).contains(&a[1]), "{a:?}");
     }
-    // And the evaluation flies it (the plant would panic on an action outside its box).
-    let starts = crate::dtpo::final_start_states(t.plant(), 1, 4);
+    // And the evaluation runs it (the plant would panic on an action outside its box).
+    let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 4);
     let eval = t.evaluate(&starts, 0.99);
     assert_eq!(eval.returns.len(), 4);
     assert!(eval.returns.iter().all(|r| *r < 0.0 && r.is_finite()));
@@ -422,12 +420,12 @@ fn rpo_on_a_two_dimensional_box_has_two_means_two_log_stds_and_stays_in_the_box(
 
 #[test]
 fn rpo_on_a_two_dimensional_box_resumes_bit_identically() {
-    let mut whole = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let mut whole = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
-    let mut first = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let mut first = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let m1 = without_wall(first.step().unwrap());
-    let cp: RpoCheckpoint = postcard::from_bytes(&postcard::to_stdvec(&first.checkpoint()).unwrap()).unwrap();
-    let mut resumed = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap();
+    let cp: BaselineCheckpoint = postcard::from_bytes(&postcard::to_stdvec(&first.checkpoint()).unwrap()).unwrap();
+    let mut resumed = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap();
     let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
     assert_eq!([vec![m1], rest].concat(), expected);
     assert_eq!(state_bytes(&resumed), state_bytes(&whole));
@@ -549,7 +547,7 @@ fn categorical_loss_gradient_matches_finite_differences() {
 
 #[test]
 fn categorical_rollout_stores_valid_indices_and_their_log_probabilities() {
-    let mut t = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let mut t = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     assert_eq!(t.agent().head(), Head::Categorical { n: 2 });
     assert_eq!(t.agent().actor().sizes(), &[2, 64, 64, 2]);
     assert!(t.obs_normalizer().is_none(), "ppo.py does not normalize observations");
@@ -586,12 +584,12 @@ fn categorical_rollout_stores_valid_indices_and_their_log_probabilities() {
 #[test]
 fn discrete_ppo_learns_to_walk_right() {
     // 20 iterations of 128 steps: the greedy policy reaches the goal from every start.
-    let config = RpoConfig {
+    let config = BaselineConfig {
         total_timesteps: 20 * 4 * 32,
         ..walk_config()
     };
-    let mut t = RpoTrainer::with_plant(config, Walk::boxed()).unwrap();
-    let starts = crate::dtpo::final_start_states(t.plant(), 1, 10);
+    let mut t = BaselineTrainer::with_plant(config, Walk::boxed()).unwrap();
+    let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 10);
     let before = t.evaluate(&starts, 0.99).mean_return();
     while t.step().is_some() {}
     let after = t.evaluate(&starts, 0.99);
@@ -602,98 +600,15 @@ fn discrete_ppo_learns_to_walk_right() {
     );
 }
 
-#[test]
-fn discrete_ppo_checkpoints_and_resumes_bit_identically() {
-    let mut whole = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
-    let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
-    assert_eq!(expected.len(), 4);
-
-    let mut first = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
-    let head: Vec<_> = (0..2).map(|_| without_wall(first.step().unwrap())).collect();
-    let bytes = crate::checkpoint_file::encode(&first.checkpoint()).unwrap();
-    drop(first);
-    let cp: RpoCheckpoint = crate::checkpoint_file::decode(&bytes, Path::new("walk")).unwrap();
-    assert!(cp.logstd.is_empty() && cp.envs.iter().all(|e| e.normalizers.is_none()));
-    let mut resumed = RpoTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap();
-    assert_eq!(resumed.iteration(), 2);
-    let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
-    assert_eq!([head, rest].concat(), expected);
-    assert_eq!(state_bytes(&resumed), state_bytes(&whole));
-}
-
-/// `metrics.csv` with the wall-time column zeroed.
-fn without_wall_time(csv: &str) -> String {
-    csv.lines()
-        .enumerate()
-        .map(|(i, l)| {
-            let mut v: Vec<&str> = l.split(',').collect();
-            if i > 0 {
-                v[2] = "0";
-            }
-            v.join(",") + "\n"
-        })
-        .collect()
-}
-
-fn files(dir: &Path) -> (String, String, serde_json::Value) {
-    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
-    let mut summary: serde_json::Value = serde_json::from_str(&read("summary.json")).unwrap();
-    summary["wall_seconds"] = serde_json::Value::Null;
-    if let Some(reach) = summary.get_mut("first_reach_target").and_then(|r| r.as_object_mut()) {
-        reach.remove("wall_seconds");
-    }
-    (without_wall_time(&read("metrics.csv")), read("episodes.csv"), summary)
-}
-
-#[test]
-fn a_discrete_run_on_disk_resumes_to_the_same_files() {
-    let (whole, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let trainer = rpo_run::start_with_plant(walk_config(), Walk::boxed(), whole.path()).unwrap();
-    // A run killed after writing iteration 3's rows but before its checkpoint: the checkpoint
-    // of iteration 2 beside the rows of iteration 3.
-    let copy = |names: &[&str]| {
-        for name in names {
-            std::fs::copy(whole.path().join(name), cut.path().join(name)).unwrap();
-        }
-    };
-    rpo_run::run_to_end(trainer, whole.path(), 5, &mut |t, _| match t.iteration() {
-        2 => copy(&[rpo_run::CHECKPOINT, "config.json"]),
-        3 => copy(&["metrics.csv", "episodes.csv"]),
-        _ => {}
-    })
-    .unwrap();
-    let resumed = rpo_run::resume_with_plant(cut.path(), Walk::boxed()).unwrap();
-    assert_eq!(resumed.iteration(), 2);
-    let metrics = std::fs::read_to_string(cut.path().join("metrics.csv")).unwrap();
-    assert_eq!(
-        metrics.lines().count(),
-        1 + 2,
-        "the rows after the checkpoint are dropped"
-    );
-    rpo_run::run_to_end(resumed, cut.path(), 5, &mut |_, _| {}).unwrap();
-    assert_eq!(files(cut.path()), files(whole.path()));
-
-    let (metrics, _, summary) = files(whole.path());
-    assert_eq!(metrics.lines().count(), 1 + 4);
-    // No log-std, so no action_std.
-    assert!(metrics.lines().skip(1).all(|l| l.ends_with(',')), "{metrics}");
-    assert_eq!(summary["algo"], "ppo");
-    assert_eq!(summary["env"], "Walk-test");
-    assert_eq!(summary["target_return"], WALK_THRESHOLD);
-    assert!(summary.get("first_reach_target").is_some() && summary.get("first_reach_minus_200").is_none());
-    assert!(summary.get("first_training_ma20_reach_target").is_some());
-    assert_eq!(summary["returns"].as_array().unwrap().len(), 5);
-}
-
 // ------------------------------------------------------------------ checkpoints that do not fit
 
 #[test]
 fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
-    let walk = RpoTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
-    let refused = |edit: &dyn Fn(&mut RpoCheckpoint), needle: &str| {
+    let walk = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    let refused = |edit: &dyn Fn(&mut BaselineCheckpoint), needle: &str| {
         let mut cp = walk.checkpoint();
         edit(&mut cp);
-        let e = RpoTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap_err();
+        let e = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap_err();
         assert!(e.contains(needle), "expected {needle:?} in: {e}");
     };
     refused(&|cp| cp.logstd.push(0.0), "checkpoint log-std: 1 parameters");
@@ -741,20 +656,20 @@ fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
     );
 
     // A box plant's checkpoint needs its statistics, of the plant's width.
-    let drift = RpoTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
+    let drift = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let mut cp = drift.checkpoint();
     cp.envs[0].normalizers.as_mut().unwrap().obs.rms.var.pop();
-    let e = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
     assert!(
         e.contains("checkpoint observation statistics: 3 means and 2 variances"),
         "{e}"
     );
     let mut cp = drift.checkpoint();
     cp.envs[0].normalizers = None;
-    let e = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
     assert!(e.contains("no normalizer statistics"), "{e}");
     let mut cp = drift.checkpoint();
     cp.optimizer = AgentOptimizer::new(walk.agent(), 1e-3);
-    let e = RpoTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
     assert!(e.contains("optimizer"), "{e}");
 }

@@ -4,14 +4,16 @@
 //! training episode), `rpo-checkpoint.bin` (after every iteration) and, at the end,
 //! `summary.json` with the final evaluation on the same start states as every tree.
 
-use crate::artifacts::write_atomic;
-use crate::dtpo::{final_start_states, start_states};
-use crate::plant::Plant;
-use crate::registry;
+use crate::algo::baselines::{
+    BaselineCheckpoint, BaselineConfig, BaselineIterationMetrics, BaselineTrainer, first_moving_average_at_least,
+};
 use crate::rng::Stream;
-use crate::rollout::Evaluation;
-use crate::rpo::{RpoCheckpoint, RpoConfig, RpoIterationMetrics, RpoTrainer, first_moving_average_at_least};
-use crate::run::{CONFIG, SUMMARY, first_reach_key};
+use crate::sim::plant::Plant;
+use crate::sim::registry;
+use crate::sim::rollout::Evaluation;
+use crate::sim::rollout::{final_start_states, start_states};
+use crate::store::artifacts::write_atomic;
+use crate::store::run::{CONFIG, SUMMARY, first_reach_key};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use std::fs::OpenOptions;
@@ -19,30 +21,78 @@ use std::io::Write;
 use std::path::Path;
 
 /// The resumable state of an RPO/PPO run.
-pub const CHECKPOINT: &str = "rpo-checkpoint.bin";
+pub const CHECKPOINT: &str = crate::store::layout::BASELINE_CHECKPOINT;
 /// The columns of `metrics.csv`.
 pub const HEADER: &str = "iteration,timesteps,wall_seconds,eval_return,eval_discounted,train_return,learning_rate,pg_loss,v_loss,entropy,approx_kl,clipfrac,explained_variance,action_std";
 /// Episodes of the in-training evaluation (as many as a tree run's).
 pub const EVAL_EPISODES: usize = 50;
 
-/// True when `dir` holds an RPO/PPO run.
-pub fn is_rpo_run(dir: &Path) -> bool {
-    dir.join(CHECKPOINT).exists()
+fn save_checkpoint(dir: &Path, t: &BaselineTrainer) -> Result<()> {
+    let bytes = crate::store::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
+    write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
 }
 
-fn save_checkpoint(dir: &Path, t: &RpoTrainer) -> Result<()> {
-    let bytes = crate::checkpoint_file::encode(&t.checkpoint()).context("encoding the checkpoint")?;
-    write_atomic(&dir.join(CHECKPOINT), &bytes).with_context(|| format!("{}", dir.join(CHECKPOINT).display()))
+/// How a baseline run evaluates, recorded in its config.json beside the [`BaselineConfig`]
+/// fields (`eval_interval`, `evaluation_rollouts`), so that `--resume` needs no flag again.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Evaluations {
+    /// The in-training evaluation runs every this many iterations (and after the last).
+    pub eval_interval: usize,
+    /// Episodes of the final evaluation.
+    pub evaluation_rollouts: usize,
+}
+
+impl Default for Evaluations {
+    /// What a config.json written before they were recorded means: every iteration, 1000
+    /// episodes.
+    fn default() -> Self {
+        Evaluations {
+            eval_interval: 1,
+            evaluation_rollouts: 1000,
+        }
+    }
+}
+
+/// Records `e` in `dir/config.json`.
+pub fn record_evaluations(dir: &Path, e: Evaluations) -> Result<()> {
+    let path = dir.join(CONFIG);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    if let Some(m) = v.as_object_mut() {
+        m.insert("eval_interval".into(), json!(e.eval_interval));
+        m.insert("evaluation_rollouts".into(), json!(e.evaluation_rollouts));
+    }
+    write_atomic(&path, (serde_json::to_string_pretty(&v)? + "\n").as_bytes())
+        .with_context(|| format!("{}", path.display()))
+}
+
+/// What `dir/config.json` records ([`Evaluations::default`] for what it lacks).
+pub fn recorded_evaluations(dir: &Path) -> Evaluations {
+    let v: Option<serde_json::Value> = std::fs::read_to_string(dir.join(CONFIG))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let key = |k: &str| {
+        v.as_ref()
+            .and_then(|v| v.get(k)?.as_u64())
+            .and_then(|n| usize::try_from(n).ok())
+            .filter(|n| *n > 0)
+    };
+    let d = Evaluations::default();
+    Evaluations {
+        eval_interval: key("eval_interval").unwrap_or(d.eval_interval),
+        evaluation_rollouts: key("evaluation_rollouts").unwrap_or(d.evaluation_rollouts),
+    }
 }
 
 /// One `metrics.csv` row: iteration `m` and the in-training evaluation after it (`action_std`
 /// is empty for a categorical head).
-pub fn csv_row(m: &RpoIterationMetrics, eval: &Evaluation) -> String {
+pub fn csv_row(m: &BaselineIterationMetrics, eval: &Evaluation) -> String {
     csv_row_maybe(m, Some(eval))
 }
 
 /// [`csv_row`], with the evaluation's two cells empty for an iteration that was not evaluated.
-fn csv_row_maybe(m: &RpoIterationMetrics, eval: Option<&Evaluation>) -> String {
+fn csv_row_maybe(m: &BaselineIterationMetrics, eval: Option<&Evaluation>) -> String {
     let (ret, disc) = eval.map_or((String::new(), String::new()), |e| {
         (e.mean_return().to_string(), e.mean_discounted().to_string())
     });
@@ -68,21 +118,21 @@ fn csv_row_maybe(m: &RpoIterationMetrics, eval: Option<&Evaluation>) -> String {
 }
 
 /// Starts an RPO/PPO run in `dir` on the registered plant `config.env_id`.
-pub fn start(config: RpoConfig, dir: &Path) -> Result<RpoTrainer> {
+pub fn start(config: BaselineConfig, dir: &Path) -> Result<BaselineTrainer> {
     let plant = registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
     start_with_plant(config, plant, dir)
 }
 
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
-pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<RpoTrainer> {
-    if is_rpo_run(dir) || dir.join(crate::run::CHECKPOINT).exists() {
+pub fn start_with_plant(config: BaselineConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<BaselineTrainer> {
+    if crate::store::layout::run_kind(dir).is_some() {
         bail!(
             "{}: already holds a run; continue it with --resume {0}, or choose another --out",
             dir.display()
         );
     }
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let trainer = RpoTrainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
+    let trainer = BaselineTrainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(trainer.config())? + "\n").as_bytes(),
@@ -107,31 +157,31 @@ fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
     write_atomic(path, out.as_bytes()).with_context(|| format!("{}", path.display()))
 }
 
-fn read_checkpoint(dir: &Path) -> Result<RpoCheckpoint> {
+fn read_checkpoint(dir: &Path) -> Result<BaselineCheckpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes = std::fs::read(&path).with_context(|| format!("{}", path.display()))?;
-    crate::checkpoint_file::decode(&bytes, &path)
+    crate::store::checkpoint_file::decode(&bytes, &path)
 }
 
 /// Reopens an RPO/PPO run on the registered plant its config names; rows after the checkpoint
 /// are dropped.
-pub fn resume(dir: &Path) -> Result<RpoTrainer> {
+pub fn resume(dir: &Path) -> Result<BaselineTrainer> {
     let cp = read_checkpoint(dir)?;
-    let trainer = RpoTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let trainer = BaselineTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     drop_rows_after_checkpoint(dir, trainer)
 }
 
 /// [`resume`] on the caller's own plant.
-pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<RpoTrainer> {
+pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<BaselineTrainer> {
     let cp = read_checkpoint(dir)?;
-    let trainer =
-        RpoTrainer::from_checkpoint_with_plant(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let trainer = BaselineTrainer::from_checkpoint_with_plant(cp, plant)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     drop_rows_after_checkpoint(dir, trainer)
 }
 
 /// Rows written after the checkpoint (by a run stopped before its next checkpoint) would be
 /// written again by the resumed run.
-fn drop_rows_after_checkpoint(dir: &Path, trainer: RpoTrainer) -> Result<RpoTrainer> {
+fn drop_rows_after_checkpoint(dir: &Path, trainer: BaselineTrainer) -> Result<BaselineTrainer> {
     let (iters, steps) = (trainer.iteration(), trainer.timesteps());
     keep_lines(&dir.join("metrics.csv"), |l| {
         l.split(',')
@@ -163,10 +213,10 @@ fn ma_reach_key(target: Option<f64>) -> &'static str {
 /// tree of the seed). The first reach is of the plant's target return
 /// ([`registry::target_return`]). Returns the summary JSON.
 pub fn run_to_end(
-    trainer: RpoTrainer,
+    trainer: BaselineTrainer,
     dir: &Path,
     evaluation_rollouts: usize,
-    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+    progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
 ) -> Result<serde_json::Value> {
     run_to_end_every(trainer, dir, evaluation_rollouts, 1, progress)
 }
@@ -177,11 +227,11 @@ pub fn run_to_end(
 /// evaluation's cells empty; which iterations are evaluated depends only on their number, so a
 /// resumed run writes the same rows.
 pub fn run_to_end_every(
-    mut trainer: RpoTrainer,
+    mut trainer: BaselineTrainer,
     dir: &Path,
     evaluation_rollouts: usize,
     eval_interval: usize,
-    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+    progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
 ) -> Result<serde_json::Value> {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
@@ -212,12 +262,12 @@ pub fn run_to_end_every(
         })
     });
     let eps_text = std::fs::read_to_string(dir.join("episodes.csv"))?;
-    let eps: Vec<crate::rpo::TrainingEpisode> = eps_text
+    let eps: Vec<crate::algo::baselines::TrainingEpisode> = eps_text
         .lines()
         .skip(1)
         .filter_map(|l| {
             let v: Vec<&str> = l.split(',').collect();
-            Some(crate::rpo::TrainingEpisode {
+            Some(crate::algo::baselines::TrainingEpisode {
                 global_step: v.first()?.parse().ok()?,
                 episodic_return: v.get(1)?.parse().ok()?,
                 length: v.get(2)?.parse().ok()?,
@@ -227,7 +277,7 @@ pub fn run_to_end_every(
     let ma = target.and_then(|target| first_moving_average_at_least(&eps, 20, target));
     let final_eval = trainer.evaluate(&final_start_states(trainer.plant(), seed, evaluation_rollouts), gamma);
     let summary = json!({
-        "algo": match trainer.config().variant { crate::rpo::Variant::Rpo => "rpo", crate::rpo::Variant::Ppo => "ppo" },
+        "algo": match trainer.config().variant { crate::algo::baselines::Variant::Rpo => "rpo", crate::algo::baselines::Variant::Ppo => "ppo" },
         "seed": seed,
         "env": trainer.config().env_id,
         "episodes": evaluation_rollouts,
@@ -249,3 +299,6 @@ pub fn run_to_end_every(
     )?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests;
