@@ -2,6 +2,8 @@
 //! named plants of the command line ([`registry`]), the tree [`policy`], rollouts and the one
 //! evaluation protocol ([`rollout`]), and the firmware-in-the-loop rig ([`hil`]).
 
+pub mod deadline;
+pub mod failure;
 pub mod gym;
 pub mod hil;
 pub mod plant;

@@ -39,7 +39,23 @@ pub struct PolishReport {
 
 /// Coordinate search on the leaf means: for every leaf, try moving its mean by each step (largest
 /// first) and keep a move when the mean return on `episodes` search start states improves.
+/// A plant that fails (the gymnasium bridge died or timed out) is an error.
 pub fn polish(
+    plant: &dyn Plant,
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    seed: u64,
+    episodes: usize,
+    rounds: usize,
+    final_episodes: usize,
+) -> Result<(Policy, PolishReport), String> {
+    crate::sim::failure::catch_plant_failure(|| {
+        polish_unguarded(plant, policy, encoding, seed, episodes, rounds, final_episodes)
+    })
+    .map_err(|failure| failure.0)?
+}
+
+fn polish_unguarded(
     plant: &dyn Plant,
     policy: &Policy,
     encoding: Option<FixedPoint>,

@@ -23,16 +23,21 @@
 //! # Failures
 //! Starting the bridge reports a missing Python, a missing gymnasium, an unknown id or an
 //! unsupported space as an error (one line, naming the space). A bridge that dies once running
-//! cannot be reported through the infallible [`Plant::step`]: the plant panics with a
-//! [`PlantFailure`] payload, which `dtpo-train` prints as one line with exit code 2.
+//! cannot be reported through the infallible [`Plant::step`]: the plant unwinds with a
+//! [`PlantFailure`](crate::plant::PlantFailure) payload, which the library's entry points return as an error
+//! ([`crate::sim::failure`]) and `dtpo-train` prints as one line with exit code 2. Every request
+//! has a deadline ([`GymOptions::timeout`], 60 s by default, `--bridge-timeout`): a bridge that
+//! does not answer in time is killed and fails the same way ([`crate::sim::deadline`]).
 
-use crate::plant::{Actions, Lockstep, Plant, PlantFailure, PlantState, Transition};
+use crate::plant::{Actions, Lockstep, Plant, PlantState, Transition};
 use crate::rng::TrainRng;
+pub use crate::sim::deadline::GymOptions;
+use crate::sim::deadline::{FrameReader, RecvError, STARTUP_TIMEOUT, seconds};
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, Read, Write};
-use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -150,7 +155,11 @@ struct Bridge {
     child: Child,
     /// `None` once closed (on drop).
     stdin: Option<ChildStdin>,
-    stdout: BufReader<ChildStdout>,
+    /// The replies, read on a thread of their own so that each waits at most `timeout`.
+    replies: FrameReader,
+    timeout: Duration,
+    /// A reply has come (the first request is allowed [`STARTUP_TIMEOUT`] at least).
+    answered: bool,
     stderr_tail: Arc<Mutex<VecDeque<String>>>,
     python: String,
     lanes: Vec<Lane>,
@@ -172,9 +181,14 @@ fn f32s(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
 }
 
 impl Bridge {
-    fn spawn() -> Result<Self, String> {
+    fn spawn(options: &GymOptions) -> Result<Self, String> {
         let python = python();
-        let mut child = Command::new(&python)
+        let mut command = Command::new(&python);
+        // A process group of its own: a Ctrl-C at the terminal reaches the trainer alone, which
+        // stops after its iteration's checkpoint (the bridge ends when its stdin closes).
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut command, 0);
+        let mut child = command
             .arg("-c")
             .arg(SCRIPT)
             .stdin(Stdio::piped())
@@ -209,7 +223,9 @@ impl Bridge {
         Ok(Bridge {
             child,
             stdin: Some(stdin),
-            stdout: BufReader::new(stdout),
+            replies: FrameReader::spawn(stdout),
+            timeout: options.timeout,
+            answered: false,
             stderr_tail,
             python,
             lanes: Vec::new(),
@@ -270,20 +286,38 @@ impl Bridge {
         let Some(stdin) = self.stdin.as_mut() else {
             return Err("the gymnasium bridge is closed".into());
         };
-        let sent = stdin.write_all(&self.frame).and_then(|()| stdin.flush());
-        let result = sent.and_then(|()| {
-            let mut head = [0u8; 5];
-            self.stdout.read_exact(&mut head)?;
-            let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
-            self.reply.resize(n.saturating_sub(1), 0);
-            self.stdout.read_exact(&mut self.reply)?;
-            Ok(head[4])
-        });
+        let timeout = if self.answered {
+            self.timeout
+        } else {
+            self.timeout.max(STARTUP_TIMEOUT)
+        };
+        let result = match stdin.write_all(&self.frame).and_then(|()| stdin.flush()) {
+            Ok(()) => self.replies.recv(timeout, &mut self.reply),
+            Err(e) => Err(RecvError::Io(e)),
+        };
+        self.answered |= result.is_ok();
         match result {
             Ok(0) => Ok(()),
             Ok(_) => Err(String::from_utf8_lossy(&self.reply).into_owned()),
-            Err(e) => {
+            Err(RecvError::Io(e)) => {
                 let why = self.death(&e.to_string());
+                self.failed = Some(why.clone());
+                Err(why)
+            }
+            Err(RecvError::Timeout) => {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                let op = match self.frame.get(4) {
+                    Some(&SPEC) => "describe the environment",
+                    Some(&RESET) => "reset",
+                    Some(&STEP) => "step",
+                    _ => "replay",
+                };
+                let why = format!(
+                    "the gymnasium bridge ({}) did not answer a {op} request within {} (--bridge-timeout); stopped it",
+                    self.python,
+                    seconds(timeout)
+                );
                 self.failed = Some(why.clone());
                 Err(why)
             }
@@ -541,7 +575,7 @@ fn lock(bridge: &Mutex<Bridge>) -> MutexGuard<'_, Bridge> {
 }
 
 fn fail(why: String) -> ! {
-    std::panic::panic_any(PlantFailure(why))
+    crate::sim::failure::fail(why)
 }
 
 /// A gymnasium environment in the bridge, as a [`Plant`].
@@ -556,8 +590,14 @@ impl GymPlant {
     /// Starts a bridge for `id` (`gym:ID`, or a bare gymnasium id) and reads the environment's
     /// spaces; the plant starts in `reset(seed=0)`.
     pub fn spawn(id: &str) -> Result<Self, String> {
+        Self::spawn_with(id, &GymOptions::default())
+    }
+
+    /// [`GymPlant::spawn`] with `options` (the request deadline) instead of the process-wide
+    /// defaults.
+    pub fn spawn_with(id: &str, options: &GymOptions) -> Result<Self, String> {
         let gym = gym_id(id).unwrap_or(id);
-        let mut bridge = Bridge::spawn()?;
+        let mut bridge = Bridge::spawn(options)?;
         let spec = bridge.spec(gym)?;
         let h = Handle {
             log: GymState::default(),

@@ -1,0 +1,177 @@
+//! The gymnasium bridge's replies, read with a deadline: a bridge that stops answering (an
+//! environment whose `step` never returns, a Python that stopped reading) cannot hang the
+//! trainer.
+//!
+//! A thread reads the bridge's stdout frame by frame (`u32` length, status byte, payload) and
+//! hands each to the trainer through a channel, which waits at most the deadline
+//! ([`FrameReader::recv`]). Past it the bridge is killed, which ends the thread's read.
+//!
+//! The deadline is [`GymOptions::timeout`]: given to
+//! [`GymPlant::spawn_with`](crate::sim::gym::GymPlant::spawn_with), or else the process-wide
+//! default ([`default_timeout`]), 60 s unless `$DTPO_BRIDGE_TIMEOUT` (seconds) or
+//! [`set_default_timeout`] (`dtpo-train --bridge-timeout`) says otherwise: plants made by name
+//! deep inside a resume or an `eval` get it too.
+
+use std::io::Read;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::time::Duration;
+
+/// The default deadline of a bridge request.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// The first request (Python starting, importing gymnasium, making the environment) waits at
+/// least this long, whatever the deadline.
+pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// The environment variable giving the default deadline in seconds.
+pub const TIMEOUT_VAR: &str = "DTPO_BRIDGE_TIMEOUT";
+
+/// 0: not set by [`set_default_timeout`].
+static DEFAULT_MILLIS: AtomicU64 = AtomicU64::new(0);
+
+/// Sets the deadline of the bridges this process starts from now on without [`GymOptions`].
+pub fn set_default_timeout(timeout: Duration) {
+    let millis = u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX).max(1);
+    DEFAULT_MILLIS.store(millis, Ordering::SeqCst);
+}
+
+/// The deadline of a bridge started without [`GymOptions`]: [`set_default_timeout`]'s, else
+/// `$DTPO_BRIDGE_TIMEOUT` seconds, else [`DEFAULT_TIMEOUT`].
+pub fn default_timeout() -> Duration {
+    match DEFAULT_MILLIS.load(Ordering::SeqCst) {
+        0 => std::env::var(TIMEOUT_VAR)
+            .ok()
+            .and_then(|s| parse_seconds(&s).ok())
+            .unwrap_or(DEFAULT_TIMEOUT),
+        ms => Duration::from_millis(ms),
+    }
+}
+
+/// A deadline in seconds (`60`, `2.5`), positive and finite.
+pub fn parse_seconds(text: &str) -> Result<Duration, String> {
+    let secs: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?}: expected a number of seconds"))?;
+    if secs.is_finite() && secs > 0.0 && secs < 1e9 {
+        Ok(Duration::from_secs_f64(secs))
+    } else {
+        Err(format!("{text:?}: expected a positive number of seconds"))
+    }
+}
+
+/// How a gymnasium bridge is run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GymOptions {
+    /// How long one request may take before the bridge is killed and the plant fails.
+    pub timeout: Duration,
+}
+
+impl Default for GymOptions {
+    /// The process-wide [`default_timeout`].
+    fn default() -> Self {
+        GymOptions {
+            timeout: default_timeout(),
+        }
+    }
+}
+
+/// Why no reply came.
+#[derive(Debug)]
+pub(crate) enum RecvError {
+    /// None within the deadline.
+    Timeout,
+    /// The pipe failed or closed (the process died).
+    Io(std::io::Error),
+}
+
+/// Replies read by a thread, received with a deadline.
+#[derive(Debug)]
+pub(crate) struct FrameReader {
+    replies: Receiver<std::io::Result<(u8, Vec<u8>)>>,
+    /// Spent reply buffers go back to the thread, to be filled again.
+    spent: Sender<Vec<u8>>,
+}
+
+impl FrameReader {
+    /// Reads frames from `pipe` on a thread of its own until it closes or fails.
+    pub(crate) fn spawn(mut pipe: impl Read + Send + 'static) -> Self {
+        let (tx, replies) = channel();
+        let (spent, buffers) = channel::<Vec<u8>>();
+        std::thread::spawn(move || {
+            loop {
+                let mut head = [0u8; 5];
+                let frame = pipe.read_exact(&mut head).and_then(|()| {
+                    let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+                    let mut body = buffers.try_recv().unwrap_or_default();
+                    body.clear();
+                    body.resize(n.saturating_sub(1), 0);
+                    pipe.read_exact(&mut body)?;
+                    Ok((head[4], body))
+                });
+                let failed = frame.is_err();
+                if tx.send(frame).is_err() || failed {
+                    return;
+                }
+            }
+        });
+        FrameReader { replies, spent }
+    }
+
+    /// The next reply (status byte and payload) into `reply`, waiting at most `timeout`.
+    pub(crate) fn recv(&mut self, timeout: Duration, reply: &mut Vec<u8>) -> Result<u8, RecvError> {
+        match self.replies.recv_timeout(timeout) {
+            Ok(Ok((status, body))) => {
+                let old = std::mem::replace(reply, body);
+                let _ = self.spent.send(old);
+                Ok(status)
+            }
+            Ok(Err(e)) => Err(RecvError::Io(e)),
+            Err(RecvTimeoutError::Timeout) => Err(RecvError::Timeout),
+            Err(RecvTimeoutError::Disconnected) => Err(RecvError::Io(std::io::ErrorKind::UnexpectedEof.into())),
+        }
+    }
+}
+
+/// "2 s", "0.5 s", "60 s".
+pub(crate) fn seconds(d: Duration) -> String {
+    format!("{} s", d.as_secs_f64())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn replies_arrive_and_silence_times_out() {
+        let (r, mut w) = std::io::pipe().unwrap();
+        let mut reader = FrameReader::spawn(r);
+        let mut reply = Vec::new();
+        use std::io::Write as _;
+        w.write_all(&[3, 0, 0, 0, 0, b'a', b'b']).unwrap();
+        assert_eq!(reader.recv(Duration::from_secs(5), &mut reply).unwrap(), 0);
+        assert_eq!(reply, b"ab");
+        let t = std::time::Instant::now();
+        assert!(matches!(
+            reader.recv(Duration::from_millis(50), &mut reply),
+            Err(RecvError::Timeout)
+        ));
+        assert!(t.elapsed() < Duration::from_secs(5));
+        drop(w);
+        assert!(matches!(
+            reader.recv(Duration::from_secs(5), &mut reply),
+            Err(RecvError::Io(_))
+        ));
+    }
+
+    #[test]
+    fn deadlines_parse_as_positive_seconds() {
+        assert_eq!(parse_seconds("2").unwrap(), Duration::from_secs(2));
+        assert_eq!(parse_seconds("0.5").unwrap(), Duration::from_millis(500));
+        for bad in ["0", "-1", "x", "inf", "NaN"] {
+            assert!(parse_seconds(bad).is_err(), "{bad}");
+        }
+        assert_eq!(seconds(Duration::from_secs(2)), "2 s");
+    }
+}
