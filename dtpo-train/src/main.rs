@@ -5,6 +5,7 @@ use clap::{Args, Parser, Subcommand};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, TrainConfig};
 use dtpo_train::plant::PlantFailure;
 use dtpo_train::rpo::{RpoConfig, Variant};
+use dtpo_train::store::stop::Stopped;
 use dtpo_train::{commands, rpo_run, run, sweep};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,6 +16,10 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Seconds the gymnasium bridge may take to answer one request before it is killed (and the
+    /// run exits with 2, its last checkpoint kept) [default: $DTPO_BRIDGE_TIMEOUT, else 60].
+    #[arg(long, global = true, value_name = "SECS", value_parser = dtpo_train::sim::deadline::parse_seconds)]
+    bridge_timeout: Option<std::time::Duration>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -511,34 +516,38 @@ struct CheckArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // A plant in another process (the gymnasium bridge) that dies mid-run panics with a
-    // `PlantFailure` (its `step` cannot return an error); that is reported like any other error,
-    // in one line with exit code 2, and a training run's last checkpoint is intact.
+    if let Some(timeout) = cli.bridge_timeout {
+        dtpo_train::sim::deadline::set_default_timeout(timeout);
+    }
+    // A plant in another process (the gymnasium bridge) that dies or times out mid-run fails
+    // with a `PlantFailure`: returned as an error by the library's run entry points, unwound
+    // (without the panic hook) out of the others. Either way it is reported like any other
+    // error, in one line with exit code 2, and a training run's last checkpoint is intact.
     let resume_hint = match &cli.command {
         Command::Train(a) => a.resume.clone().or_else(|| a.out.clone()),
         _ => None,
     };
-    let default_hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        if info.payload().downcast_ref::<PlantFailure>().is_none() {
-            default_hook(info);
-        }
-    }));
     let result = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dispatch(cli))) {
         Ok(result) => result,
         Err(payload) => match payload.downcast::<PlantFailure>() {
-            Ok(failure) => Err(match resume_hint {
-                Some(dir) => anyhow::anyhow!(
-                    "{failure}; the run is kept at its last checkpoint: dtpo-train train --resume {}",
-                    dir.display()
-                ),
-                None => anyhow::anyhow!("{failure}"),
-            }),
+            Ok(failure) => Err(anyhow::Error::new(*failure)),
             Err(other) => std::panic::resume_unwind(other),
         },
     };
+    let result = result.map_err(|e| match (&resume_hint, e.downcast_ref::<PlantFailure>()) {
+        (Some(dir), Some(failure)) => anyhow::anyhow!(
+            "{failure}; the run is kept at its last checkpoint: dtpo-train train --resume {}",
+            dir.display()
+        ),
+        _ => e,
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // SIGINT/SIGTERM: one line saying how to resume, and the shell's 130/143.
+        Err(e) if e.downcast_ref::<Stopped>().is_some() => {
+            eprintln!("dtpo-train: {e}");
+            ExitCode::from(e.downcast_ref::<Stopped>().map_or(1, Stopped::exit_code))
+        }
         Err(e) => {
             eprintln!("dtpo-train: {e:#}");
             ExitCode::from(2)
@@ -602,7 +611,7 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
     Ok(())
 }
 
-fn train_rpo(args: &TrainArgs) -> Result<()> {
+fn train_rpo(args: &TrainArgs, stop: &dtpo_train::store::stop::StopFlag) -> Result<()> {
     let (trainer, dir) = match &args.resume {
         Some(dir) => (rpo_run::resume(dir)?, dir.clone()),
         None => {
@@ -618,13 +627,21 @@ fn train_rpo(args: &TrainArgs) -> Result<()> {
     };
     let episodes = args.evaluation_rollouts.unwrap_or(1000);
     let every = args.eval_interval.unwrap_or(1);
-    let summary = rpo_run::run_to_end_every(trainer, &dir, episodes, every, &mut |t, ret| {
-        bar.set_position(t.iteration() as u64);
-        if let Some(r) = ret {
-            bar.set_message(format!("eval return {r:.1}"));
-        }
-    })?;
+    let summary = rpo_run::run_to_end_every_or_stop(
+        trainer,
+        &dir,
+        episodes,
+        every,
+        &mut |t, ret| {
+            bar.set_position(t.iteration() as u64);
+            if let Some(r) = ret {
+                bar.set_message(format!("eval return {r:.1}"));
+            }
+        },
+        stop,
+    );
     bar.finish_and_clear();
+    let summary = summary?;
     let mut summary = summary;
     if let Some(obj) = summary.as_object_mut() {
         obj.remove("returns");
@@ -634,9 +651,11 @@ fn train_rpo(args: &TrainArgs) -> Result<()> {
 }
 
 fn train(args: TrainArgs) -> Result<()> {
+    // From here on SIGINT/SIGTERM stop the run after an iteration's checkpoint.
+    let stop = dtpo_train::tools::signals::stop_on_signals()?;
     let resuming_rpo = args.resume.as_deref().is_some_and(rpo_run::is_rpo_run);
     if resuming_rpo || (args.resume.is_none() && matches!(args.algo, Some(AlgoArg::Rpo | AlgoArg::Ppo))) {
-        return train_rpo(&args);
+        return train_rpo(&args, &stop);
     }
     let (trainer, dir) = match &args.resume {
         Some(dir) => (run::resume(dir)?, dir.clone()),
@@ -646,8 +665,9 @@ fn train(args: TrainArgs) -> Result<()> {
         }
     };
     let mut progress = commands::ProgressBar::new(&trainer, args.quiet);
-    let summary = run::run_to_end(trainer, &dir, &mut progress)?;
+    let summary = run::run_to_end_or_stop(trainer, &dir, &mut progress, &stop);
     progress.finish();
+    let summary = summary?;
     println!(
         "{}",
         serde_json::json!({

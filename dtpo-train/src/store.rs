@@ -4,5 +4,7 @@
 
 pub mod artifacts;
 pub mod checkpoint_file;
+pub mod lock;
 pub mod rpo_run;
 pub mod run;
+pub mod stop;

@@ -2,3 +2,4 @@
 //! and the progress bar: the only part of the library that prints (feature `cli`).
 
 pub mod commands;
+pub mod signals;

@@ -167,6 +167,9 @@ pub fn command_line(exe: &str, root: &Path, job: &Job) -> String {
 /// Runs every job not finished yet, `parallel` at a time. Returns (ran, skipped).
 pub fn run(root: &Path, jobs: &[Job], parallel: usize) -> Result<(usize, usize)> {
     let exe = std::env::current_exe().context("locating dtpo-train")?;
+    // One sweep per directory (each run's own directory is locked by its `train`).
+    std::fs::create_dir_all(root).with_context(|| format!("{}: cannot create", root.display()))?;
+    let _lock = crate::store::lock::DirLock::acquire(root)?;
     let pending: Vec<&Job> = jobs
         .iter()
         .filter(|j| !run_dir(root, j).join(crate::run::SUMMARY).exists())

@@ -3,6 +3,10 @@
 //! evaluation on the same 50 start states every iteration), `episodes.csv` (every stochastic
 //! training episode), `rpo-checkpoint.bin` (after every iteration) and, at the end,
 //! `summary.json` with the final evaluation on the same start states as every tree.
+//!
+//! Like a tree run's ([`crate::store::run`]): the directory is locked by the value [`start`] and
+//! [`resume`] return until the run ends, [`run_to_end_every_or_stop`] stops after a checkpoint
+//! when asked, and a failed plant is an error.
 
 use crate::artifacts::write_atomic;
 use crate::dtpo::{final_start_states, start_states};
@@ -12,6 +16,9 @@ use crate::rng::Stream;
 use crate::rollout::Evaluation;
 use crate::rpo::{RpoCheckpoint, RpoConfig, RpoIterationMetrics, RpoTrainer, first_moving_average_at_least};
 use crate::run::{CONFIG, SUMMARY, first_reach_key};
+use crate::sim::failure::catch_plant_failure;
+use crate::store::lock::{DirLock, Locked};
+use crate::store::stop::{StopFlag, Stopped};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use std::fs::OpenOptions;
@@ -68,21 +75,28 @@ fn csv_row_maybe(m: &RpoIterationMetrics, eval: Option<&Evaluation>) -> String {
 }
 
 /// Starts an RPO/PPO run in `dir` on the registered plant `config.env_id`.
-pub fn start(config: RpoConfig, dir: &Path) -> Result<RpoTrainer> {
+pub fn start(config: RpoConfig, dir: &Path) -> Result<Locked<RpoTrainer>> {
     let plant = registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
     start_with_plant(config, plant, dir)
 }
 
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
-pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<RpoTrainer> {
-    if is_rpo_run(dir) || dir.join(crate::run::CHECKPOINT).exists() {
-        bail!(
-            "{}: already holds a run; continue it with --resume {0}, or choose another --out",
-            dir.display()
-        );
-    }
+pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Locked<RpoTrainer>> {
+    let refuse_a_run = || -> Result<()> {
+        if is_rpo_run(dir) || dir.join(crate::run::CHECKPOINT).exists() {
+            bail!(
+                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
+                dir.display()
+            );
+        }
+        Ok(())
+    };
+    refuse_a_run()?;
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let trainer = RpoTrainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
+    // The lock before anything is written; then again: a run may have started here meanwhile.
+    let lock = DirLock::acquire(dir)?;
+    refuse_a_run()?;
+    let trainer = catch_plant_failure(|| RpoTrainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)?;
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(trainer.config())? + "\n").as_bytes(),
@@ -90,7 +104,16 @@ pub fn start_with_plant(config: RpoConfig, plant: Box<dyn Plant>, dir: &Path) ->
     write_atomic(&dir.join("metrics.csv"), format!("{HEADER}\n").as_bytes())?;
     write_atomic(&dir.join("episodes.csv"), b"global_step,episodic_return,length\n")?;
     save_checkpoint(dir, &trainer)?;
-    Ok(trainer)
+    Ok(Locked::new(trainer, lock))
+}
+
+/// Locks the run directory `dir` (refused when it holds no RPO/PPO checkpoint, leaving no lock
+/// file in it).
+fn lock_existing(dir: &Path) -> Result<DirLock> {
+    if !is_rpo_run(dir) {
+        read_checkpoint(dir)?;
+    }
+    Ok(DirLock::acquire(dir)?)
 }
 
 fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
@@ -115,18 +138,21 @@ fn read_checkpoint(dir: &Path) -> Result<RpoCheckpoint> {
 
 /// Reopens an RPO/PPO run on the registered plant its config names; rows after the checkpoint
 /// are dropped.
-pub fn resume(dir: &Path) -> Result<RpoTrainer> {
+pub fn resume(dir: &Path) -> Result<Locked<RpoTrainer>> {
+    let lock = lock_existing(dir)?;
     let cp = read_checkpoint(dir)?;
-    let trainer = RpoTrainer::from_checkpoint(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
-    drop_rows_after_checkpoint(dir, trainer)
+    let trainer = catch_plant_failure(|| RpoTrainer::from_checkpoint(cp))?
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    Ok(Locked::new(drop_rows_after_checkpoint(dir, trainer)?, lock))
 }
 
 /// [`resume`] on the caller's own plant.
-pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<RpoTrainer> {
+pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<Locked<RpoTrainer>> {
+    let lock = lock_existing(dir)?;
     let cp = read_checkpoint(dir)?;
-    let trainer =
-        RpoTrainer::from_checkpoint_with_plant(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
-    drop_rows_after_checkpoint(dir, trainer)
+    let trainer = catch_plant_failure(|| RpoTrainer::from_checkpoint_with_plant(cp, plant))?
+        .map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    Ok(Locked::new(drop_rows_after_checkpoint(dir, trainer)?, lock))
 }
 
 /// Rows written after the checkpoint (by a run stopped before its next checkpoint) would be
@@ -163,7 +189,7 @@ fn ma_reach_key(target: Option<f64>) -> &'static str {
 /// tree of the seed). The first reach is of the plant's target return
 /// ([`registry::target_return`]). Returns the summary JSON.
 pub fn run_to_end(
-    trainer: RpoTrainer,
+    trainer: Locked<RpoTrainer>,
     dir: &Path,
     evaluation_rollouts: usize,
     progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
@@ -177,11 +203,43 @@ pub fn run_to_end(
 /// evaluation's cells empty; which iterations are evaluated depends only on their number, so a
 /// resumed run writes the same rows.
 pub fn run_to_end_every(
+    trainer: Locked<RpoTrainer>,
+    dir: &Path,
+    evaluation_rollouts: usize,
+    eval_interval: usize,
+    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+) -> Result<serde_json::Value> {
+    run_to_end_every_or_stop(
+        trainer,
+        dir,
+        evaluation_rollouts,
+        eval_interval,
+        progress,
+        &StopFlag::new(),
+    )
+}
+
+/// [`run_to_end_every`], which also ends after the first iteration whose checkpoint is written
+/// once `stop` is set, with the error [`Stopped`] (the run resumes from there exactly).
+pub fn run_to_end_every_or_stop(
+    trainer: Locked<RpoTrainer>,
+    dir: &Path,
+    evaluation_rollouts: usize,
+    eval_interval: usize,
+    progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+    stop: &StopFlag,
+) -> Result<serde_json::Value> {
+    let (trainer, _lock) = trainer.into_parts();
+    catch_plant_failure(|| run_locked(trainer, dir, evaluation_rollouts, eval_interval, progress, stop))?
+}
+
+fn run_locked(
     mut trainer: RpoTrainer,
     dir: &Path,
     evaluation_rollouts: usize,
     eval_interval: usize,
     progress: &mut dyn FnMut(&RpoTrainer, Option<f64>),
+    stop: &StopFlag,
 ) -> Result<serde_json::Value> {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
@@ -201,6 +259,14 @@ pub fn run_to_end_every(
         episodes.flush()?;
         save_checkpoint(dir, &trainer)?;
         progress(&trainer, eval.as_ref().map(Evaluation::mean_return));
+        if let Some(signal) = stop.reason() {
+            return Err(Stopped {
+                dir: dir.to_path_buf(),
+                iteration: trainer.iteration(),
+                signal,
+            }
+            .into());
+        }
     }
     // The first reach of the target from the files (so that a resumed run reports the same).
     let text = std::fs::read_to_string(dir.join("metrics.csv"))?;

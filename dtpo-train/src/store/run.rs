@@ -1,11 +1,21 @@
 //! A training run on disk: `tree.json` (the best tree so far, replaced atomically), `metrics.csv`
 //! (one row per iteration), `config.json`, and `checkpoint.bin` (written after every iteration,
 //! so a killed run loses at most the iteration in flight and `--resume` continues it exactly).
+//!
+//! One process at a time: [`start`] and [`resume`] lock the directory ([`crate::store::lock`]) and
+//! return the trainer with the lock ([`Locked`]), which [`run_to_end`] holds until the run ends;
+//! a second process is refused with [`LockError::Held`](crate::store::lock::LockError::Held),
+//! naming the holder's pid. [`run_to_end_or_stop`] also ends the run after an iteration's
+//! checkpoint when asked ([`StopFlag`]), and a plant that fails (the gymnasium bridge died or
+//! timed out) is an error ([`PlantFailure`](crate::plant::PlantFailure)), not a panic.
 
 use crate::artifacts::{document, write_atomic};
 use crate::config::TrainConfig;
 use crate::dtpo::{Checkpoint, IterationMetrics, Trainer};
 use crate::plant::Plant;
+use crate::sim::failure::catch_plant_failure;
+use crate::store::lock::{DirLock, Locked};
+use crate::store::stop::{StopFlag, Stopped};
 use anyhow::{Context, Result, bail};
 use serde_json::{Map, Value, json};
 use std::fs::OpenOptions;
@@ -234,53 +244,90 @@ fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
 
 /// Starts a run in `dir` (which must not hold one already) on the registered plant
 /// `config.env_name`.
-pub fn start(config: TrainConfig, dir: &Path) -> Result<Trainer> {
+pub fn start(config: TrainConfig, dir: &Path) -> Result<Locked<Trainer>> {
     let plant = crate::registry::make(&config.env_name).map_err(anyhow::Error::msg)?;
     start_with_plant(config, plant, dir)
 }
 
 /// [`start`] on the caller's own plant (a registered one, or any `Env` wrapped in
 /// [`EnvPlant`](crate::plant::EnvPlant)); `config.env_name` must be its id.
-pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Trainer> {
-    if dir.join(CHECKPOINT).exists() {
-        bail!(
-            "{}: already holds a run; continue it with --resume {0}, or choose another --out",
-            dir.display()
-        );
-    }
+pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Locked<Trainer>> {
+    let refuse_a_run = || -> Result<()> {
+        if dir.join(CHECKPOINT).exists() {
+            bail!(
+                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
+                dir.display()
+            );
+        }
+        Ok(())
+    };
+    refuse_a_run()?;
     // The trainer first: a config that does not fit the plant leaves no empty directory behind.
-    let trainer = Trainer::with_plant(config, plant).map_err(anyhow::Error::msg)?;
+    let trainer = catch_plant_failure(|| Trainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    // The lock before anything is written; then again: a run may have started here meanwhile.
+    let lock = DirLock::acquire(dir)?;
+    refuse_a_run()?;
     let cfg = serde_json::to_string_pretty(trainer.config())? + "\n";
     write_atomic(&dir.join(CONFIG), cfg.as_bytes())?;
     write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes())?;
     save_checkpoint(dir, &trainer)?;
-    Ok(trainer)
+    Ok(Locked::new(trainer, lock))
 }
 
 /// Reopens a run in `dir` from its checkpoint, on the registered plant its config names.
-pub fn resume(dir: &Path) -> Result<Trainer> {
+pub fn resume(dir: &Path) -> Result<Locked<Trainer>> {
     resume_on(dir, Trainer::from_checkpoint)
 }
 
 /// [`resume`] on the caller's own plant: the same checks (the checkpoint must match the
 /// config.json beside it, and every size in it the config and `plant`), and a checkpoint written
 /// for another plant is refused, naming both.
-pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<Trainer> {
+pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<Locked<Trainer>> {
     resume_on(dir, |cp| Trainer::from_checkpoint_with_plant(cp, plant))
 }
 
-fn resume_on(dir: &Path, open: impl FnOnce(Checkpoint) -> Result<Trainer, String>) -> Result<Trainer> {
+fn resume_on(dir: &Path, open: impl FnOnce(Checkpoint) -> Result<Trainer, String>) -> Result<Locked<Trainer>> {
+    if !dir.join(CHECKPOINT).is_file() {
+        // Not a run directory: say so (and leave no lock file in it).
+        load_checkpoint(dir)?;
+    }
+    // The lock before the checkpoint is read: a live run's is not resumed beside it.
+    let lock = DirLock::acquire(dir)?;
     let cp = load_checkpoint(dir)?;
     check_config_matches(dir, &cp.config)?;
     let rows = cp.iteration;
-    let trainer = open(cp).map_err(|e| anyhow::anyhow!("{}: {e}", dir.join(CHECKPOINT).display()))?;
+    let trainer =
+        catch_plant_failure(|| open(cp))?.map_err(|e| anyhow::anyhow!("{}: {e}", dir.join(CHECKPOINT).display()))?;
     truncate_metrics(&dir.join(METRICS), rows)?;
-    Ok(trainer)
+    Ok(Locked::new(trainer, lock))
 }
 
 /// Runs `trainer` to the end in `dir`, then evaluates the best tree and writes the final tree.json.
-pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress) -> Result<RunSummary> {
+/// The directory stays locked until it returns; a failed plant is an error
+/// ([`PlantFailure`](crate::plant::PlantFailure)), the last checkpoint intact.
+pub fn run_to_end(trainer: Locked<Trainer>, dir: &Path, progress: &mut dyn Progress) -> Result<RunSummary> {
+    run_to_end_or_stop(trainer, dir, progress, &StopFlag::new())
+}
+
+/// [`run_to_end`], which also ends after the first iteration whose checkpoint is written once
+/// `stop` is set, with the error [`Stopped`] (the run resumes from there exactly).
+pub fn run_to_end_or_stop(
+    trainer: Locked<Trainer>,
+    dir: &Path,
+    progress: &mut dyn Progress,
+    stop: &StopFlag,
+) -> Result<RunSummary> {
+    let (trainer, _lock) = trainer.into_parts();
+    catch_plant_failure(|| run_to_end_locked(trainer, dir, progress, stop))?
+}
+
+fn run_to_end_locked(
+    mut trainer: Trainer,
+    dir: &Path,
+    progress: &mut dyn Progress,
+    stop: &StopFlag,
+) -> Result<RunSummary> {
     let metrics_path = dir.join(METRICS);
     let mut metrics = OpenOptions::new()
         .append(true)
@@ -294,6 +341,14 @@ pub fn run_to_end(mut trainer: Trainer, dir: &Path, progress: &mut dyn Progress)
         }
         save_checkpoint(dir, &trainer)?;
         progress.iteration(&trainer, &m);
+        if let Some(signal) = stop.reason() {
+            return Err(Stopped {
+                dir: dir.to_path_buf(),
+                iteration: trainer.iteration(),
+                signal,
+            }
+            .into());
+        }
     }
     metrics.flush()?;
     save_checkpoint(dir, &trainer)?;

@@ -305,6 +305,12 @@ fn path_margin(doc: &TreeDocument, x: &[f32]) -> f64 {
 /// `dtpo-train polish`: coordinate search on the leaf means; writes the tree with the final
 /// evaluation on held-out start states recorded beside the search's figures.
 pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize) -> Result<()> {
+    // Into a run directory only while no other process writes it.
+    let out_dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let _lock = crate::store::lock::lock_if_run_dir(out_dir)?;
     let LoadedTree {
         policy,
         encoding,
