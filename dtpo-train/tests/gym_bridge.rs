@@ -343,3 +343,54 @@ fn ppo_and_polish_run_through_the_bridge() {
         dtpo_train::polish::polish(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, 1, 3, 1, 5).unwrap();
     assert!(report.search_after >= report.search_before, "{report:?}");
 }
+
+/// `sitecustomize.py` for the bridge's Python: with `DTPO_TEST_HANG_AFTER=N` in its environment,
+/// CartPole's `step` sleeps for an hour from the (N+1)-th call on.
+const HANG: &str = r#"
+import os
+_after = int(os.environ.get("DTPO_TEST_HANG_AFTER", "0"))
+if _after:
+    import time
+    from gymnasium.envs.classic_control import cartpole
+    _step = cartpole.CartPoleEnv.step
+    _calls = [0]
+    def _hanging_step(self, action):
+        _calls[0] += 1
+        if _calls[0] > _after:
+            time.sleep(3600)
+        return _step(self, action)
+    cartpole.CartPoleEnv.step = _hanging_step
+"#;
+
+#[test]
+fn a_bridge_that_hangs_in_step_is_killed_at_the_deadline_and_the_run_resumes_to_the_same_tree() {
+    if !gym_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, part) = (tmp.path().join("whole"), tmp.path().join("part"));
+    ok(&dtpo_train(&cartpole_args(whole.to_str().unwrap(), "6")));
+
+    let site = tmp.path().join("site");
+    std::fs::create_dir(&site).unwrap();
+    std::fs::write(site.join("sitecustomize.py"), HANG).unwrap();
+    let mut args = cartpole_args(part.to_str().unwrap(), "6");
+    args.extend(["--bridge-timeout", "3"]);
+    let started = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(&args)
+        .env("PYTHONPATH", &site)
+        .env("DTPO_TEST_HANG_AFTER", "2500")
+        .output()
+        .unwrap();
+    let waited = started.elapsed();
+    refused(&out, &["gymnasium bridge", "did not answer", "within 3 s", "--resume"]);
+    assert!(waited < Duration::from_secs(50), "{waited:?}");
+    let done = dtpo_train::store::run::load_checkpoint(&part).unwrap().iteration;
+    assert!((1..6).contains(&done), "stopped mid-run at its checkpoint: {done}");
+
+    ok(&dtpo_train(&["train", "--resume", part.to_str().unwrap(), "--quiet"]));
+    let (a, b) = (tree_of(&whole), tree_of(&part));
+    assert_eq!(a["tree"], b["tree"]);
+    assert_eq!(a["training"]["final_evaluation"], b["training"]["final_evaluation"]);
+}

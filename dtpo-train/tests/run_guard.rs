@@ -1,0 +1,269 @@
+//! Runs that nothing can corrupt or hang (issue 22): one process per run directory, SIGTERM and
+//! SIGINT stopping after a checkpoint with the shell's exit codes, and a full disk refused in one
+//! line with the previous checkpoint loadable. (A bridge past its deadline: `gym_bridge.rs`.)
+
+#![cfg(unix)]
+
+mod common;
+
+use common::{dtpo_train, refused, stderr};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A small Pendulum run of `iterations` into `dir` (no polish: its final search is slow).
+fn pendulum_args(dir: &Path, iterations: usize) -> Vec<String> {
+    let mut args: Vec<String> = ["train", "--env", "Pendulum-v1", "--out"].map(String::from).to_vec();
+    args.push(dir.display().to_string());
+    for (flag, value) in [
+        ("--max-iterations", iterations.to_string()),
+        ("--simulation-steps", "1000".into()),
+        ("--max-leaf-nodes", "8".into()),
+        ("--eval-interval", "2".into()),
+        ("--eval-episodes", "3".into()),
+        ("--evaluation-rollouts", "20".into()),
+        ("--polish-episodes", "0".into()),
+    ] {
+        args.extend([flag.to_owned(), value]);
+    }
+    args.push("--quiet".into());
+    args
+}
+
+fn spawn(args: &[String]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn run(args: &[String]) -> Output {
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    dtpo_train(&args)
+}
+
+fn ok(out: &Output) {
+    assert!(out.status.success(), "{}", stderr(out));
+}
+
+/// Waits until `dir`'s metrics.csv has `rows` data rows (so that many checkpoints are written).
+fn wait_for_rows(dir: &Path, rows: usize, child: &mut Child) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let metrics = dir.join("metrics.csv");
+    while std::fs::read_to_string(&metrics).map_or(0, |t| t.lines().count()) < rows + 1 {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before {rows} rows");
+        assert!(Instant::now() < deadline, "the run made no progress");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn signal(child: &Child, name: &str) {
+    let status = Command::new("kill")
+        .args([&format!("-{name}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// metrics.csv without its wall-seconds column.
+fn rows(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut cells: Vec<&str> = l.split(',').collect();
+            cells.remove(2);
+            cells.join(",")
+        })
+        .collect()
+}
+
+fn tree_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("tree.json")).unwrap()).unwrap()
+}
+
+fn same_run(whole: &Path, part: &Path) {
+    let (a, b) = (tree_of(whole), tree_of(part));
+    assert_eq!(a["tree"], b["tree"]);
+    assert_eq!(a["training"]["final_evaluation"], b["training"]["final_evaluation"]);
+    assert_eq!(rows(whole), rows(part));
+}
+
+#[test]
+fn a_live_run_directory_is_refused_to_a_second_process_naming_its_pid_until_the_holder_dies() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let mut live = spawn(&pendulum_args(&dir, 400));
+    wait_for_rows(&dir, 1, &mut live);
+    let pid = format!("pid {}", live.id());
+    let shown = dir.display().to_string();
+    // --resume, --out and polish into it are refused (exit 2, one line naming the directory and pid).
+    refused(
+        &dtpo_train(&["train", "--resume", &shown, "--quiet"]),
+        &[&shown, &pid, "in use"],
+    );
+    refused(&run(&pendulum_args(&dir, 3)), &[&shown, "--resume"]);
+    let tree = dir.join("tree.json");
+    let polished = dir.join("polished.json");
+    refused(
+        &dtpo_train(&[
+            "polish",
+            tree.to_str().unwrap(),
+            "--out",
+            polished.to_str().unwrap(),
+            "--episodes",
+            "2",
+        ]),
+        &[&shown, &pid],
+    );
+    assert!(!polished.exists());
+    // The lock dies with its process: after kill -9 the run resumes at once.
+    signal(&live, "KILL");
+    live.wait().unwrap();
+    let mut again = spawn(&["train".into(), "--resume".into(), shown.clone(), "--quiet".into()]);
+    let holder = again.id().to_string();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::fs::read_to_string(dir.join(".lock")).unwrap_or_default().trim() != holder {
+        assert!(again.try_wait().unwrap().is_none(), "the resume ended");
+        assert!(Instant::now() < deadline, "the resume did not take the lock");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    again.kill().unwrap();
+    again.wait().unwrap();
+}
+
+#[test]
+fn two_trains_started_together_on_one_new_directory_one_runs_and_one_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let args = pendulum_args(&dir, 2);
+    let (a, b) = (spawn(&args), spawn(&args));
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let (won, lost) = if a.status.success() { (a, b) } else { (b, a) };
+    ok(&won);
+    refused(&lost, &[&dir.display().to_string()]);
+    assert!(dir.join("summary.json").exists());
+}
+
+#[test]
+fn sigterm_and_sigint_stop_after_a_checkpoint_and_the_resumed_run_ends_as_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, part) = (tmp.path().join("whole"), tmp.path().join("part"));
+    const ITERATIONS: usize = 30;
+    ok(&run(&pendulum_args(&whole, ITERATIONS)));
+
+    let mut child = spawn(&pendulum_args(&part, ITERATIONS));
+    wait_for_rows(&part, 1, &mut child);
+    signal(&child, "TERM");
+    let out = child.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(143), "{message}");
+    assert_eq!(message.lines().count(), 1, "{message}");
+    let resume = format!("dtpo-train train --resume {}", part.display());
+    assert!(message.contains("SIGTERM") && message.contains(&resume), "{message}");
+    assert!(!part.join("summary.json").exists(), "stopped before the end");
+    let done = dtpo_train::store::run::load_checkpoint(&part).unwrap().iteration;
+    assert!((1..ITERATIONS).contains(&done), "{done}");
+
+    // Ctrl-C: the same, with 130.
+    let mut child = spawn(&[
+        "train".into(),
+        "--resume".into(),
+        part.display().to_string(),
+        "--quiet".into(),
+    ]);
+    wait_for_rows(&part, done + 1, &mut child);
+    signal(&child, "INT");
+    let out = child.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{message}");
+    assert!(message.contains("SIGINT") && message.contains(&resume), "{message}");
+
+    ok(&dtpo_train(&["train", "--resume", part.to_str().unwrap(), "--quiet"]));
+    same_run(&whole, &part);
+}
+
+/// A tmpfs mounted at a new directory, unmounted on drop.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    /// `None` (with the reason printed) where this process may not mount.
+    fn mount(at: PathBuf, size: &str) -> Option<Tmpfs> {
+        std::fs::create_dir_all(&at).unwrap();
+        let out = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(&at)
+            .output();
+        match out {
+            Ok(o) if o.status.success() => Some(Tmpfs(at)),
+            Ok(o) => {
+                eprintln!("skipped: cannot mount a tmpfs ({})", stderr(&o).trim());
+                None
+            }
+            Err(e) => {
+                eprintln!("skipped: cannot run mount ({e})");
+                None
+            }
+        }
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_is_one_line_with_exit_code_2_and_the_last_checkpoint_stays_loadable() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Too small for a first checkpoint: refused at the start.
+    let Some(tiny) = Tmpfs::mount(tmp.path().join("tiny"), "64k") else {
+        return;
+    };
+    let line = refused(
+        &run(&pendulum_args(&tiny.0.join("run"), 3)),
+        &["No space left on device"],
+    );
+    assert!(!line.contains("panicked"), "{line}");
+    drop(tiny);
+
+    // Full mid-run: the checkpoint before stays whole.
+    let Some(fs) = Tmpfs::mount(tmp.path().join("fs"), "4m") else {
+        return;
+    };
+    let dir = fs.0.join("run");
+    let mut child = spawn(&pendulum_args(&dir, 400));
+    wait_for_rows(&dir, 2, &mut child);
+    let mut filler = std::fs::File::create(fs.0.join("filler")).unwrap();
+    let block = vec![0u8; 4096];
+    while std::io::Write::write_all(&mut filler, &block).is_ok() {}
+    let out = child.wait_with_output().unwrap();
+    let line = refused(&out, &["No space left on device", &dir.display().to_string()]);
+    assert!(!line.contains("panicked"), "{line}");
+    let checkpoint = dtpo_train::store::run::load_checkpoint(&dir).unwrap();
+    assert!(checkpoint.iteration >= 1, "{}", checkpoint.iteration);
+    // No half-written file: the run's files, and its temporary files gone.
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let allowed = [".lock", "checkpoint.bin", "config.json", "metrics.csv", "tree.json"];
+    assert!(names.iter().all(|n| allowed.contains(&n.as_str())), "{names:?}");
+    serde_json::from_slice::<serde_json::Value>(&std::fs::read(dir.join("tree.json")).unwrap()).unwrap();
+    // With room again the run goes on from that checkpoint.
+    drop(filler);
+    std::fs::remove_file(fs.0.join("filler")).unwrap();
+    let mut resumed = spawn(&[
+        "train".into(),
+        "--resume".into(),
+        dir.display().to_string(),
+        "--quiet".into(),
+    ]);
+    wait_for_rows(&dir, checkpoint.iteration + 1, &mut resumed);
+    resumed.kill().unwrap();
+    resumed.wait().unwrap();
+}
