@@ -267,3 +267,121 @@ fn a_full_disk_is_one_line_with_exit_code_2_and_the_last_checkpoint_stays_loadab
     resumed.kill().unwrap();
     resumed.wait().unwrap();
 }
+
+#[test]
+fn a_sweep_on_a_locked_directory_is_refused_before_any_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let _held = dtpo_train::store::lock::DirLock::acquire(tmp.path()).unwrap();
+    let root = tmp.path().display().to_string();
+    let out = dtpo_train(&[
+        "sweep",
+        "--study",
+        "comparison",
+        "--seeds",
+        "1",
+        "--max-iterations",
+        "1",
+        "--out",
+        &root,
+    ]);
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{message}");
+    let last = message.lines().last().unwrap_or_default();
+    assert!(
+        last.contains(&root) && last.contains(&format!("pid {}", std::process::id())),
+        "{message}"
+    );
+    let entries = std::fs::read_dir(tmp.path()).unwrap().count();
+    assert_eq!(entries, 1, "nothing but the lock file");
+}
+
+/// Pendulum, whose process "dies" (a [`PlantFailure`](dtpo_train::plant::PlantFailure)) once
+/// `left` steps are spent, across all its copies.
+#[derive(Debug)]
+struct Failing {
+    inner: Box<dyn dtpo_train::plant::Plant>,
+    left: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl dtpo_train::plant::Plant for Failing {
+    fn id(&self) -> String {
+        self.inner.id()
+    }
+    fn features(&self) -> Vec<String> {
+        self.inner.features()
+    }
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+    fn actions(&self) -> dtpo_train::plant::Actions {
+        self.inner.actions()
+    }
+    fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        self.inner.observation_bounds()
+    }
+    fn max_episode_steps(&self) -> u32 {
+        self.inner.max_episode_steps()
+    }
+    fn reward_threshold(&self) -> Option<f64> {
+        self.inner.reward_threshold()
+    }
+    fn reset(&mut self, rng: &mut dtpo_train::rng::TrainRng, obs: &mut [f32]) {
+        self.inner.reset(rng, obs)
+    }
+    fn save(&self) -> dtpo_train::plant::PlantState {
+        self.inner.save()
+    }
+    fn restore(&mut self, state: &dtpo_train::plant::PlantState) -> Result<(), String> {
+        self.inner.restore(state)
+    }
+    fn observation(&self, obs: &mut [f32]) {
+        self.inner.observation(obs)
+    }
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> dtpo_train::plant::Transition {
+        use std::sync::atomic::Ordering;
+        if self.left.fetch_sub(1, Ordering::SeqCst) == 0 {
+            self.left.store(0, Ordering::SeqCst);
+            dtpo_train::sim::failure::fail("the simulator process exited".into());
+        }
+        self.inner.step(action, obs)
+    }
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<dtpo_train::plant::PlantState, String> {
+        self.inner.state_from_json(value)
+    }
+    fn clone_box(&self) -> Box<dyn dtpo_train::plant::Plant> {
+        Box::new(Failing {
+            inner: self.inner.clone_box(),
+            left: std::sync::Arc::clone(&self.left),
+        })
+    }
+}
+
+#[test]
+fn a_failing_plant_is_an_error_from_the_library_its_checkpoint_intact_and_the_directory_unlocked() {
+    use dtpo_train::config::{Algo, Preset, TrainConfig};
+    use dtpo_train::store::run;
+    let mut config = TrainConfig::for_env("Pendulum-v1", Preset::Default, Algo::DtpoC);
+    (config.simulation_steps, config.max_iterations, config.max_leaf_nodes) = (1000, 6, 4);
+    (config.eval_interval, config.eval_episodes, config.evaluation_rollouts) = (2, 3, 5);
+    config.polish_episodes = 0;
+    let dir = tempfile::tempdir().unwrap();
+    let plant = |steps: usize| {
+        Box::new(Failing {
+            inner: dtpo_train::registry::make("Pendulum-v1").unwrap(),
+            left: std::sync::Arc::new(steps.into()),
+        })
+    };
+    let trainer = run::start_with_plant(config, plant(2500), dir.path()).unwrap();
+    let err = run::run_to_end(trainer, dir.path(), &mut run::Silent).unwrap_err();
+    let failure = err
+        .downcast_ref::<dtpo_train::plant::PlantFailure>()
+        .expect("a PlantFailure");
+    assert_eq!(failure.0, "the simulator process exited");
+    let done = run::load_checkpoint(dir.path()).unwrap().iteration;
+    assert!((1..6).contains(&done), "{done}");
+    // The lock went with the trainer: the run resumes in this process, and ends.
+    let again = run::resume_with_plant(dir.path(), plant(usize::MAX)).unwrap();
+    assert_eq!(again.iteration(), done);
+    let summary = run::run_to_end(again, dir.path(), &mut run::Silent).unwrap();
+    assert_eq!(summary.iterations, 6);
+}
