@@ -385,3 +385,49 @@ fn a_failing_plant_is_an_error_from_the_library_its_checkpoint_intact_and_the_di
     let summary = run::run_to_end(again, dir.path(), &mut run::Silent).unwrap();
     assert_eq!(summary.iterations, 6);
 }
+
+#[test]
+fn a_ppo_run_stops_on_sigterm_after_a_checkpoint_and_resumes_to_the_same_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, part) = (tmp.path().join("whole"), tmp.path().join("part"));
+    let flags = ["--eval-interval", "5", "--evaluation-rollouts", "5", "--quiet"].map(String::from);
+    let args = |dir: &Path| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "train",
+            "--algo",
+            "ppo",
+            "--env",
+            "CartPole-v1",
+            "--total-timesteps",
+            "20480",
+        ]
+        .map(String::from)
+        .to_vec();
+        a.extend(["--out".into(), dir.display().to_string()]);
+        a.extend(flags.iter().cloned());
+        a
+    };
+    ok(&run(&args(&whole)));
+    let mut child = spawn(&args(&part));
+    wait_for_rows(&part, 1, &mut child);
+    signal(&child, "TERM");
+    let out = child.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(143), "{message}");
+    assert_eq!(message.lines().count(), 1, "{message}");
+    assert!(
+        message.contains(&format!("dtpo-train train --resume {}", part.display())),
+        "{message}"
+    );
+    assert!(!part.join("summary.json").exists());
+    let mut resume = vec!["train".to_owned(), "--resume".into(), part.display().to_string()];
+    resume.extend(flags.iter().cloned());
+    ok(&run(&resume));
+    assert_eq!(rows(&whole), rows(&part));
+    let episodes = |d: &Path| std::fs::read_to_string(d.join("episodes.csv")).unwrap();
+    assert_eq!(episodes(&whole), episodes(&part));
+    let summary = |d: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap()
+    };
+    assert_eq!(summary(&whole)["returns"], summary(&part)["returns"]);
+}
