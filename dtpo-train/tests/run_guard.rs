@@ -269,21 +269,32 @@ fn a_full_disk_is_one_line_with_exit_code_2_and_the_last_checkpoint_stays_loadab
 }
 
 #[test]
-fn a_sweep_on_a_locked_directory_is_refused_before_any_run() {
+fn a_sweep_on_a_locked_directory_is_refused_before_any_run_and_its_runs_lock_their_own() {
     let tmp = tempfile::tempdir().unwrap();
-    let _held = dtpo_train::store::lock::DirLock::acquire(tmp.path()).unwrap();
+    let held = dtpo_train::store::lock::DirLock::acquire(tmp.path()).unwrap();
     let root = tmp.path().display().to_string();
-    let out = dtpo_train(&[
-        "sweep",
-        "--study",
-        "comparison",
-        "--seeds",
-        "1",
-        "--max-iterations",
-        "1",
-        "--out",
-        &root,
-    ]);
+    let sweep = || {
+        dtpo_train(&[
+            "sweep",
+            "--study",
+            "comparison",
+            "--seeds",
+            "1",
+            "--max-iterations",
+            "1",
+            "--simulation-steps",
+            "500",
+            "--evaluation-rollouts",
+            "2",
+            "--total-timesteps",
+            "2048",
+            "--jobs",
+            "2",
+            "--out",
+            &root,
+        ])
+    };
+    let out = sweep();
     let message = stderr(&out);
     assert_eq!(out.status.code(), Some(2), "{message}");
     let last = message.lines().last().unwrap_or_default();
@@ -293,6 +304,16 @@ fn a_sweep_on_a_locked_directory_is_refused_before_any_run() {
     );
     let entries = std::fs::read_dir(tmp.path()).unwrap().count();
     assert_eq!(entries, 1, "nothing but the lock file");
+    // Unlocked, the sweep runs: its `train` children lock their own directories below its own.
+    drop(held);
+    ok(&sweep());
+    for setting in ["dtpo-c", "ppo", "rpo"] {
+        let run = tmp.path().join(setting).join("seed1");
+        assert!(
+            run.join("summary.json").exists() && run.join(".lock").exists(),
+            "{setting}"
+        );
+    }
 }
 
 /// Pendulum, whose process "dies" (a [`PlantFailure`](dtpo_train::plant::PlantFailure)) once
