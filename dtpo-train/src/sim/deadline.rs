@@ -2,9 +2,9 @@
 //! environment whose `step` never returns, a Python that stopped reading) cannot hang the
 //! trainer.
 //!
-//! A thread reads the bridge's stdout frame by frame (`u32` length, status byte, payload) and
-//! hands each to the trainer through a channel, which waits at most the deadline
-//! ([`FrameReader::recv`]). Past it the bridge is killed, which ends the thread's read.
+//! The bridge's stdout is read frame by frame (`u32` length, status byte, payload), each read
+//! preceded by a `poll(2)` that waits at most until the request's deadline
+//! ([`FrameReader::recv`]); past it the bridge is killed.
 //!
 //! The deadline is [`GymOptions::timeout`]: given to
 //! [`GymPlant::spawn_with`](crate::sim::gym::GymPlant::spawn_with), or else the process-wide
@@ -12,10 +12,11 @@
 //! [`set_default_timeout`] (`dtpo-train --bridge-timeout`) says otherwise: plants made by name
 //! deep inside a resume or an `eval` get it too.
 
-use std::io::Read;
+use rustix::event::{PollFd, PollFlags, Timespec, poll};
+use std::io::{BufReader, Read};
+use std::os::fd::AsFd;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The default deadline of a bridge request.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(60);
@@ -86,50 +87,66 @@ pub(crate) enum RecvError {
     Io(std::io::Error),
 }
 
-/// Replies read by a thread, received with a deadline.
+/// The bridge's stdout, read frame by frame with a deadline: `poll(2)` waits (at most until the
+/// deadline) whenever the buffer is empty, then a read takes what has come. The trainer's thread
+/// waits itself, as it did in a blocking read: no thread hands the replies over.
 #[derive(Debug)]
-pub(crate) struct FrameReader {
-    replies: Receiver<std::io::Result<(u8, Vec<u8>)>>,
-    /// Spent reply buffers go back to the thread, to be filled again.
-    spent: Sender<Vec<u8>>,
+pub(crate) struct FrameReader<R> {
+    pipe: BufReader<R>,
 }
 
-impl FrameReader {
-    /// Reads frames from `pipe` on a thread of its own until it closes or fails.
-    pub(crate) fn spawn(mut pipe: impl Read + Send + 'static) -> Self {
-        let (tx, replies) = channel();
-        let (spent, buffers) = channel::<Vec<u8>>();
-        std::thread::spawn(move || {
-            loop {
-                let mut head = [0u8; 5];
-                let frame = pipe.read_exact(&mut head).and_then(|()| {
-                    let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
-                    let mut body = buffers.try_recv().unwrap_or_default();
-                    body.clear();
-                    body.resize(n.saturating_sub(1), 0);
-                    pipe.read_exact(&mut body)?;
-                    Ok((head[4], body))
-                });
-                let failed = frame.is_err();
-                if tx.send(frame).is_err() || failed {
-                    return;
-                }
-            }
-        });
-        FrameReader { replies, spent }
+impl<R: Read + AsFd> FrameReader<R> {
+    /// Reads frames from `pipe`.
+    pub(crate) fn new(pipe: R) -> Self {
+        FrameReader {
+            pipe: BufReader::new(pipe),
+        }
     }
 
-    /// The next reply (status byte and payload) into `reply`, waiting at most `timeout`.
+    /// The next reply (status byte and payload) into `reply`, waiting at most `timeout` in all.
     pub(crate) fn recv(&mut self, timeout: Duration, reply: &mut Vec<u8>) -> Result<u8, RecvError> {
-        match self.replies.recv_timeout(timeout) {
-            Ok(Ok((status, body))) => {
-                let old = std::mem::replace(reply, body);
-                let _ = self.spent.send(old);
-                Ok(status)
+        let deadline = Instant::now() + timeout;
+        let mut head = [0u8; 5];
+        self.read_exact(&mut head, deadline)?;
+        let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+        reply.clear();
+        reply.resize(n.saturating_sub(1), 0);
+        self.read_exact(reply, deadline)?;
+        Ok(head[4])
+    }
+
+    fn read_exact(&mut self, buf: &mut [u8], deadline: Instant) -> Result<(), RecvError> {
+        let mut filled = 0;
+        while filled < buf.len() {
+            if self.pipe.buffer().is_empty() {
+                self.wait(deadline)?;
             }
-            Ok(Err(e)) => Err(RecvError::Io(e)),
-            Err(RecvTimeoutError::Timeout) => Err(RecvError::Timeout),
-            Err(RecvTimeoutError::Disconnected) => Err(RecvError::Io(std::io::ErrorKind::UnexpectedEof.into())),
+            match self.pipe.read(&mut buf[filled..]) {
+                Ok(0) => return Err(RecvError::Io(std::io::ErrorKind::UnexpectedEof.into())),
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(RecvError::Io(e)),
+            }
+        }
+        Ok(())
+    }
+
+    /// Until the pipe is readable (or closed: the read says so), or the deadline.
+    fn wait(&self, deadline: Instant) -> Result<(), RecvError> {
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(RecvError::Timeout);
+            }
+            let left = Timespec::try_from(left.min(Duration::from_secs(86_400)))
+                .map_err(|_| RecvError::Io(std::io::ErrorKind::InvalidInput.into()))?;
+            let mut fds = [PollFd::new(self.pipe.get_ref(), PollFlags::IN)];
+            match poll(&mut fds, Some(&left)) {
+                Ok(0) => {}
+                Ok(_) => return Ok(()),
+                Err(rustix::io::Errno::INTR) => {}
+                Err(e) => return Err(RecvError::Io(e.into())),
+            }
         }
     }
 }
@@ -146,13 +163,13 @@ mod tests {
     #[test]
     fn replies_arrive_and_silence_times_out() {
         let (r, mut w) = std::io::pipe().unwrap();
-        let mut reader = FrameReader::spawn(r);
+        let mut reader = FrameReader::new(r);
         let mut reply = Vec::new();
         use std::io::Write as _;
         w.write_all(&[3, 0, 0, 0, 0, b'a', b'b']).unwrap();
         assert_eq!(reader.recv(Duration::from_secs(5), &mut reply).unwrap(), 0);
         assert_eq!(reply, b"ab");
-        let t = std::time::Instant::now();
+        let t = Instant::now();
         assert!(matches!(
             reader.recv(Duration::from_millis(50), &mut reply),
             Err(RecvError::Timeout)

@@ -37,7 +37,7 @@ use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -155,8 +155,8 @@ struct Bridge {
     child: Child,
     /// `None` once closed (on drop).
     stdin: Option<ChildStdin>,
-    /// The replies, read on a thread of their own so that each waits at most `timeout`.
-    replies: FrameReader,
+    /// The replies, each waited for at most `timeout`.
+    replies: FrameReader<ChildStdout>,
     timeout: Duration,
     /// A reply has come (the first request is allowed [`STARTUP_TIMEOUT`] at least).
     answered: bool,
@@ -223,7 +223,7 @@ impl Bridge {
         Ok(Bridge {
             child,
             stdin: Some(stdin),
-            replies: FrameReader::spawn(stdout),
+            replies: FrameReader::new(stdout),
             timeout: options.timeout,
             answered: false,
             stderr_tail,
