@@ -16,6 +16,10 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Seconds the gymnasium bridge may take to answer one request before it is killed (and the
+    /// run exits with 2, its last checkpoint kept) [default: $DTPO_BRIDGE_TIMEOUT, else 60].
+    #[arg(long, global = true, value_name = "SECS", value_parser = dtpo_train::sim::deadline::parse_seconds)]
+    pub bridge_timeout: Option<std::time::Duration>,
 }
 
 #[derive(Debug, Subcommand)]

@@ -9,40 +9,45 @@ use cli::{Cli, Command, SweepArgs, TrainArgs};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::plant::PlantFailure;
 use dtpo_train::store::layout::{RunKind, run_kind};
+use dtpo_train::store::stop::{StopFlag, Stopped};
 use dtpo_train::store::{baseline_run, run};
 use dtpo_train::tools::commands;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // A plant in another process (the gymnasium bridge) that dies mid-run panics with a
-    // `PlantFailure` (its `step` cannot return an error); that is reported like any other error,
-    // in one line with exit code 2, and a training run's last checkpoint is intact.
+    if let Some(timeout) = cli.bridge_timeout {
+        dtpo_train::sim::deadline::set_default_timeout(timeout);
+    }
+    // A plant in another process (the gymnasium bridge) that dies or times out mid-run fails
+    // with a `PlantFailure`: returned as an error by the library's run entry points, unwound
+    // (without the panic hook) out of the others. Either way it is reported like any other
+    // error, in one line with exit code 2, and a training run's last checkpoint is intact.
     let resume_hint = match &cli.command {
         Command::Train(a) => a.resume.clone().or_else(|| a.out.clone()),
         _ => None,
     };
-    let default_hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        if info.payload().downcast_ref::<PlantFailure>().is_none() {
-            default_hook(info);
-        }
-    }));
     let result = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dispatch(cli))) {
         Ok(result) => result,
         Err(payload) => match payload.downcast::<PlantFailure>() {
-            Ok(failure) => Err(match resume_hint {
-                Some(dir) => anyhow::anyhow!(
-                    "{failure}; the run is kept at its last checkpoint: dtpo-train train --resume {}",
-                    dir.display()
-                ),
-                None => anyhow::anyhow!("{failure}"),
-            }),
+            Ok(failure) => Err(anyhow::Error::new(*failure)),
             Err(other) => std::panic::resume_unwind(other),
         },
     };
+    let result = result.map_err(|e| match (&resume_hint, e.downcast_ref::<PlantFailure>()) {
+        (Some(dir), Some(failure)) => anyhow::anyhow!(
+            "{failure}; the run is kept at its last checkpoint: dtpo-train train --resume {}",
+            dir.display()
+        ),
+        _ => e,
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // SIGINT/SIGTERM: one line saying how to resume, and the shell's 130/143.
+        Err(e) if e.downcast_ref::<Stopped>().is_some() => {
+            eprintln!("dtpo-train: {e}");
+            ExitCode::from(e.downcast_ref::<Stopped>().map_or(1, Stopped::exit_code))
+        }
         Err(e) => {
             eprintln!("dtpo-train: {e:#}");
             ExitCode::from(2)
@@ -106,7 +111,7 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
     Ok(())
 }
 
-fn train_baseline(args: &TrainArgs) -> Result<()> {
+fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
     let (trainer, dir, evaluations) = match &args.resume {
         Some(dir) => (
             baseline_run::resume(dir)?,
@@ -132,13 +137,21 @@ fn train_baseline(args: &TrainArgs) -> Result<()> {
         indicatif::ProgressBar::new(total)
     };
     let (episodes, every) = (evaluations.evaluation_rollouts, evaluations.eval_interval);
-    let summary = baseline_run::run_to_end_every(trainer, &dir, episodes, every, &mut |t, ret| {
-        bar.set_position(t.iteration() as u64);
-        if let Some(r) = ret {
-            bar.set_message(format!("eval return {r:.1}"));
-        }
-    })?;
+    let summary = baseline_run::run_to_end_every_or_stop(
+        trainer,
+        &dir,
+        episodes,
+        every,
+        &mut |t, ret| {
+            bar.set_position(t.iteration() as u64);
+            if let Some(r) = ret {
+                bar.set_message(format!("eval return {r:.1}"));
+            }
+        },
+        stop,
+    );
     bar.finish_and_clear();
+    let summary = summary?;
     let mut summary = summary;
     if let Some(obj) = summary.as_object_mut() {
         obj.remove("returns");
@@ -148,9 +161,11 @@ fn train_baseline(args: &TrainArgs) -> Result<()> {
 }
 
 fn train(args: TrainArgs) -> Result<()> {
+    // From here on SIGINT/SIGTERM stop the run after an iteration's checkpoint.
+    let stop = dtpo_train::tools::signals::stop_on_signals()?;
     let resuming_baseline = args.resume.as_deref().and_then(run_kind) == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
-        return train_baseline(&args);
+        return train_baseline(&args, &stop);
     }
     let (trainer, dir) = match &args.resume {
         Some(dir) => (run::resume(dir)?, dir.clone()),
@@ -160,8 +175,9 @@ fn train(args: TrainArgs) -> Result<()> {
         }
     };
     let mut progress = commands::ProgressBar::new(&trainer, args.quiet);
-    let summary = run::run_to_end(trainer, &dir, &mut progress)?;
+    let summary = run::run_to_end_or_stop(trainer, &dir, &mut progress, &stop);
     progress.finish();
+    let summary = summary?;
     println!(
         "{}",
         serde_json::json!({

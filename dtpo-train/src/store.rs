@@ -7,4 +7,6 @@ pub mod artifacts;
 pub mod baseline_run;
 pub mod checkpoint_file;
 pub mod layout;
+pub mod lock;
 pub mod run;
+pub mod stop;

@@ -3,3 +3,4 @@
 //! `cli`).
 
 pub mod commands;
+pub mod signals;
