@@ -76,6 +76,11 @@ pub enum SigmaMode {
 /// Where the reference's σ schedule starts to decay.
 pub const PAPER_SIGMA_DECAY_START: f64 = 0.75;
 
+/// The most episodes an in-training evaluation may have (`--eval-episodes`): their start states
+/// are drawn when a run starts or resumes, so a checkpoint asking for 2^40 would otherwise abort
+/// the trainer for want of memory.
+pub const MAX_EVAL_EPISODES: usize = 100_000;
+
 fn paper_sigma_decay_start() -> f64 {
     PAPER_SIGMA_DECAY_START
 }
@@ -302,6 +307,9 @@ impl TrainConfig {
         }
         if self.eval_interval == 0 || self.eval_episodes == 0 || self.evaluation_rollouts == 0 {
             return fail("--eval-interval, --eval-episodes and --evaluation-rollouts must be at least 1");
+        }
+        if self.eval_episodes > MAX_EVAL_EPISODES {
+            return Err(format!("--eval-episodes must be at most {MAX_EVAL_EPISODES}"));
         }
         if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
             return fail("--reward-scale must be a positive number");

@@ -979,6 +979,16 @@ mod tests {
     }
 
     #[test]
+    fn a_checkpoint_asking_for_endless_selection_episodes_is_refused_not_allocated() {
+        // Found by dtpo-fuzz: the selection start states are drawn on resume, so a checkpoint
+        // with a huge eval_episodes aborted the trainer (memory allocation failed).
+        let mut cp = Trainer::new(tiny(Algo::DtpoC)).unwrap().checkpoint();
+        cp.config.eval_episodes = 1 << 40;
+        let err = Trainer::from_checkpoint(cp).err().unwrap();
+        assert!(err.contains("--eval-episodes must be at most 100000"), "{err}");
+    }
+
+    #[test]
     fn rejected_candidates_leave_the_tree_and_its_sigma_alone() {
         let mut cfg = tiny(Algo::DtpoC);
         cfg.max_iterations = 20; // σ decays over the last 5 iterations, where rejections show up
