@@ -171,6 +171,144 @@ fn f32s(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
 }
 
+/// Reads one reply frame (`u32` length, `u8` status, payload) into `reply`, returning the status.
+/// The payload is read as it arrives, so a length the bridge does not back with bytes allocates
+/// nothing beyond what it sent (a hostile length cannot make the trainer allocate 4 GiB).
+fn read_reply(r: &mut impl Read, reply: &mut Vec<u8>) -> std::io::Result<u8> {
+    let mut head = [0u8; 5];
+    r.read_exact(&mut head)?;
+    let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]);
+    let Some(len) = n.checked_sub(1) else {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "a reply of length 0 (no status byte)",
+        ));
+    };
+    reply.clear();
+    r.take(u64::from(len)).read_to_end(reply)?;
+    if reply.len() != len as usize {
+        return Err(std::io::ErrorKind::UnexpectedEof.into());
+    }
+    Ok(head[4])
+}
+
+/// The environment as the bridge describes it (the SPEC reply's JSON).
+fn parse_spec(gym_id: &str, reply: &[u8]) -> Result<Spec, String> {
+    let v: serde_json::Value =
+        serde_json::from_slice(reply).map_err(|e| format!("the bridge's description of {gym_id}: {e}"))?;
+    let bounds = |key: &str, missing: f32| -> Result<Vec<f32>, String> {
+        v[key]
+            .as_array()
+            .ok_or_else(|| format!("the bridge's description of {gym_id}: no {key}"))
+            .map(|a| a.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
+    };
+    let (obs_low, obs_high) = (
+        bounds("obs_low", f32::NEG_INFINITY)?,
+        bounds("obs_high", f32::INFINITY)?,
+    );
+    let a = &v["action"];
+    let actions = match a["discrete"].as_u64() {
+        Some(n) => Actions::Discrete(u32::try_from(n).map_err(|_| format!("{gym_id}: Discrete({n}) is too large"))?),
+        None => {
+            let side = |key: &str, missing: f32| -> Vec<f32> {
+                a[key]
+                    .as_array()
+                    .map(|x| x.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
+                    .unwrap_or_default()
+            };
+            let (low, high) = (side("low", f32::NEG_INFINITY), side("high", f32::INFINITY));
+            if low.iter().chain(&high).any(|x| !x.is_finite()) {
+                return Err(format!(
+                    "{gym_id}: action space Box({low:?}, {high:?}) is unbounded; DTPO-c's leaf means and RPO's clip need finite bounds"
+                ));
+            }
+            Actions::Box { low, high }
+        }
+    };
+    // A reply of inconsistent sizes is refused here: later code divides by the action dimension
+    // and zips the bounds.
+    if obs_low.is_empty() || obs_low.len() != obs_high.len() {
+        return Err(format!(
+            "the bridge's description of {gym_id}: {} lower and {} upper observation bounds",
+            obs_low.len(),
+            obs_high.len()
+        ));
+    }
+    match &actions {
+        Actions::Discrete(0) => return Err(format!("{gym_id}: action space Discrete(0) has no actions")),
+        Actions::Box { low, high } if low.is_empty() || low.len() != high.len() => {
+            return Err(format!(
+                "{gym_id}: action space Box({low:?}, {high:?}) has no dimensions or bounds of two sizes"
+            ));
+        }
+        _ => {}
+    }
+    let max_episode_steps = v["max_episode_steps"]
+        .as_u64()
+        .and_then(|n| u32::try_from(n).ok())
+        .ok_or_else(|| format!("{gym_id}: no time limit (max_episode_steps); the trainer needs episodes that end"))?;
+    let features = feature_names(gym_id, obs_low.len());
+    Ok(Spec {
+        id: format!("{PREFIX}{gym_id}"),
+        obs_low,
+        obs_high,
+        actions,
+        max_episode_steps,
+        reward_threshold: v["reward_threshold"].as_f64(),
+        features,
+        versions: format!(
+            "gymnasium {} on Python {}",
+            v["gymnasium"].as_str().unwrap_or("?"),
+            v["python"].as_str().unwrap_or("?")
+        ),
+    })
+}
+
+/// The bridge's replies as the trainer reads them, from `stream` instead of a process: a SPEC
+/// reply for `gym_id`, then RESET and STEP replies in turn for `lanes` environments of that
+/// environment, until the stream ends. Returns the replies read; the first refused one is the
+/// error. What the fuzz harness (`dtpo-fuzz`) drives; the trainer itself never calls it.
+#[doc(hidden)]
+pub fn read_replies(gym_id: &str, mut stream: &[u8], lanes: usize) -> Result<usize, String> {
+    let mut reply = Vec::new();
+    let mut next = |reply: &mut Vec<u8>| -> Result<bool, String> {
+        if stream.is_empty() {
+            return Ok(false);
+        }
+        match read_reply(&mut stream, reply).map_err(|e| e.to_string())? {
+            0 => Ok(true),
+            _ => Err(String::from_utf8_lossy(reply).into_owned()),
+        }
+    };
+    if !next(&mut reply)? {
+        return Ok(0);
+    }
+    let spec = parse_spec(gym_id, &reply)?;
+    let obs_dim = spec.obs_dim();
+    let (mut read, mut obs) = (1, Vec::new());
+    while next(&mut reply)? {
+        // RESET (and REPLAY): one observation per lane; STEP: observations, rewards and flags.
+        let step = read % 2 == 0;
+        let want = lanes * (obs_dim * 4 + if step { 9 } else { 0 });
+        check_len(&reply, want)?;
+        obs.clear();
+        obs.extend(f32s(&reply[..lanes * obs_dim * 4]));
+        read += 1;
+    }
+    Ok(read)
+}
+
+fn check_len(reply: &[u8], want: usize) -> Result<(), String> {
+    if reply.len() == want {
+        Ok(())
+    } else {
+        Err(format!(
+            "the gymnasium bridge answered {} bytes where {want} were due",
+            reply.len()
+        ))
+    }
+}
+
 impl Bridge {
     fn spawn() -> Result<Self, String> {
         let python = python();
@@ -271,14 +409,7 @@ impl Bridge {
             return Err("the gymnasium bridge is closed".into());
         };
         let sent = stdin.write_all(&self.frame).and_then(|()| stdin.flush());
-        let result = sent.and_then(|()| {
-            let mut head = [0u8; 5];
-            self.stdout.read_exact(&mut head)?;
-            let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
-            self.reply.resize(n.saturating_sub(1), 0);
-            self.stdout.read_exact(&mut self.reply)?;
-            Ok(head[4])
-        });
+        let result = sent.and_then(|()| read_reply(&mut self.stdout, &mut self.reply));
         match result {
             Ok(0) => Ok(()),
             Ok(_) => Err(String::from_utf8_lossy(&self.reply).into_owned()),
@@ -299,60 +430,7 @@ impl Bridge {
         self.begin(SPEC);
         self.frame.extend_from_slice(gym_id.as_bytes());
         self.call()?;
-        let v: serde_json::Value =
-            serde_json::from_slice(&self.reply).map_err(|e| format!("the bridge's description of {gym_id}: {e}"))?;
-        let bounds = |key: &str, missing: f32| -> Result<Vec<f32>, String> {
-            v[key]
-                .as_array()
-                .ok_or_else(|| format!("the bridge's description of {gym_id}: no {key}"))
-                .map(|a| a.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
-        };
-        let (obs_low, obs_high) = (
-            bounds("obs_low", f32::NEG_INFINITY)?,
-            bounds("obs_high", f32::INFINITY)?,
-        );
-        let a = &v["action"];
-        let actions = match a["discrete"].as_u64() {
-            Some(n) => {
-                Actions::Discrete(u32::try_from(n).map_err(|_| format!("{gym_id}: Discrete({n}) is too large"))?)
-            }
-            None => {
-                let side = |key: &str, missing: f32| -> Vec<f32> {
-                    a[key]
-                        .as_array()
-                        .map(|x| x.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
-                        .unwrap_or_default()
-                };
-                let (low, high) = (side("low", f32::NEG_INFINITY), side("high", f32::INFINITY));
-                if low.iter().chain(&high).any(|x| !x.is_finite()) {
-                    return Err(format!(
-                        "{gym_id}: action space Box({low:?}, {high:?}) is unbounded; DTPO-c's leaf means and RPO's clip need finite bounds"
-                    ));
-                }
-                Actions::Box { low, high }
-            }
-        };
-        let max_episode_steps = v["max_episode_steps"]
-            .as_u64()
-            .and_then(|n| u32::try_from(n).ok())
-            .ok_or_else(|| {
-                format!("{gym_id}: no time limit (max_episode_steps); the trainer needs episodes that end")
-            })?;
-        let features = feature_names(gym_id, obs_low.len());
-        Ok(Spec {
-            id: format!("{PREFIX}{gym_id}"),
-            obs_low,
-            obs_high,
-            actions,
-            max_episode_steps,
-            reward_threshold: v["reward_threshold"].as_f64(),
-            features,
-            versions: format!(
-                "gymnasium {} on Python {}",
-                v["gymnasium"].as_str().unwrap_or("?"),
-                v["python"].as_str().unwrap_or("?")
-            ),
-        })
+        parse_spec(gym_id, &self.reply)
     }
 
     /// A free lane, preferring one already in `want`, then one holding nothing useful, then the
@@ -435,14 +513,7 @@ impl Bridge {
     }
 
     fn check_len(&self, want: usize) -> Result<(), String> {
-        if self.reply.len() == want {
-            Ok(())
-        } else {
-            Err(format!(
-                "the gymnasium bridge answered {} bytes where {want} were due",
-                self.reply.len()
-            ))
-        }
+        check_len(&self.reply, want)
     }
 
     fn reset(&mut self, hs: &mut [Handle], which: &[usize], seeds: &[u64], obs_dim: usize) -> Result<(), String> {
@@ -801,5 +872,80 @@ impl Drop for GymLockstep {
         for h in &mut self.hs {
             b.release(h);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CARTPOLE: &str = r#"{"obs_low": [-4.8, null, -0.42, null], "obs_high": [4.8, null, 0.42, null],
+        "action": {"discrete": 2}, "max_episode_steps": 500, "reward_threshold": 475.0,
+        "gymnasium": "1.4.0", "python": "3.12"}"#;
+
+    #[test]
+    fn a_spec_of_inconsistent_sizes_is_refused_not_divided_by() {
+        let spec = parse_spec("CartPole-v1", CARTPOLE.as_bytes()).unwrap();
+        assert_eq!((spec.obs_dim(), spec.act_dim()), (4, 1));
+        // A Box of no dimensions used to reach a division by zero in the first replay.
+        for (bad, why) in [
+            (
+                CARTPOLE.replace(r#""discrete": 2"#, r#""low": [], "high": []"#),
+                "no dimensions",
+            ),
+            (
+                CARTPOLE.replace(r#""discrete": 2"#, r#""low": [-1], "high": [1, 2]"#),
+                "two sizes",
+            ),
+            (CARTPOLE.replace(r#""discrete": 2"#, r#""discrete": 0"#), "no actions"),
+            (
+                CARTPOLE.replace("[4.8, null, 0.42, null]", "[4.8]"),
+                "4 lower and 1 upper",
+            ),
+            (
+                CARTPOLE
+                    .replace("[-4.8, null, -0.42, null]", "[]")
+                    .replace("[4.8, null, 0.42, null]", "[]"),
+                "0 lower",
+            ),
+        ] {
+            let e = parse_spec("CartPole-v1", bad.as_bytes()).unwrap_err();
+            assert!(e.contains(why), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_reply_length_allocates_only_what_arrives() {
+        let mut reply = Vec::new();
+        // 4 GiB announced, 3 bytes sent: an error, and no 4 GiB buffer.
+        let mut r: &[u8] = &[0xff, 0xff, 0xff, 0xff, 0, 1, 2, 3];
+        let e = read_reply(&mut r, &mut reply).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::UnexpectedEof);
+        assert!(reply.capacity() < 1 << 20, "{}", reply.capacity());
+        let mut r: &[u8] = &[0, 0, 0, 0, 0];
+        assert_eq!(
+            read_reply(&mut r, &mut reply).unwrap_err().kind(),
+            std::io::ErrorKind::InvalidData
+        );
+        let mut r: &[u8] = &[3, 0, 0, 0, 1, b'n', b'o'];
+        assert_eq!(read_reply(&mut r, &mut reply).unwrap(), 1);
+        assert_eq!(reply, b"no");
+    }
+
+    #[test]
+    fn replies_read_from_a_stream_are_checked_as_the_bridge_checks_them() {
+        let frame = |status: u8, payload: &[u8]| {
+            let mut f = ((payload.len() + 1) as u32).to_le_bytes().to_vec();
+            f.push(status);
+            f.extend_from_slice(payload);
+            f
+        };
+        let mut stream = frame(0, CARTPOLE.as_bytes());
+        stream.extend(frame(0, &[0u8; 2 * 16]));
+        stream.extend(frame(0, &[0u8; 2 * (16 + 9)]));
+        assert_eq!(read_replies("CartPole-v1", &stream, 2), Ok(3));
+        stream.extend(frame(0, &[0u8; 7]));
+        assert!(read_replies("CartPole-v1", &stream, 2).unwrap_err().contains("7 bytes"));
+        assert_eq!(read_replies("CartPole-v1", &frame(1, b"boom"), 2), Err("boom".into()));
     }
 }
