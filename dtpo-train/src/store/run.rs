@@ -197,7 +197,15 @@ fn check_config_matches(dir: &Path, config: &TrainConfig) -> Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
         Err(e) => bail!("{}: {e}", path.display()),
     };
-    let on_disk: Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    check_config_text(dir, &text, config)
+}
+
+/// [`check_config_matches`] on the text of `dir`'s config.json (`dir` only names the files in
+/// the error). What the fuzz harness (`dtpo-fuzz`) drives.
+#[doc(hidden)]
+pub fn check_config_text(dir: &Path, text: &str, config: &TrainConfig) -> Result<()> {
+    let path = dir.join(CONFIG);
+    let on_disk: Value = serde_json::from_str(text).with_context(|| format!("{}: not valid JSON", path.display()))?;
     let in_checkpoint = serde_json::to_value(config)?;
     if on_disk == in_checkpoint {
         return Ok(());

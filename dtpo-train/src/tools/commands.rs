@@ -17,10 +17,17 @@ use std::path::Path;
 /// Reads a JSON list of start states of `plant`, each as its state type reads from JSON (for
 /// Pendulum-v1 `[θ, θ̇]` pairs).
 pub fn read_initial_states(path: &Path, plant: &dyn Plant) -> Result<Vec<PlantState>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    parse_initial_states(&text, path, plant)
+}
+
+/// [`read_initial_states`] on the file's text (`path` only names it in the errors). What the
+/// fuzz harness (`dtpo-fuzz`) drives.
+#[doc(hidden)]
+pub fn parse_initial_states(text: &str, path: &Path, plant: &dyn Plant) -> Result<Vec<PlantState>> {
     let p = path.display();
-    let text = std::fs::read_to_string(path).with_context(|| format!("{p}"))?;
     let list: Vec<serde_json::Value> =
-        serde_json::from_str(&text).with_context(|| format!("{p}: expected a JSON list of start states"))?;
+        serde_json::from_str(text).with_context(|| format!("{p}: expected a JSON list of start states"))?;
     let mut scratch = plant.clone_box();
     let mut obs = vec![0.0f32; plant.obs_dim()];
     list.iter()
