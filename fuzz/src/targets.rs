@@ -383,7 +383,12 @@ impl CheckpointFile {
             seeds: trainers
                 .0
                 .iter()
-                .map(|t| checkpoint_file::encode(&t.checkpoint()).expect("a checkpoint encodes"))
+                .map(|t| {
+                    // the wall time zeroed: the seeds, and so the run's inputs, are the same every time
+                    let mut cp = t.checkpoint();
+                    cp.wall_seconds = 0.0;
+                    checkpoint_file::encode(&cp).expect("a checkpoint encodes")
+                })
                 .collect(),
         }
     }
@@ -438,7 +443,9 @@ impl RpoCheckpointFile {
             if steps {
                 t.step();
             }
-            checkpoint_file::encode(&t.checkpoint()).expect("a checkpoint encodes")
+            let mut cp = t.checkpoint();
+            cp.wall_seconds = 0.0;
+            checkpoint_file::encode(&cp).expect("a checkpoint encodes")
         };
         RpoCheckpointFile {
             seeds: vec![small(RpoConfig::rpo(), false), small(RpoConfig::ppo_discrete(), true)],
