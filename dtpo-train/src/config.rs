@@ -84,6 +84,11 @@ pub const POLISH_ROUNDS: usize = 4;
 /// Where the reference's σ schedule starts to decay.
 pub const PAPER_SIGMA_DECAY_START: f64 = 0.75;
 
+/// The most episodes an in-training evaluation may have (`--eval-episodes`): their start states
+/// are drawn when a run starts or resumes, so a checkpoint asking for 2^40 would otherwise abort
+/// the trainer for want of memory.
+pub const MAX_EVAL_EPISODES: usize = 100_000;
+
 fn paper_sigma_decay_start() -> f64 {
     PAPER_SIGMA_DECAY_START
 }
@@ -280,6 +285,9 @@ impl TrainConfig {
             if n == 0 {
                 return fail(field, "must be at least 1");
             }
+        }
+        if self.eval_episodes > MAX_EVAL_EPISODES {
+            return fail("eval_episodes", &format!("must be at most {MAX_EVAL_EPISODES}"));
         }
         if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
             return fail("reward_scale", "must be a positive number");

@@ -109,9 +109,21 @@ impl<R: Read + AsFd> FrameReader<R> {
         let mut head = [0u8; 5];
         self.read_exact(&mut head, deadline)?;
         let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+        let Some(len) = n.checked_sub(1) else {
+            return Err(RecvError::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "a reply of length 0 (no status byte)",
+            )));
+        };
+        // Grown as the payload arrives, a chunk at a time: a length the bridge does not back
+        // with bytes cannot make the trainer allocate 4 GiB.
+        const CHUNK: usize = 1 << 16;
         reply.clear();
-        reply.resize(n.saturating_sub(1), 0);
-        self.read_exact(reply, deadline)?;
+        while reply.len() < len {
+            let start = reply.len();
+            reply.resize(start + (len - start).min(CHUNK), 0);
+            self.read_exact(&mut reply[start..], deadline)?;
+        }
         Ok(head[4])
     }
 

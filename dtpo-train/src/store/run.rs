@@ -207,7 +207,15 @@ fn check_config_matches(dir: &Path, config: &TrainConfig) -> Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
         Err(e) => bail!("{}: {e}", path.display()),
     };
-    let on_disk: Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    check_config_text(dir, &text, config)
+}
+
+/// [`check_config_matches`] on the text of `dir`'s config.json (`dir` only names the files in
+/// the error). What the fuzz harness (`dtpo-fuzz`) drives.
+#[doc(hidden)]
+pub fn check_config_text(dir: &Path, text: &str, config: &TrainConfig) -> Result<()> {
+    let path = dir.join(CONFIG);
+    let on_disk: Value = serde_json::from_str(text).with_context(|| format!("{}: not valid JSON", path.display()))?;
     // Read as a configuration and written back, so that a config.json of an older version (a
     // renamed key, a field added since with its default) compares by what it means.
     let on_disk = serde_json::from_value::<TrainConfig>(on_disk.clone())
