@@ -5,7 +5,8 @@
 //! at end of input.
 //!
 //! The syscalls below and the start-up code in the macro are the only platform code, and the
-//! only `unsafe` in the project (each block says why it is sound); on a microcontroller they
+//! only `unsafe` of the host firmware (the Cortex-M harness has its own in `cortex-m/rt.rs`, the
+//! fuzz harness its counting allocator; each block says why it is sound); on a microcontroller they
 //! become the UART driver and the vector table, and the controller is unchanged. The macro's
 //! text lives here, so a binary using it (`src/bin/firmware.rs`, the planar arm's) holds no
 //! `unsafe` of its own.
