@@ -27,7 +27,7 @@ enum Command {
     Show(ShowArgs),
     /// Tell whether an f32 tree survives fixed-point observations on a device.
     Check(CheckArgs),
-    /// Fly a firmware binary in the simulated hardware-in-the-loop rig (frames over its stdin/stdout).
+    /// Fly a firmware in the simulated hardware-in-the-loop rig (frames over its stdin/stdout, or a UART in QEMU).
     Fly(FlyArgs),
     /// Tune a DTPO-c tree's leaf means on fixed start states, keeping its structure.
     Polish(PolishArgs),
@@ -140,9 +140,13 @@ struct ReportArgs {
 
 #[derive(Debug, Args)]
 struct FlyArgs {
-    /// The freestanding firmware binary.
+    /// The freestanding firmware binary (with --qemu: the firmware's ELF).
     #[arg(long)]
     firmware: PathBuf,
+    /// Fly a Cortex-M firmware in `qemu-system-arm -M MACHINE` over its UART (mps2-an386,
+    /// microbit) instead of running a host binary.
+    #[arg(long, value_name = "MACHINE")]
+    qemu: Option<String>,
     /// A tree.json to compare with: every episode's return must equal `dtpo-train eval`'s.
     #[arg(long)]
     tree: Option<PathBuf>,
@@ -561,6 +565,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Fly(a) => commands::fly(&commands::FlyRequest {
             firmware: &a.firmware,
+            qemu: a.qemu.as_deref(),
             tree: a.tree.as_deref(),
             env: a.env.as_deref(),
             episodes: a.episodes,
