@@ -971,7 +971,7 @@ mod tests {
         let mut cp = Trainer::new(tiny(Algo::DtpoC)).unwrap().checkpoint();
         cp.config.eval_episodes = 1 << 40;
         let err = Trainer::from_checkpoint(cp).err().unwrap();
-        assert!(err.contains("--eval-episodes must be at most 100000"), "{err}");
+        assert!(err.contains("eval_episodes must be at most 100000"), "{err}");
     }
 
     #[test]
