@@ -106,7 +106,7 @@ impl DirLock {
 pub fn lock_if_run_dir(dir: &Path) -> Result<Option<DirLock>, LockError> {
     let names = [
         LOCK,
-        crate::store::run::CHECKPOINT,
+        crate::store::layout::TREE_CHECKPOINT,
         crate::store::layout::BASELINE_CHECKPOINT,
     ];
     if names.iter().any(|n| dir.join(n).exists()) {
