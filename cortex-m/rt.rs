@@ -1,6 +1,8 @@
-//! Start-up, semihosting, SysTick and the UART for the Cortex-M harnesses (`check.rs`,
-//! `uart.rs`). Not a workspace member: `scripts/cortex-m.sh` builds it with Debian's rustc 1.63
-//! (or a rustup toolchain that has the target), so it uses nothing newer than Rust 1.63.
+//! Start-up, semihosting and SysTick for the policy check's harness (`check.rs`). Not a
+//! workspace member: `scripts/cortex-m.sh` builds it with Debian's rustc 1.63 without cargo (the
+//! check also proves the generated code builds with that compiler), so cortex-m-rt and the
+//! cortex-m crate, which the firmware (`firmware-example/cortex-m/`) runs on, are out of reach
+//! here: this file is what remains hand-written, for the old compiler only.
 //!
 //! Everything here is the minimum QEMU needs: a vector table, a reset handler that copies
 //! `.data`, zeroes `.bss` and (with `--cfg cm_fpu`) enables the FPU before any Rust code runs,
@@ -235,43 +237,4 @@ pub fn systick_start() {
 pub fn systick() -> u32 {
     // SAFETY: a read of SysTick's current-value register has no side effect.
     unsafe { SYST_CVR.read_volatile() }
-}
-
-/// The CMSDK APB UART of QEMU's MPS2 boards (UART0 at 0x4000_4000, QEMU's first `-serial`).
-pub mod uart {
-    const BASE: usize = 0x4000_4000;
-    const DATA: *mut u32 = BASE as *mut u32;
-    const STATE: *mut u32 = (BASE + 0x04) as *mut u32;
-    const CTRL: *mut u32 = (BASE + 0x08) as *mut u32;
-    const BAUDDIV: *mut u32 = (BASE + 0x10) as *mut u32;
-    const TX_FULL: u32 = 1;
-    const RX_FULL: u32 = 2;
-
-    /// Enables the transmitter and the receiver.
-    pub fn init() {
-        // SAFETY: the UART's registers on the MPS2 boards; only this module touches them.
-        unsafe {
-            // QEMU refuses to transmit with a divider below 16; 25 MHz / 217 ≈ 115 200 baud.
-            BAUDDIV.write_volatile(217);
-            CTRL.write_volatile(0b11);
-        }
-    }
-
-    /// Waits for and returns one received byte.
-    pub fn read_byte() -> u8 {
-        // SAFETY: polling the state register and reading the data register of the UART.
-        unsafe {
-            while STATE.read_volatile() & RX_FULL == 0 {}
-            DATA.read_volatile() as u8
-        }
-    }
-
-    /// Sends one byte, waiting while the transmitter is full.
-    pub fn write_byte(byte: u8) {
-        // SAFETY: polling the state register and writing the data register of the UART.
-        unsafe {
-            while STATE.read_volatile() & TX_FULL != 0 {}
-            DATA.write_volatile(u32::from(byte));
-        }
-    }
 }

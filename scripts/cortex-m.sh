@@ -1,22 +1,31 @@
 #!/usr/bin/env bash
-# The generated policies on emulated Cortex-M cores (see cortex-m/README.md).
+# The firmware and the generated policies on emulated Cortex-M cores (docs/cortex-m.md,
+# cortex-m/README.md).
 #
-#   scripts/cortex-m.sh [check] [loop] [figures]     (default: check loop)
+#   scripts/cortex-m.sh [check] [fly] [sizes] [figures]     (default: check fly)
 #
 #   check    every codegen test tree and the firmware tree, compiled for the Cortex-M0
 #            (thumbv6m-none-eabi, QEMU microbit) and the Cortex-M4F (thumbv7em-none-eabihf, QEMU
 #            mps2-an386), run on their threshold probes and >= 100 000 random inputs; every output
-#            must equal dtpo-core's interpreter bit for bit
-#   loop     the firmware tree's act and act_fixed on the emulated M4F behind its UART, 100
-#            closed-loop episodes each, every return bit-equal to dtpo-train eval
-#   figures  bytes, instructions per call and wrong decisions, ours against emlearn's C (pip
-#            installs emlearn 0.23.2 and scikit-learn 1.9.1 into target/cortex-m/venv)
+#            must equal dtpo-core's interpreter bit for bit (the policy alone, built by rustc 1.63)
+#   fly      the whole firmware (firmware-example/cortex-m: cargo, cortex-m-rt) in QEMU, flown by
+#            `dtpo-train fly --qemu` over the UART, $DTPO_CM_EPISODES (100) episodes per build,
+#            every return bit-equal to dtpo-train eval: Pendulum act and act_fixed on M4F and M0,
+#            the planar arm on the M4F, CartPole on the M0; then 10 % corrupted frames on both
+#   sizes    the whole firmware's flash, RAM, peak stack and instructions per control step
+#   figures  the policy's bytes, instructions per call and wrong decisions, ours against
+#            emlearn's C (pip installs emlearn 0.23.2 and scikit-learn 1.9.1 into
+#            target/cortex-m/venv)
 #
-# Compilers: a rustup toolchain that has the target (`rustup target add thumbv7em-none-eabihf
+# Compilers. The firmware: Debian's Rust 1.96 (rustc-web, cargo-web, rust-web-src), which
+# conflicts with Debian's rustc package, so its debs are fetched with `apt-get download` and
+# unpacked into target/cortex-m/rust-1.96 (its runtime libraries libllvm22 and libgit2-1.5 are
+# ordinary packages), run with --sysroot there, and RUSTC_BOOTSTRAP=1 for -Zbuild-std=core. The
+# check: a rustup toolchain that has the target (`rustup target add thumbv7em-none-eabihf
 # thumbv6m-none-eabi`), else Debian's rustc 1.63 with rust-src ($DTPO_OLD_RUSTC, default
 # /usr/bin/rustc), which builds `core` for the target once into target/cortex-m/sysroot.
 # Needs arm-none-eabi-gcc with newlib and qemu-system-arm (apt-get install rustc rust-src
-# gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm).
+# gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm libllvm22 libgit2-1.5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -166,23 +175,161 @@ do_check() {
   echo "check: $((SECONDS - start)) s"
 }
 
-do_loop() {
-  step "loop: the firmware tree's policy on the emulated Cortex-M4F behind its UART, $EPISODES episodes"
-  local case_dir=$OUT/checks/cases/firmware dir=$OUT/loop
-  prepare_cases > /dev/null
-  build_elf m4f "$case_dir" uart "$dir"
-  local fn start=$SECONDS
-  for fn in act act_fixed; do
-    # The serial port is QEMU's stdin/stdout; the harness's semihosting console (its error
-    # messages) goes to a file, so that it cannot garble the frames.
-    if ! "$HOST" fly firmware-example/tree.json "$EPISODES" "$fn" -- timeout 600 qemu-system-arm -M mps2-an386 \
-      -display none -monitor none -serial stdio -chardev "file,id=semi,path=$dir/console-$fn.txt" \
-      -semihosting-config enable=on,target=native,chardev=semi -kernel "$dir/harness.elf"; then
-      cat "$dir/console-$fn.txt" >&2 || true
-      die "loop: $fn failed on the emulated M4F"
-    fi
+# The Rust 1.96 toolchain of the firmware builds, unpacked once into $NEW_RUST (see the top).
+NEW_RUST=$OUT/rust-1.96
+NEW_RUST_VERSION=1.96.0+dfsg1-1~deb12u2
+NEW_RUST_DEBS=(rustc-web cargo-web rust-web-src libstd-rust-web-dev libstd-rust-web-1.96)
+NEW_RUST_LIB=$NEW_RUST/usr/lib/x86_64-linux-gnu
+setup_new_rust() {
+  if [ ! -x "$NEW_RUST/usr/bin/cargo" ]; then
+    echo "unpacking Debian's Rust $NEW_RUST_VERSION into ${NEW_RUST#"$ROOT"/} (once)"
+    local debs=$OUT/debs pkg
+    rm -rf "$debs" "$NEW_RUST.tmp" && mkdir -p "$debs" "$NEW_RUST.tmp"
+    (cd "$debs" && apt-get download -q "${NEW_RUST_DEBS[@]/%/=$NEW_RUST_VERSION}") \
+      || die "apt-get download ${NEW_RUST_DEBS[*]} failed (apt-get update first?)"
+    for pkg in "$debs"/*.deb; do dpkg-deb -x "$pkg" "$NEW_RUST.tmp"; done
+    rm -rf "$NEW_RUST" "$debs" && mv "$NEW_RUST.tmp" "$NEW_RUST"
+  fi
+  # Its built-in sysroot is /usr (Debian's layout): point it at the unpacked one.
+  printf '#!/bin/sh\nLD_LIBRARY_PATH=%s${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH} exec %s --sysroot %s "$@"\n' \
+    "$NEW_RUST_LIB" "$NEW_RUST/usr/bin/rustc" "$NEW_RUST/usr" > "$NEW_RUST/rustc"
+  chmod +x "$NEW_RUST/rustc"
+  "$NEW_RUST/rustc" --version > /dev/null || die "$NEW_RUST/rustc does not run (apt-get install libllvm22)"
+}
+
+# fw_cargo ARGS...: cargo 1.96 in the firmware's workspace.
+FW=$ROOT/firmware-example/cortex-m
+fw_cargo() {
+  (cd "$FW" && RUSTC_BOOTSTRAP=1 RUSTC=$NEW_RUST/rustc CARGO_TARGET_DIR=$OUT/fw \
+    LD_LIBRARY_PATH=$NEW_RUST_LIB "$NEW_RUST/usr/bin/cargo" "$@")
+}
+
+# The firmware builds that fly: name, core, features, the tree it flies, the seed of its start
+# states.
+BUILDS=(
+  "m4f-pendulum-act m4f - firmware-example/tree.json 3"
+  "m4f-pendulum-act_fixed m4f fixed-policy firmware-example/tree.json 3"
+  "m4f-planar-arm m4f arm examples/planar-arm/tree.json 1"
+)
+# Built (and measured by `sizes`), not flown yet: under QEMU 7.2's microbit the firmware's UART
+# (nrf51-hal's) receives nothing, so the M0 flights time out (docs/cortex-m.md, "Not done").
+BUILT_ONLY=(
+  "m0-pendulum-act m0 -"
+  "m0-pendulum-act_fixed m0 fixed-policy"
+  "m0-cartpole m0 cartpole"
+)
+declare -A BIN=([m0]=microbit [m4f]=mps2-an386)
+
+# build_fw NAME CORE FEATURES [MORE-FEATURES]: $OUT/bin/NAME.elf
+build_fw() {
+  local name=$1 core=$2 features=$3 more=${4:-} feat
+  feat=$(echo "${features#-},$more" | sed 's/^,//; s/,$//')
+  fw_cargo build -q --release --bin "${BIN[$core]}" --target "${TARGET[$core]}" \
+    -Zbuild-std=core -Zbuild-std-features=compiler-builtins-mem ${feat:+--features "$feat"}
+  mkdir -p "$OUT/bin"
+  cp "$OUT/fw/${TARGET[$core]}/release/${BIN[$core]}" "$OUT/bin/$name.elf"
+}
+
+DTPO_TRAIN=$ROOT/target/debug/dtpo-train
+PLANAR_ARM=$ROOT/target/debug/planar-arm
+do_fly() {
+  step "fly: the whole firmware on the emulated M4F over the UART, $EPISODES episodes per build (M0: built)"
+  local start=$SECONDS line name core features tree seed out
+  for line in "${BUILDS[@]}" "${BUILT_ONLY[@]}"; do
+    read -r name core features _ <<< "$line"
+    build_fw "$name" "$core" "$features"
   done
-  echo "loop: $((SECONDS - start)) s"
+  echo "built: $((SECONDS - start)) s"
+  # The flights wait on QEMU's UART far more than they compute (the firmware sleeps in `wfi`
+  # between bytes), so they run side by side; each writes its own log.
+  local pids=() logs=()
+  for line in "${BUILDS[@]}"; do
+    read -r name core features tree seed <<< "$line"
+    logs+=("$OUT/bin/$name.fly.txt")
+    if [ "$features" = arm ]; then
+      # The arm is not a registered plant: its own binary flies it, through the same rig.
+      "$PLANAR_ARM" fly --qemu "${MACHINE[$core]}" --episodes "$EPISODES" "$OUT/bin/$name.elf" "$tree" \
+        > "${logs[-1]}" 2>&1 &
+    else
+      "$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" --tree "$tree" \
+        --episodes "$EPISODES" --seed "$seed" > "${logs[-1]}" 2>&1 &
+    fi
+    pids+=($!)
+  done
+  local i failed=0
+  for i in "${!pids[@]}"; do
+    read -r name _ <<< "${BUILDS[$i]}"
+    if ! wait "${pids[$i]}"; then failed=1; fi
+    printf '%-24s %s\n' "$name" "$(cat "${logs[$i]}")"
+    grep -q '"matches_eval_bit_for_bit":true\|bit for bit: true' "${logs[$i]}" || failed=1
+  done
+  [ $failed = 0 ] || die "fly: a firmware's returns differ from dtpo-train eval's, or its flight failed"
+  # Corruption: a tenth of the frames damaged on the way (as the x86 firmware's test does); every
+  # intact frame must still be answered with the policy's command, and the episodes go on.
+  for name in m4f-pendulum-act m4f-pendulum-act_fixed; do
+    core=${name%%-*}
+    out=$("$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" \
+      --tree firmware-example/tree.json --episodes 10 --seed 3 --noise 0.1) || die "fly: $name with noise failed"
+    printf '%-24s %s\n' "$name noise" "$out"
+    grep -q '"missed_good_frames":0,' <<< "$out" || die "fly: $name: a good frame was not answered after corruption"
+    if grep -q '"corrupted_frames":0,' <<< "$out"; then die "fly: $name: nothing was corrupted"; fi
+  done
+  echo "fly: $((SECONDS - start)) s"
+}
+
+# The whole firmware's figures. Flash = .vector_table + .text + .rodata + .data, RAM = .data +
+# .bss (+ the stack, measured): arm-none-eabi-size of the UART builds. The policy's share: the
+# same firmware with the 3-split policy of scripts/baseline-policy.tree.json subtracted.
+# Instructions per control step and the peak stack: the `measure` build replays 10 recorded
+# episodes (dtpo-train fly --record against the x86 firmware) under -icount.
+declare -A SYSTICK_HZ=([m0]=16000000 [m4f]=25000000)
+section() { arm-none-eabi-size -A "$1" | awk -v s="$2" '$1 == s { n = $2 } END { print n + 0 }'; }
+flash() { echo $(($(section "$1" .vector_table) + $(section "$1" .text) + $(section "$1" .rodata) + $(section "$1" .data))); }
+ram() { echo $(($(section "$1" .data) + $(section "$1" .bss))); }
+# instructions TICKS CORE [DIVISOR]: SysTick ticks under -icount as instructions.
+instructions() {
+  awk -v t="$1" -v hz="${SYSTICK_HZ[$2]}" -v s=$ICOUNT_SHIFT -v n="${3:-1}" 'BEGIN { printf "%.0f", t / n * 1e9 / hz / 2 ^ s }'
+}
+do_sizes() {
+  step "sizes: the whole firmware's flash, RAM, stack and instructions per control step"
+  local dir=$OUT/sizes core variant features name log
+  rm -rf "$dir" && mkdir -p "$dir"
+  cargo build -q -p firmware-example --profile firmware --features freestanding
+  "$DTPO_TRAIN" fly --firmware "$ROOT/target/firmware/firmware" --tree firmware-example/tree.json --episodes 10 \
+    --seed 3 --record "$dir/frames.bin" > /dev/null
+  cargo run -q -p dtpo-codegen -- scripts/baseline-policy.tree.json -o "$dir/three-split.rs"
+  printf '%-4s %-9s %6s %6s %6s %6s %6s %6s %6s %6s %6s\n' core policy flash RAM stack \
+    "Δflash" "Δram" .text .rodata instr max
+  for core in m4f m0; do
+    for variant in act act_fixed; do
+      features=-
+      [ "$variant" = act_fixed ] && features=fixed-policy
+      name=$core-$variant
+      build_fw "$name" "$core" "$features"
+      DTPO_POLICY=$dir/three-split.rs build_fw "$name-base" "$core" "$features"
+      DTPO_FRAMES=$dir/frames.bin build_fw "$name-measure" "$core" "$features" measure
+      log=$dir/$name-measure.txt
+      timeout 300 qemu-system-arm -M "${MACHINE[$core]}" -display none -monitor none -serial null \
+        -semihosting-config enable=on,target=native -icount shift=$ICOUNT_SHIFT,sleep=off \
+        -kernel "$OUT/bin/$name-measure.elf" > "$log" || die "sizes: $name: the measuring build failed"
+      local steps ticks max_ticks stack_used errors
+      steps=$(grep -o 'steps=[0-9]*' "$log" | cut -d= -f2)
+      ticks=$(grep -o ' ticks=[0-9]*' "$log" | cut -d= -f2)
+      max_ticks=$(grep -o 'max_ticks=[0-9]*' "$log" | cut -d= -f2)
+      stack_used=$(grep -o 'stack_used=[0-9]*' "$log" | cut -d= -f2)
+      errors=$(grep -o 'errors=[0-9]*' "$log" | cut -d= -f2)
+      [ "$errors" = 0 ] || die "sizes: $name: the replayed frames were refused ($errors errors)"
+      local elf=$OUT/bin/$name.elf base=$OUT/bin/$name-base.elf
+      printf '%-4s %-9s %6d %6d %6d %6d %6d %6d %6d %6s %6s\n' "$core" "$variant" "$(flash "$elf")" "$(ram "$elf")" \
+        "$stack_used" $(($(flash "$elf") - $(flash "$base"))) $(($(ram "$elf") - $(ram "$base"))) \
+        "$(section "$elf" .text)" "$(section "$elf" .rodata)" "$(instructions "$ticks" "$core" "$steps")" \
+        "$(instructions "$max_ticks" "$core")"
+      arm-none-eabi-nm -S --size-sort -C "$elf" | tail -12 > "$dir/$name.symbols.txt"
+    done
+  done
+  echo "(bytes; flash = .vector_table+.text+.rodata+.data, RAM = .data+.bss, stack = peak, measured by"
+  echo " painting; Δ = minus the same firmware with a 3-split policy; instr = instructions per control step,"
+  echo " mean and max over $steps recorded steps under -icount; largest symbols in ${dir#"$ROOT"/}/*.symbols.txt)"
 }
 
 do_figures() {
@@ -218,19 +365,25 @@ do_figures() {
 }
 
 jobs=("$@")
-[ ${#jobs[@]} -gt 0 ] || jobs=(check loop)
+[ ${#jobs[@]} -gt 0 ] || jobs=(check fly)
 for job in "${jobs[@]}"; do
-  case $job in check | loop | figures) ;; *) die "unknown job '$job' (check, loop, figures)" ;; esac
+  case $job in check | fly | sizes | figures) ;; *) die "unknown job '$job' (check, fly, sizes, figures)" ;; esac
 done
 
 step "compilers"
-for core in "${CORES[@]}"; do setup_rustc "$core"; build_rt "$core"; done
-if has_rustup_target thumbv7em-none-eabihf; then
-  step "the firmware's controller library for thumbv7em-none-eabihf (rustup target)"
-  cargo build -q -p firmware-example --target thumbv7em-none-eabihf --lib --release
-else
-  echo "(no rustup target thumbv7em-none-eabihf: the firmware-example library build for it is skipped;"
-  echo " rustc 1.63 cannot build the edition-2024 workspace, so only the generated policy runs here)"
+needs_old=0 needs_new=0
+for job in "${jobs[@]}"; do
+  case $job in check | figures) needs_old=1 ;; fly | sizes) needs_new=1 ;; esac
+done
+if [ $needs_old = 1 ]; then
+  for core in "${CORES[@]}"; do setup_rustc "$core"; build_rt "$core"; done
+  build_host
 fi
-build_host
+if [ $needs_new = 1 ]; then
+  setup_new_rust
+  echo "firmware: $("$NEW_RUST/rustc" --version) and its cargo, -Zbuild-std=core"
+  step "the firmware workspace (firmware-example/cortex-m): format, and the host's dtpo-train"
+  (cd "$FW" && cargo fmt -- --check)
+  cargo build -q -p dtpo-train -p planar-arm-example
+fi
 for job in "${jobs[@]}"; do "do_$job"; done

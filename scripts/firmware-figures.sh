@@ -10,20 +10,8 @@ cargo build -q --release -p dtpo-train -p dtpo-codegen
 
 # A minimal policy with the same interface that still reads every observation (so that the
 # observation code stays live in the baseline), for the size delta: three splits, four leaves.
-cat > "$work/one-leaf.tree.json" <<'JSON'
-{"format": "dtpo-tree", "version": 1, "env": "Pendulum-v1",
- "features": ["cos_theta", "sin_theta", "theta_dot"],
- "action": {"kind": "continuous", "low": [-2.0], "high": [2.0]},
- "obs_encoding": {"kind": "fixed", "frac_bits": 16},
- "nodes": [{"feature": 0, "threshold": 0.5, "left": 1, "right": 2},
-           {"mean": [-1.0], "std": [1.0]},
-           {"feature": 1, "threshold": 0.0, "left": 3, "right": 4},
-           {"mean": [1.0], "std": [1.0]},
-           {"feature": 2, "threshold": 0.0, "left": 5, "right": 6},
-           {"mean": [0.5], "std": [1.0]},
-           {"mean": [-0.5], "std": [1.0]}]}
-JSON
-target/release/dtpo-codegen "$work/one-leaf.tree.json" -o "$work/one-leaf.rs"
+# (scripts/baseline-policy.tree.json, shared with scripts/cortex-m.sh sizes)
+target/release/dtpo-codegen scripts/baseline-policy.tree.json -o "$work/one-leaf.rs"
 
 text() { size -A "$1" | awk '$1 == ".text" {print $2}'; }
 rodata() { size -A "$1" | awk '$1 == ".rodata" {print $2}'; }

@@ -32,7 +32,7 @@ pub enum Command {
     Show(ShowArgs),
     /// Tell whether an f32 tree survives fixed-point observations on a device.
     Check(CheckArgs),
-    /// Fly a firmware binary in the simulated hardware-in-the-loop rig (frames over its stdin/stdout).
+    /// Fly a firmware in the simulated hardware-in-the-loop rig (frames over its stdin/stdout, or a UART in QEMU).
     Fly(FlyArgs),
     /// Tune a DTPO-c tree's leaf means on fixed start states, keeping its structure.
     Polish(PolishArgs),
@@ -145,9 +145,13 @@ pub struct ReportArgs {
 
 #[derive(Debug, Args)]
 pub struct FlyArgs {
-    /// The freestanding firmware binary.
+    /// The freestanding firmware binary (with --qemu: the firmware's ELF).
     #[arg(long)]
     pub firmware: PathBuf,
+    /// Fly a Cortex-M firmware in `qemu-system-arm -M MACHINE` over its UART (mps2-an386,
+    /// microbit) instead of running a host binary.
+    #[arg(long, value_name = "MACHINE")]
+    pub qemu: Option<String>,
     /// A tree.json to compare with: every episode's return must equal `dtpo-train eval`'s.
     #[arg(long)]
     pub tree: Option<PathBuf>,

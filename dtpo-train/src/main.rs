@@ -70,6 +70,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Fly(a) => commands::fly(&commands::FlyRequest {
             firmware: &a.firmware,
+            qemu: a.qemu.as_deref(),
             tree: a.tree.as_deref(),
             env: a.env.as_deref(),
             episodes: a.episodes,

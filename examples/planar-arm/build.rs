@@ -28,18 +28,9 @@ fn main() {
     let code = generate_file("tree.json", &bytes, &options).unwrap_or_else(|e| panic!("dtpo-codegen: {e}"));
     let out = PathBuf::from(std::env::var_os("OUT_DIR").unwrap()).join("policy.rs");
     std::fs::write(&out, code).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
-    // The freestanding firmware links without C start-up files and libc, as firmware-example's.
-    if std::env::var_os("CARGO_FEATURE_FREESTANDING").is_some()
-        && std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux")
-    {
-        for arg in [
-            "-nostartfiles",
-            "-nostdlib",
-            "-static",
-            "-Wl,--gc-sections",
-            "-Wl,--build-id=none",
-        ] {
-            println!("cargo::rustc-link-arg-bin=planar-arm-firmware={arg}");
-        }
+    // The firmware binary links as every firmware of the project does (dtpo-firmware's helper:
+    // freestanding on Linux, cortex-m-rt's link.x on a Cortex-M); the trainer is a host program.
+    if std::env::var_os("CARGO_FEATURE_FREESTANDING").is_some() {
+        dtpo_firmware::build::link_firmware(Some("planar-arm-firmware"), None);
     }
 }

@@ -277,7 +277,7 @@ fn frame_stream(rng: &mut FuzzRng) -> Vec<u8> {
     out
 }
 
-/// The device side: firmware-example's Pendulum controller and a controller of other sizes,
+/// The device side: firmware-example's Pendulum controller and dtpo-firmware's controller of other sizes,
 /// fed the stream; and the host side: `FrameReader` and `decode_commands` on the same bytes.
 struct WireFrames {
     seeds: Vec<Vec<u8>>,
@@ -348,8 +348,8 @@ impl Reader for WireFrames {
         );
         let observe = |m: &[f64; 4]| [(m[0] + m[1]) as f32, (m[2] - m[3]) as f32];
         let act = |o: &[f32; 2]| [o[0], o[1], o[0] * o[1]];
-        let mut other: firmware::Controller<_, _, 4, 2, 3, { wire::frame_len(4, 3) }> =
-            firmware::Controller::new(observe, act);
+        let mut other: dtpo_firmware::Controller<_, _, 4, 2, 3, { wire::frame_len(4, 3) }> =
+            dtpo_firmware::Controller::new(observe, act);
         let mut other_answers = 0usize;
         other.feed(bytes, &mut |frame| {
             other_answers += 1;

@@ -1,6 +1,9 @@
 //! The hardware-in-the-loop rig, simulated: any [`Plant`] on this side (a registered one or the
-//! caller's), the firmware on the other end of a byte stream (its stdin and stdout), talking in
-//! `dtpo_core::wire` frames.
+//! caller's), the firmware on the other end of a byte stream, talking in `dtpo_core::wire`
+//! frames. The stream is a [`Transport`]: a host program's stdin and stdout (the x86-64
+//! freestanding firmware), or a microcontroller's UART in QEMU (a Cortex-M firmware's ELF,
+//! QEMU's `-serial stdio` chardev on QEMU's own stdin and stdout). The frames, the checks and the
+//! noise are the same for both.
 //!
 //! Each control step sends one sensor frame with the plant's measurements
 //! ([`Plant::measure`]: Pendulum's exact θ and θ̇) and waits for the answer to every chunk it
@@ -52,19 +55,50 @@ pub struct FlightReport {
     pub sent: Vec<u8>,
 }
 
+/// How the rig reaches the firmware.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Transport {
+    /// The firmware is a host program (the x86-64 freestanding firmware): frames over its stdin
+    /// and stdout; at the end its stdin is closed and it must exit 0.
+    #[default]
+    Process,
+    /// The firmware is an ELF for an emulated board: `qemu-system-arm -M <machine> -kernel
+    /// <firmware>`, frames over the board's first UART (QEMU's `-serial stdio`); a firmware
+    /// never exits, so at the end QEMU must still be running, and is stopped.
+    Qemu {
+        /// The QEMU machine (`mps2-an386`: Cortex-M4F; `microbit`: Cortex-M0).
+        machine: String,
+    },
+}
+
 struct Link {
     child: Child,
     stdin: Option<ChildStdin>,
     answers: Receiver<Vec<u8>>,
+    transport: Transport,
 }
 
 impl Link {
-    fn spawn(firmware: &Path) -> Result<Self> {
-        let mut child = Command::new(firmware)
+    fn spawn(transport: &Transport, firmware: &Path) -> Result<Self> {
+        let mut command = match transport {
+            Transport::Process => Command::new(firmware),
+            Transport::Qemu { machine } => {
+                let mut qemu = Command::new("qemu-system-arm");
+                qemu.args([
+                    "-M", machine, "-display", "none", "-monitor", "none", "-serial", "stdio", "-kernel",
+                ])
+                .arg(firmware);
+                qemu
+            }
+        };
+        let mut child = command
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()
-            .with_context(|| format!("{}: cannot start the firmware", firmware.display()))?;
+            .with_context(|| match transport {
+                Transport::Process => format!("{}: cannot start the firmware", firmware.display()),
+                Transport::Qemu { .. } => "cannot start qemu-system-arm (apt-get install qemu-system-arm)".into(),
+            })?;
         let stdout = child.stdout.take().context("firmware stdout")?;
         let (tx, rx) = channel();
         std::thread::spawn(move || {
@@ -86,6 +120,7 @@ impl Link {
             child,
             stdin,
             answers: rx,
+            transport: transport.clone(),
         })
     }
 
@@ -111,6 +146,14 @@ impl Link {
     }
 
     fn finish(mut self) -> Result<()> {
+        if let Transport::Qemu { .. } = self.transport {
+            if let Some(status) = self.child.try_wait().context("waiting for QEMU")? {
+                bail!("QEMU exited with {status} during the flight");
+            }
+            self.child.kill().context("stopping QEMU")?;
+            self.child.wait().context("waiting for QEMU")?;
+            return Ok(());
+        }
         drop(self.stdin.take());
         let status = self.child.wait().context("waiting for the firmware")?;
         if !status.success() {
@@ -173,9 +216,21 @@ fn check_command(actions: &Actions, commands: &[f32]) -> Result<()> {
     Ok(())
 }
 
-/// Flies one episode per start state of `plant` through the firmware at `firmware`, which must
-/// read `plant.measurement_dim()` measurements and answer `plant.actions().dim()` commands.
+/// Flies one episode per start state of `plant` through the firmware program at `firmware`
+/// ([`Transport::Process`]), which must read `plant.measurement_dim()` measurements and answer
+/// `plant.actions().dim()` commands.
 pub fn fly(firmware: &Path, plant: &dyn Plant, starts: &[PlantState], noise: Option<Noise>) -> Result<FlightReport> {
+    fly_over(&Transport::Process, firmware, plant, starts, noise)
+}
+
+/// [`fly`] over any [`Transport`]: the same frames and checks whatever carries them.
+pub fn fly_over(
+    transport: &Transport,
+    firmware: &Path,
+    plant: &dyn Plant,
+    starts: &[PlantState],
+    noise: Option<Noise>,
+) -> Result<FlightReport> {
     let mut env = plant.clone_box();
     let actions = plant.actions();
     let mut measured = vec![0.0f64; plant.measurement_dim()];
@@ -186,7 +241,7 @@ pub fn fly(firmware: &Path, plant: &dyn Plant, starts: &[PlantState], noise: Opt
     // controller for these sizes may choose up to 3 times what it needs.
     let oversized = 3 * MAX_FRAME.max(wire::frame_len(measured.len(), commands.len()));
     let (mut scratch, mut buf) = (vec![0u8; frame_len], vec![0u8; frame_len]);
-    let mut link = Link::spawn(firmware)?;
+    let mut link = Link::spawn(transport, firmware)?;
     let mut report = FlightReport::default();
     let mut noise_rng = TrainRng::seed_from_u64(noise.map_or(0, |n| n.seed));
     let clock = Instant::now();

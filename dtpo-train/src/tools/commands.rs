@@ -360,8 +360,10 @@ pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize
 /// What `dtpo-train fly` was asked.
 #[derive(Debug)]
 pub struct FlyRequest<'a> {
-    /// Firmware binary.
+    /// Firmware binary (an ELF for QEMU with `qemu`).
     pub firmware: &'a Path,
+    /// The QEMU machine to fly the firmware in, over its UART; `None`: a host program.
+    pub qemu: Option<&'a str>,
     /// Tree to compare with.
     pub tree: Option<&'a Path>,
     /// The registered plant to fly without a tree (a tree names its own).
@@ -404,7 +406,12 @@ pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
         rate,
         seed: req.noise_seed,
     });
-    let report = crate::sim::hil::fly(req.firmware, plant.as_ref(), &starts, noise)?;
+    let transport = req.qemu.map_or(crate::sim::hil::Transport::Process, |machine| {
+        crate::sim::hil::Transport::Qemu {
+            machine: machine.to_owned(),
+        }
+    });
+    let report = crate::sim::hil::fly_over(&transport, req.firmware, plant.as_ref(), &starts, noise)?;
     if let Some(path) = req.record {
         crate::store::artifacts::write_atomic(path, &report.sent).with_context(|| format!("{}", path.display()))?;
     }

@@ -14,7 +14,7 @@ pub mod arm;
 pub mod spec;
 
 use dtpo_core::fixed::{self, FixedPoint};
-use firmware_example::{Controller, plant_observation};
+use dtpo_firmware::{Controller, plant_observation};
 
 /// The policy compiled from the checked-in `tree.json` by `build.rs` (dtpo-codegen, laid out
 /// over [`spec::OBS_LOW`]..[`spec::OBS_HIGH`]): `act(&[f32; 8]) -> [f32; 2]`, the tree's leaf
@@ -32,7 +32,8 @@ pub const FRAME_BUFFER: usize = dtpo_core::wire::frame_len(spec::MEASUREMENTS, 2
 
 /// The arm's controller: 6 measurements in, [`arm::PlanarArm`]'s observation function on the
 /// device, the compiled [`policy`] fed as its tree was trained, 2 torques out. The freestanding
-/// binary (`src/bin/firmware.rs`) runs it; a Cortex-M firmware would feed it its UART's bytes.
+/// binary (`src/bin/firmware.rs`) runs it, and so does firmware-example's Cortex-M4F binary
+/// (feature `arm`) on its UART's bytes.
 #[allow(clippy::type_complexity)] // the sizes are the type
 pub fn controller() -> Controller<
     impl Fn(&[f64; spec::MEASUREMENTS]) -> [f32; spec::OBS],

@@ -5,9 +5,11 @@
 //! `planar-arm [--resume] [DIR]` (default `runs/planar-arm`): `--resume` continues a run that
 //! was stopped, from its checkpoint.
 //!
-//! `planar-arm fly FIRMWARE [TREE]`: flies the arm's freestanding firmware (`src/bin/firmware.rs`)
-//! in the emulated control loop on the 20 start states of seed 1, and checks every return
-//! against the evaluation of TREE (default: the checked-in `tree.json`, the firmware's policy).
+//! `planar-arm fly [--qemu MACHINE] [--episodes N] FIRMWARE [TREE]`: flies the arm's freestanding
+//! firmware (`src/bin/firmware.rs`; with `--qemu`, a Cortex-M firmware's ELF in that QEMU machine,
+//! over its UART) in the emulated control loop on the N (20) start states of seed 1, and checks
+//! every return against the evaluation of TREE (default: the checked-in `tree.json`, the
+//! firmware's policy).
 
 use anyhow::{Context, Result, bail};
 use dtpo_codegen::{ObsBounds, Options, generate_file};
@@ -53,8 +55,8 @@ fn compile(tree: &Path) -> Result<String> {
     Ok(generate_file(&tree.display().to_string(), &bytes, &options)?)
 }
 
-/// `planar-arm fly FIRMWARE [TREE]`.
-fn fly(firmware: &Path, tree: &Path) -> Result<()> {
+/// `planar-arm fly [--qemu MACHINE] [--episodes N] FIRMWARE [TREE]`.
+fn fly(transport: &dtpo_train::sim::hil::Transport, episodes: usize, firmware: &Path, tree: &Path) -> Result<()> {
     let doc = read_tree_json(
         &std::fs::read(tree).with_context(|| format!("{}", tree.display()))?,
         ReadOptions::default(),
@@ -68,9 +70,9 @@ fn fly(firmware: &Path, tree: &Path) -> Result<()> {
         high,
     };
     let plant = plant();
-    let starts = final_start_states(plant.as_ref(), 1, 20);
+    let starts = final_start_states(plant.as_ref(), 1, episodes);
     let eval = rollout::evaluate(plant.as_ref(), &policy, None, &starts, 0.99);
-    let flight = dtpo_train::sim::hil::fly(firmware, plant.as_ref(), &starts, None)?;
+    let flight = dtpo_train::sim::hil::fly_over(transport, firmware, plant.as_ref(), &starts, None)?;
     let same = eval
         .returns
         .iter()
@@ -99,11 +101,28 @@ fn main() -> Result<()> {
     if let Some((cmd, rest)) = args.split_first()
         && cmd == "fly"
     {
-        let [firmware, tree @ ..] = rest else {
-            bail!("usage: planar-arm fly FIRMWARE [TREE]");
-        };
+        let usage = "usage: planar-arm fly [--qemu MACHINE] [--episodes N] FIRMWARE [TREE]";
+        let (mut transport, mut episodes, mut rest) = (dtpo_train::sim::hil::Transport::Process, 20, rest);
+        loop {
+            match rest {
+                [flag, machine, more @ ..] if flag == "--qemu" => {
+                    transport = dtpo_train::sim::hil::Transport::Qemu {
+                        machine: machine.clone(),
+                    };
+                    rest = more;
+                }
+                [flag, n, more @ ..] if flag == "--episodes" => {
+                    episodes = n.parse().with_context(|| format!("--episodes {n}"))?;
+                    rest = more;
+                }
+                _ => break,
+            }
+        }
+        let [firmware, tree @ ..] = rest else { bail!("{usage}") };
         let default_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join("tree.json");
         return fly(
+            &transport,
+            episodes,
             Path::new(firmware),
             tree.first().map_or(default_tree.as_path(), Path::new),
         );

@@ -1,13 +1,12 @@
-//! The host side of the Cortex-M checks (`scripts/cortex-m.sh`, `cortex-m/README.md`): what the
-//! emulated cores must answer, computed with dtpo-core's interpreter, and the closed loop with
-//! dtpo-train's evaluation.
+//! The host side of the Cortex-M policy checks (`scripts/cortex-m.sh`, `cortex-m/README.md`):
+//! what the emulated cores must answer, computed with dtpo-core's interpreter. (The closed loop
+//! is the whole firmware's, flown by `dtpo-train fly --qemu`.)
 //!
 //! ```text
 //! cortex_m prepare-checks DIR             the codegen test corpus, the firmware tree: one case directory each
 //! cortex_m compare CASE_DIR RUN_DIR LABEL  every output of a run, bit for bit, against the interpreter
 //! cortex_m prepare-figures DIR            ours and emlearn's inputs for the reference fixture and the firmware tree
 //! cortex_m figures DIR                    the table: bytes, instructions per call, wrong decisions
-//! cortex_m fly TREE EPISODES FUNCTION -- QEMU-COMMAND...   the closed loop over the emulated UART
 //! ```
 //!
 //! A case directory holds the generated `policy.rs` (or, for emlearn, `c-flags` for its C), the
@@ -18,16 +17,14 @@
 
 mod cases;
 mod figures;
-mod fly;
 mod words;
 
 use anyhow::{Result, bail};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 fn usage() -> &'static str {
-    "usage: cortex_m prepare-checks DIR | compare CASE_DIR RUN_DIR LABEL | prepare-figures DIR | figures DIR \
-     | fly TREE EPISODES act|act_fixed -- QEMU-COMMAND..."
+    "usage: cortex_m prepare-checks DIR | compare CASE_DIR RUN_DIR LABEL | prepare-figures DIR | figures DIR"
 }
 
 fn run(args: &[String]) -> Result<()> {
@@ -42,20 +39,6 @@ fn run(args: &[String]) -> Result<()> {
         "compare" => cases::compare(Path::new(arg(1)?), Path::new(arg(2)?), arg(3)?),
         "prepare-figures" => figures::prepare(Path::new(arg(1)?)),
         "figures" => figures::report(Path::new(arg(1)?)),
-        "fly" => {
-            let episodes = arg(2)?
-                .parse()
-                .map_err(|_| anyhow::anyhow!("EPISODES: not a number: {}", arg(2).unwrap_or("")))?;
-            let fixed = match arg(3)? {
-                "act" => false,
-                "act_fixed" => true,
-                other => bail!("FUNCTION must be act or act_fixed, not {other}"),
-            };
-            if arg(4)? != "--" || args.len() < 6 {
-                bail!("{}", usage());
-            }
-            fly::fly(&PathBuf::from(arg(1)?), episodes, fixed, &args[5..])
-        }
         _ => bail!("{}", usage()),
     }
 }

@@ -4,4 +4,4 @@
 #![no_std]
 #![no_main]
 
-firmware_example::freestanding_main!(planar_arm_example::controller);
+dtpo_firmware::freestanding_main!(planar_arm_example::controller);

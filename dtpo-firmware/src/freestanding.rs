@@ -4,12 +4,11 @@
 //! out on stdout, the way a device talks over a UART to a hardware-in-the-loop rig; it exits 0
 //! at end of input.
 //!
-//! The syscalls below and the start-up code in the macro are the only platform code, and the
-//! only `unsafe` of the host firmware (the Cortex-M harness has its own in `cortex-m/rt.rs`, the
-//! fuzz harness its counting allocator; each block says why it is sound); on a microcontroller they
-//! become the UART driver and the vector table, and the controller is unchanged. The macro's
-//! text lives here, so a binary using it (`src/bin/firmware.rs`, the planar arm's) holds no
-//! `unsafe` of its own.
+//! The syscalls below and the start-up code in the macro are this platform's only code, and
+//! the only `unsafe` of this crate (each block says why it is sound); on a Cortex-M they are
+//! `cortex-m-rt`'s start-up and a UART driver (`firmware-example/cortex-m/`), and the
+//! controller is unchanged. The macro's text lives here, so a binary using it
+//! (firmware-example's `src/bin/firmware.rs`, the planar arm's) holds no `unsafe` of its own.
 #![allow(unsafe_code)] // only the syscall shim below
 
 use crate::Controller;
@@ -84,12 +83,12 @@ where
 /// Defines a freestanding binary's entry point, C memory routines and panic handler, running
 /// the controller that `$make()` returns with [`run`]. Use it at the top level of a
 /// `#![no_std] #![no_main]` binary built with profile `firmware` and linked with
-/// `-nostartfiles -nostdlib -static` (see this crate's `build.rs`):
+/// `-nostartfiles -nostdlib -static` (`dtpo_firmware::build::link_firmware` in the crate's `build.rs`):
 ///
 /// ```ignore
 /// #![no_std]
 /// #![no_main]
-/// firmware_example::freestanding_main!(firmware_example::pendulum_controller);
+/// dtpo_firmware::freestanding_main!(firmware_example::pendulum_controller);
 /// ```
 #[macro_export]
 macro_rules! freestanding_main {
