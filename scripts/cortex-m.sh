@@ -210,14 +210,12 @@ BUILDS=(
   "m4f-pendulum-act m4f - firmware-example/tree.json 3"
   "m4f-pendulum-act_fixed m4f fixed-policy firmware-example/tree.json 3"
   "m4f-planar-arm m4f arm examples/planar-arm/tree.json 1"
+  "m0-pendulum-act m0 - firmware-example/tree.json 3"
+  "m0-pendulum-act_fixed m0 fixed-policy firmware-example/tree.json 3"
+  "m0-cartpole m0 cartpole firmware-example/cartpole/tree.json 3"
 )
-# Built (and measured by `sizes`), not flown yet: under QEMU 7.2's microbit the firmware's UART
-# (nrf51-hal's) receives nothing, so the M0 flights time out (docs/cortex-m.md, "Not done").
-BUILT_ONLY=(
-  "m0-pendulum-act m0 -"
-  "m0-pendulum-act_fixed m0 fixed-policy"
-  "m0-cartpole m0 cartpole"
-)
+# Flown again with a tenth of the frames corrupted.
+NOISY=(m4f-pendulum-act m4f-pendulum-act_fixed m0-pendulum-act m0-pendulum-act_fixed m0-cartpole)
 declare -A BIN=([m0]=microbit [m4f]=mps2-an386)
 
 # build_fw NAME CORE FEATURES [MORE-FEATURES]: $OUT/bin/NAME.elf
@@ -233,19 +231,21 @@ build_fw() {
 DTPO_TRAIN=$ROOT/target/debug/dtpo-train
 PLANAR_ARM=$ROOT/target/debug/planar-arm
 do_fly() {
-  step "fly: the whole firmware on the emulated M4F over the UART, $EPISODES episodes per build (M0: built)"
-  local start=$SECONDS line name core features tree seed out
-  for line in "${BUILDS[@]}" "${BUILT_ONLY[@]}"; do
+  step "fly: the whole firmware on the emulated M4F and M0 over the UART, $EPISODES episodes per build"
+  local start=$SECONDS line name core features tree seed
+  for line in "${BUILDS[@]}"; do
     read -r name core features _ <<< "$line"
     build_fw "$name" "$core" "$features"
   done
   echo "built: $((SECONDS - start)) s"
-  # The flights wait on QEMU's UART far more than they compute (the firmware sleeps in `wfi`
-  # between bytes), so they run side by side; each writes its own log.
-  local pids=() logs=()
+  # The flights wait on QEMU's UART more than they compute (the M4F firmware sleeps in `wfi`
+  # between bytes; the M0's polls), so they run side by side; each writes its own log. Then each
+  # again, shorter, with a tenth of the frames damaged on the way (as the x86 firmware's test
+  # does): every intact frame must still be answered with the policy's command.
+  local pids=() logs=() names=() noisy=()
   for line in "${BUILDS[@]}"; do
     read -r name core features tree seed <<< "$line"
-    logs+=("$OUT/bin/$name.fly.txt")
+    names+=("$name") noisy+=(0) logs+=("$OUT/bin/$name.fly.txt")
     if [ "$features" = arm ]; then
       # The arm is not a registered plant: its own binary flies it, through the same rig.
       "$PLANAR_ARM" fly --qemu "${MACHINE[$core]}" --episodes "$EPISODES" "$OUT/bin/$name.elf" "$tree" \
@@ -255,25 +255,25 @@ do_fly() {
         --episodes "$EPISODES" --seed "$seed" > "${logs[-1]}" 2>&1 &
     fi
     pids+=($!)
+    if [[ " ${NOISY[*]} " == *" $name "* ]]; then
+      names+=("$name noise") noisy+=(1) logs+=("$OUT/bin/$name.noise.txt")
+      "$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" --tree "$tree" \
+        --episodes 10 --seed "$seed" --noise 0.1 > "${logs[-1]}" 2>&1 &
+      pids+=($!)
+    fi
   done
   local i failed=0
   for i in "${!pids[@]}"; do
-    read -r name _ <<< "${BUILDS[$i]}"
     if ! wait "${pids[$i]}"; then failed=1; fi
-    printf '%-24s %s\n' "$name" "$(cat "${logs[$i]}")"
-    grep -q '"matches_eval_bit_for_bit":true\|bit for bit: true' "${logs[$i]}" || failed=1
+    printf '%-30s %s\n' "${names[$i]}" "$(cat "${logs[$i]}")"
+    if [ "${noisy[$i]}" = 0 ]; then
+      grep -q '"matches_eval_bit_for_bit":true\|bit for bit: true' "${logs[$i]}" || failed=1
+    else
+      grep -q '"missed_good_frames":0,' "${logs[$i]}" || failed=1
+      if grep -q '"corrupted_frames":0,' "${logs[$i]}"; then failed=1; fi
+    fi
   done
-  [ $failed = 0 ] || die "fly: a firmware's returns differ from dtpo-train eval's, or its flight failed"
-  # Corruption: a tenth of the frames damaged on the way (as the x86 firmware's test does); every
-  # intact frame must still be answered with the policy's command, and the episodes go on.
-  for name in m4f-pendulum-act m4f-pendulum-act_fixed; do
-    core=${name%%-*}
-    out=$("$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" \
-      --tree firmware-example/tree.json --episodes 10 --seed 3 --noise 0.1) || die "fly: $name with noise failed"
-    printf '%-24s %s\n' "$name noise" "$out"
-    grep -q '"missed_good_frames":0,' <<< "$out" || die "fly: $name: a good frame was not answered after corruption"
-    if grep -q '"corrupted_frames":0,' <<< "$out"; then die "fly: $name: nothing was corrupted"; fi
-  done
+  [ $failed = 0 ] || die "fly: a firmware's returns differ from dtpo-train eval's, a good frame went unanswered after corruption, or a flight failed"
   echo "fly: $((SECONDS - start)) s"
 }
 

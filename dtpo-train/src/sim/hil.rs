@@ -107,6 +107,9 @@ impl Link {
                 let mut chunk = Vec::new();
                 match reader.read_until(0, &mut chunk) {
                     Ok(0) | Err(_) => break,
+                    // A lone delimiter (an empty COBS frame) carries no answer: a device may send
+                    // one to resynchronise its receiver, or priming its UART (the microbit's).
+                    Ok(_) if chunk == [0] => {}
                     Ok(_) => {
                         if tx.send(chunk).is_err() {
                             break;

@@ -1,8 +1,16 @@
 //! The microbit's UART (the nRF51822's UART0, QEMU's first `-serial`), driven by nrf51-hal: its
 //! `Uart` as a [`ByteLink`](dtpo_firmware::ByteLink).
 //!
-//! The HAL's read polls (a `wfi` on the RXDRDY interrupt, as on the MPS2, never woke under QEMU's
-//! microbit: not understood yet), so QEMU spins a host core while the M0 waits for a frame.
+//! The HAL's read polls, so QEMU spins a host core while the M0 waits for a frame.
+//!
+//! The HAL primes the transmitter with a dummy write to TXD before it enables the UART, so that
+//! EVENTS_TXDRDY is set when its first `write` waits for it. QEMU 7.2's model
+//! (`hw/char/nrf51_uart.c`) ignores every register write while the UART is disabled and a TXD
+//! write before STARTTX, so there TXDRDY never rises and the first answer waited forever (the
+//! firmware did receive: seen with `-trace 'nrf51_uart*'`). [`MicrobitUart::take`] therefore sets
+//! the UART up twice: the second set-up's dummy write happens with the UART enabled and started,
+//! goes out as one `0x00` byte (an empty COBS frame, which the rig skips) and sets TXDRDY, on
+//! QEMU and on a real nRF51 alike.
 
 use embedded_io::{Read, Write};
 use nrf51_hal::gpio::{Level, p0};
@@ -18,17 +26,17 @@ impl MicrobitUart {
     pub fn take() -> Option<Self> {
         let p = Peripherals::take()?;
         let pins = p0::Parts::new(p.GPIO);
-        let uart = Uart::new(
-            p.UART0,
-            Pins {
-                txd: pins.p0_24.into_push_pull_output(Level::High).degrade(),
-                rxd: pins.p0_25.into_floating_input().degrade(),
-                cts: None,
-                rts: None,
-            },
-            Parity::EXCLUDED,
-            Baudrate::BAUD115200,
-        );
+        let pins = Pins {
+            txd: pins.p0_24.into_push_pull_output(Level::High).degrade(),
+            rxd: pins.p0_25.into_floating_input().degrade(),
+            cts: None,
+            rts: None,
+        };
+        let first = Uart::new(p.UART0, pins, Parity::EXCLUDED, Baudrate::BAUD115200);
+        // Again, now that the UART is enabled and started: its priming write sets TXDRDY (see the
+        // module's documentation).
+        let (uart, pins) = first.free();
+        let uart = Uart::new(uart, pins, Parity::EXCLUDED, Baudrate::BAUD115200);
         Some(MicrobitUart(uart))
     }
 }
