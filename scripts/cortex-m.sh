@@ -197,10 +197,13 @@ setup_new_rust() {
   "$NEW_RUST/rustc" --version > /dev/null || die "$NEW_RUST/rustc does not run (apt-get install libllvm22)"
 }
 
-# fw_cargo ARGS...: cargo 1.96 in the firmware's workspace.
+# fw_cargo CORE ARGS...: cargo 1.96 in the firmware's workspace.
 FW=$ROOT/firmware-example/cortex-m
+# One target directory per core, so that the two cores' builds can run side by side.
 fw_cargo() {
-  (cd "$FW" && RUSTC_BOOTSTRAP=1 RUSTC=$NEW_RUST/rustc CARGO_TARGET_DIR=$OUT/fw \
+  local core=$1
+  shift
+  (cd "$FW" && RUSTC_BOOTSTRAP=1 RUSTC=$NEW_RUST/rustc CARGO_TARGET_DIR=$OUT/fw/$core \
     LD_LIBRARY_PATH=$NEW_RUST_LIB "$NEW_RUST/usr/bin/cargo" "$@")
 }
 
@@ -222,22 +225,42 @@ declare -A BIN=([m0]=microbit [m4f]=mps2-an386)
 build_fw() {
   local name=$1 core=$2 features=$3 more=${4:-} feat
   feat=$(echo "${features#-},$more" | sed 's/^,//; s/,$//')
-  fw_cargo build -q --release --bin "${BIN[$core]}" --target "${TARGET[$core]}" \
+  fw_cargo "$core" build -q --release --bin "${BIN[$core]}" --target "${TARGET[$core]}" \
     -Zbuild-std=core -Zbuild-std-features=compiler-builtins-mem ${feat:+--features "$feat"}
   mkdir -p "$OUT/bin"
-  cp "$OUT/fw/${TARGET[$core]}/release/${BIN[$core]}" "$OUT/bin/$name.elf"
+  cp "$OUT/fw/$core/${TARGET[$core]}/release/${BIN[$core]}" "$OUT/bin/$name.elf"
 }
+
+# build_flown: every build of BUILDS, each core's in turn, the two cores side by side (started in
+# the background before the policy check when both run: that check is one process at a time).
+build_flown() {
+  local core line name c features pids=() pid failed=0 start=$SECONDS
+  for core in "${CORES[@]}"; do
+    (
+      for line in "${BUILDS[@]}"; do
+        read -r name c features _ <<< "$line"
+        if [ "$c" = "$core" ]; then build_fw "$name" "$c" "$features"; fi
+      done
+    ) &
+    pids+=($!)
+  done
+  for pid in "${pids[@]}"; do wait "$pid" || failed=1; done
+  [ $failed = 0 ] || die "a firmware build failed"
+  echo "the firmware builds: $((SECONDS - start)) s"
+}
+FLY_BUILD_PID=
 
 DTPO_TRAIN=$ROOT/target/debug/dtpo-train
 PLANAR_ARM=$ROOT/target/debug/planar-arm
 do_fly() {
   step "fly: the whole firmware on the emulated M4F and M0 over the UART, $EPISODES episodes per build"
   local start=$SECONDS line name core features tree seed
-  for line in "${BUILDS[@]}"; do
-    read -r name core features _ <<< "$line"
-    build_fw "$name" "$core" "$features"
-  done
-  echo "built: $((SECONDS - start)) s"
+  if [ -n "$FLY_BUILD_PID" ]; then
+    wait "$FLY_BUILD_PID" || { cat "$OUT/fly-build.log"; die "fly: a firmware build failed"; }
+    cat "$OUT/fly-build.log"
+  else
+    build_flown
+  fi
   # The flights wait on QEMU's UART more than they compute (the M4F firmware sleeps in `wfi`
   # between bytes; the M0's polls), so they run side by side; each writes its own log. Then each
   # again, shorter, with a tenth of the frames damaged on the way (as the x86 firmware's test
@@ -375,15 +398,24 @@ needs_old=0 needs_new=0
 for job in "${jobs[@]}"; do
   case $job in check | figures) needs_old=1 ;; fly | sizes) needs_new=1 ;; esac
 done
+if [ $needs_new = 1 ]; then
+  setup_new_rust
+  echo "firmware: $("$NEW_RUST/rustc" --version) and its cargo, -Zbuild-std=core"
+  step "the firmware workspace (firmware-example/cortex-m): format"
+  (cd "$FW" && cargo fmt -- --check)
+  if [[ " ${jobs[*]} " == *" fly "* ]]; then
+    echo "building the flown firmware in the background (log: ${OUT#"$ROOT"/}/fly-build.log)"
+    mkdir -p "$OUT"
+    build_flown > "$OUT/fly-build.log" 2>&1 &
+    FLY_BUILD_PID=$!
+  fi
+fi
 if [ $needs_old = 1 ]; then
   for core in "${CORES[@]}"; do setup_rustc "$core"; build_rt "$core"; done
   build_host
 fi
 if [ $needs_new = 1 ]; then
-  setup_new_rust
-  echo "firmware: $("$NEW_RUST/rustc" --version) and its cargo, -Zbuild-std=core"
-  step "the firmware workspace (firmware-example/cortex-m): format, and the host's dtpo-train"
-  (cd "$FW" && cargo fmt -- --check)
+  step "the host's dtpo-train and planar-arm (the rig)"
   cargo build -q -p dtpo-train -p planar-arm-example
 fi
 for job in "${jobs[@]}"; do "do_$job"; done
