@@ -1,0 +1,320 @@
+//! Reward-driven refinement of a fixed tree structure: coordinate search over the thresholds of
+//! every split and over the leaves (a continuous leaf's means, a discrete leaf's argmax action),
+//! judged on the mean return of the deterministic tree over one fixed set of selection start
+//! states. The structure (which feature each split reads, the shape) never changes, so the tree
+//! is as readable as before.
+//!
+//! A move is kept only when it strictly improves the selection return, so the refined tree is
+//! never worse on those episodes than the one given. The held-out return (the final evaluation's
+//! start states, which the search never sees) is reported separately.
+//!
+//! Threshold candidates come from the states the current tree visits on the selection episodes:
+//! the midpoints between consecutive distinct values of the split's feature, taken at rank
+//! offsets 1, 2, 4, … on either side of the current threshold (a step schedule in rank space,
+//! so it needs no scale per feature). The candidates are recomputed after every round, since a
+//! new tree visits other states. Everything runs on one thread in a fixed order: a pure function
+//! of the tree, the plant, the seed and the options.
+
+use crate::error::Error;
+use crate::rng::Stream;
+use crate::sim::plant::{Plant, PlantState};
+use crate::sim::policy::{Policy, tree_input};
+use crate::sim::rollout::{evaluate, evaluate_with, final_start_states, start_states};
+use dtpo_core::fixed::FixedPoint;
+use dtpo_core::tree::{ActionKind, Node, OwnedTree, argmax};
+
+/// What to search and for how long.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RefineOptions {
+    /// Selection episodes (start states of the `Selection` stream of the seed).
+    pub episodes: usize,
+    /// At most this many candidate trees evaluated.
+    pub budget: usize,
+    /// Rounds over every coordinate (a round without an improvement ends the search).
+    pub rounds: usize,
+    /// Also tune the leaves (continuous means, discrete argmax actions), not only thresholds.
+    pub leaves: bool,
+    /// Episodes of the held-out final evaluation.
+    pub final_episodes: usize,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        RefineOptions {
+            episodes: crate::config::POLISH_EPISODES,
+            budget: 4000,
+            rounds: 8,
+            leaves: true,
+            final_episodes: 1000,
+        }
+    }
+}
+
+/// What a refinement did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefineReport {
+    /// Mean return on the selection start states, before.
+    pub search_before: f64,
+    /// After (never below `search_before`).
+    pub search_after: f64,
+    /// Mean return on the held-out final start states, before.
+    pub final_before: f64,
+    /// After.
+    pub final_after: f64,
+    /// Its standard error after.
+    pub final_sem_after: f64,
+    /// Thresholds moved.
+    pub threshold_moves: usize,
+    /// Leaves changed.
+    pub leaf_moves: usize,
+    /// Trees evaluated (the given one included).
+    pub evaluations: usize,
+}
+
+/// What [`refine_on`] returns: the refined policy, its score and the search's counts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refined {
+    /// The refined policy (the given one when nothing improved).
+    pub policy: Policy,
+    /// The given policy's mean return on the search start states.
+    pub before: f64,
+    /// The refined policy's.
+    pub after: f64,
+    /// Thresholds moved.
+    pub threshold_moves: usize,
+    /// Leaves changed.
+    pub leaf_moves: usize,
+    /// Trees evaluated.
+    pub evaluations: usize,
+}
+
+/// Refines `policy` on the selection start states of `seed` and reports the held-out return on
+/// the final start states of `seed`. A plant that fails (the gymnasium bridge) is an error.
+pub fn refine(
+    plant: &dyn Plant,
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    seed: u64,
+    options: &RefineOptions,
+) -> Result<(Policy, RefineReport), Error> {
+    crate::sim::failure::catch_plant_failure(|| {
+        let search = start_states(plant, seed, Stream::Selection, options.episodes);
+        let r = refine_on(plant, policy, encoding, &search, options)?;
+        let finals = final_start_states(plant, seed, options.final_episodes);
+        let before = evaluate(plant, policy, encoding, &finals, 0.99);
+        let after = evaluate(plant, &r.policy, encoding, &finals, 0.99);
+        let report = RefineReport {
+            search_before: r.before,
+            search_after: r.after,
+            final_before: before.mean_return(),
+            final_after: after.mean_return(),
+            final_sem_after: after.sem_return(),
+            threshold_moves: r.threshold_moves,
+            leaf_moves: r.leaf_moves,
+            evaluations: r.evaluations,
+        };
+        Ok((r.policy, report))
+    })
+    .map_err(|failure| Error::Plant(failure.0))?
+}
+
+/// The leaf-mean steps of [`crate::algo::polish`], as fractions of a quarter of the box.
+const MEAN_STEPS: [f32; 5] = [0.5, 0.25, 0.1, 0.05, 0.02];
+
+/// The search itself on the caller's start states (no held-out evaluation).
+pub fn refine_on(
+    plant: &dyn Plant,
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    search: &[PlantState],
+    options: &RefineOptions,
+) -> Result<Refined, Error> {
+    let tree = policy.tree();
+    let (obs_dim, kind) = (tree.obs_dim(), tree.kind());
+    let mut nodes = tree.nodes().to_vec();
+    let mut params = tree.params().to_vec();
+    let build = |nodes: &[Node], params: &[f32]| -> Result<Policy, Error> {
+        let t = OwnedTree::new(obs_dim, kind, nodes.to_vec(), params.to_vec())
+            .map_err(|e| Error::Plant(format!("refinement built an invalid tree: {e}")))?;
+        Ok(policy.with_tree(t))
+    };
+    let score = |p: &Policy| evaluate(plant, p, encoding, search, 0.99).mean_return();
+    let before = score(policy);
+    let mut best = before;
+    let (mut threshold_moves, mut leaf_moves, mut evaluations) = (0, 0, 1);
+    let mut current = policy.clone();
+    let splits: Vec<usize> = (0..nodes.len())
+        .filter(|&i| matches!(nodes[i], Node::Split { .. }))
+        .collect();
+    // Try one candidate: keep it on a strict improvement.
+    macro_rules! attempt {
+        ($out:lifetime, $cand_nodes:expr, $cand_params:expr) => {{
+            if evaluations >= options.budget {
+                break $out;
+            }
+            let candidate = build(&$cand_nodes, &$cand_params)?;
+            let s = score(&candidate);
+            evaluations += 1;
+            if s > best {
+                best = s;
+                current = candidate;
+                true
+            } else {
+                false
+            }
+        }};
+    }
+    'search: for _ in 0..options.rounds {
+        let mut improved = false;
+        let visited = visited_values(plant, &current, encoding, search);
+        for &i in &splits {
+            let Node::Split { feature, threshold, .. } = nodes[i] else {
+                continue;
+            };
+            for t in threshold_candidates(&visited[feature as usize], threshold) {
+                let mut cand = nodes.clone();
+                if let Node::Split { threshold: th, .. } = &mut cand[i] {
+                    *th = t;
+                }
+                if attempt!('search, cand, params) {
+                    nodes = cand;
+                    threshold_moves += 1;
+                    improved = true;
+                }
+            }
+        }
+        if !options.leaves {
+            if !improved {
+                break;
+            }
+            continue;
+        }
+        match (&current, kind) {
+            (Policy::Continuous { low, high, .. }, ActionKind::Continuous { dim }) => {
+                let (low, high) = (low.clone(), high.clone());
+                let dim = dim as usize;
+                for leaf in 0..tree.n_leaves() {
+                    for j in 0..dim {
+                        let at = 2 * dim * leaf + j;
+                        let scale = (high[j] - low[j]) / 4.0;
+                        for step in MEAN_STEPS {
+                            for sign in [1.0f32, -1.0] {
+                                let old = params[at];
+                                let mut new = (old + sign * step * scale).clamp(low[j], high[j]);
+                                if let Some(fp) = encoding {
+                                    new = fp.dequantize(fp.quantize(new)).clamp(low[j], high[j]);
+                                }
+                                if new == old {
+                                    continue;
+                                }
+                                let mut cand = params.clone();
+                                cand[at] = new;
+                                if attempt!('search, nodes, cand) {
+                                    params = cand;
+                                    leaf_moves += 1;
+                                    improved = true;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            (Policy::Discrete { .. }, ActionKind::Discrete { n_actions }) => {
+                let k = n_actions as usize;
+                for leaf in 0..tree.n_leaves() {
+                    for a in 0..k {
+                        let probs = &params[k * leaf..k * (leaf + 1)];
+                        let top = argmax(probs);
+                        if a == top {
+                            continue;
+                        }
+                        // The argmax becomes `a` by swapping the two probabilities (the leaf's
+                        // distribution keeps its values, so it stays readable).
+                        let mut cand = params.clone();
+                        cand.swap(k * leaf + a, k * leaf + top);
+                        if argmax(&cand[k * leaf..k * (leaf + 1)]) != a {
+                            continue;
+                        }
+                        if attempt!('search, nodes, cand) {
+                            params = cand;
+                            leaf_moves += 1;
+                            improved = true;
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+        if !improved {
+            break;
+        }
+    }
+    Ok(Refined {
+        policy: current,
+        before,
+        after: best,
+        threshold_moves,
+        leaf_moves,
+        evaluations,
+    })
+}
+
+/// Per feature, the sorted distinct values (what the tree sees) on the states `policy` visits
+/// from `starts`.
+fn visited_values(
+    plant: &dyn Plant,
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    starts: &[PlantState],
+) -> Vec<Vec<f32>> {
+    let mut values = vec![Vec::new(); plant.obs_dim()];
+    let mut x = vec![0.0f32; plant.obs_dim()];
+    evaluate_with(plant, starts, 0.99, |obs, action| {
+        x.copy_from_slice(obs);
+        tree_input(&mut x, encoding);
+        for (f, v) in x.iter().enumerate() {
+            if v.is_finite() {
+                values[f].push(*v);
+            }
+        }
+        policy.deterministic_action(&x, action);
+    });
+    for v in &mut values {
+        v.sort_by(f32::total_cmp);
+        v.dedup();
+    }
+    values
+}
+
+/// Thresholds to try for a split at `t` on a feature whose visited values are `sorted`: the
+/// midpoints between neighbours at rank offsets 1, 2, 4, … on either side of `t`, nearest first,
+/// each a threshold that sends a different set of visited states left.
+fn threshold_candidates(sorted: &[f32], t: f32) -> Vec<f32> {
+    if sorted.len() < 2 {
+        return Vec::new();
+    }
+    // `cut` = number of visited values <= t: the current threshold sits between sorted[cut-1]
+    // and sorted[cut]. A candidate at cut c lies between sorted[c-1] and sorted[c].
+    let cut = sorted.partition_point(|v| *v <= t);
+    let midpoint = |c: usize| {
+        let (a, b) = (sorted[c - 1], sorted[c]);
+        let m = a / 2.0 + b / 2.0;
+        // Keep a <= m < b so that the cut is exactly c.
+        if m < b && m >= a { m } else { a }
+    };
+    let mut out = Vec::new();
+    let mut offset = 1usize;
+    while offset < sorted.len() {
+        if let Some(c) = cut.checked_add(offset).filter(|c| *c < sorted.len()) {
+            out.push(midpoint(c));
+        }
+        if let Some(c) = cut.checked_sub(offset).filter(|c| *c >= 1) {
+            out.push(midpoint(c));
+        }
+        offset *= 2;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;

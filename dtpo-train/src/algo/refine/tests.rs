@@ -1,0 +1,134 @@
+use super::*;
+use crate::sim::plant::EnvPlant;
+use dtpo_core::env::{CartPole, Pendulum};
+use proptest::prelude::*;
+
+/// A tree of one split (two leaves) or three (four leaves) with the given features and
+/// thresholds, and leaf parameters `leaf(i)`.
+fn small_tree(
+    obs_dim: usize,
+    kind: ActionKind,
+    deep: bool,
+    f: &[u32],
+    t: &[f32],
+    leaf: &dyn Fn(usize) -> Vec<f32>,
+) -> OwnedTree {
+    let s = |i: usize, left: u32, right: u32| Node::Split {
+        feature: f[i] % obs_dim as u32,
+        threshold: t[i],
+        left,
+        right,
+    };
+    let (nodes, leaves) = if deep {
+        (
+            vec![
+                s(0, 1, 4),
+                s(1, 2, 3),
+                Node::Leaf { leaf: 0 },
+                Node::Leaf { leaf: 1 },
+                s(2, 5, 6),
+                Node::Leaf { leaf: 2 },
+                Node::Leaf { leaf: 3 },
+            ],
+            4,
+        )
+    } else {
+        (vec![s(0, 1, 2), Node::Leaf { leaf: 0 }, Node::Leaf { leaf: 1 }], 2)
+    };
+    let params = (0..leaves).flat_map(leaf).collect();
+    OwnedTree::new(obs_dim, kind, nodes, params).expect("a valid small tree")
+}
+
+fn options(budget: usize) -> RefineOptions {
+    RefineOptions {
+        episodes: 3,
+        budget,
+        rounds: 3,
+        leaves: true,
+        final_episodes: 5,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+
+    /// Never worse on its own selection episodes, whatever the tree and plant.
+    #[test]
+    fn refinement_never_returns_a_worse_tree_on_its_selection_episodes(
+        deep in any::<bool>(),
+        features in proptest::collection::vec(0u32..8, 3),
+        thresholds in proptest::collection::vec(-1.0f32..1.0, 3),
+        values in proptest::collection::vec(0.0f32..1.0, 8),
+        seed in 0u64..1000,
+        discrete in any::<bool>(),
+    ) {
+        let (plant, policy): (Box<dyn Plant>, Policy) = if discrete {
+            let plant = EnvPlant::boxed(CartPole::default());
+            let tree = small_tree(4, ActionKind::Discrete { n_actions: 2 }, deep, &features, &thresholds, &|i| {
+                let p = values[i];
+                vec![p, 1.0 - p]
+            });
+            (plant, Policy::Discrete { tree, commands: vec![vec![0.0], vec![1.0]] })
+        } else {
+            let plant = EnvPlant::boxed(Pendulum::default());
+            let tree = small_tree(3, ActionKind::Continuous { dim: 1 }, deep, &features, &thresholds, &|i| {
+                vec![4.0 * values[i] - 2.0, 0.5]
+            });
+            (plant, Policy::Continuous { tree, low: vec![-2.0], high: vec![2.0] })
+        };
+        let search = start_states(plant.as_ref(), seed, Stream::Selection, 3);
+        let r = refine_on(plant.as_ref(), &policy, None, &search, &options(40)).unwrap();
+        let given = evaluate(plant.as_ref(), &policy, None, &search, 0.99).mean_return();
+        let refined = evaluate(plant.as_ref(), &r.policy, None, &search, 0.99).mean_return();
+        prop_assert_eq!(r.before.to_bits(), given.to_bits());
+        prop_assert_eq!(r.after.to_bits(), refined.to_bits());
+        prop_assert!(refined >= given, "{refined} < {given}");
+        prop_assert!(r.evaluations <= 40);
+        // The structure is kept: the same features in the same shape.
+        let shape = |t: &OwnedTree| t.nodes().iter().map(|n| match *n {
+            Node::Split { feature, left, right, .. } => (Some(feature), left, right),
+            Node::Leaf { leaf } => (None, leaf, 0),
+        }).collect::<Vec<_>>();
+        prop_assert_eq!(shape(r.policy.tree()), shape(policy.tree()));
+    }
+}
+
+#[test]
+fn refinement_is_deterministic_and_reports_the_held_out_return_apart() {
+    let plant = EnvPlant::new(CartPole::default());
+    // Push left unless the pole leans right by more than 0.3 rad: the right rule (push towards
+    // the lean) with a threshold past where the pole falls (0.21 rad).
+    let tree = small_tree(4, ActionKind::Discrete { n_actions: 2 }, false, &[2], &[0.3], &|i| {
+        if i == 0 { vec![0.6, 0.4] } else { vec![0.3, 0.7] }
+    });
+    let policy = Policy::Discrete {
+        tree,
+        commands: vec![vec![0.0], vec![1.0]],
+    };
+    let opts = RefineOptions {
+        episodes: 5,
+        budget: 200,
+        rounds: 4,
+        leaves: true,
+        final_episodes: 20,
+    };
+    let (a, ra) = refine(&plant, &policy, None, 3, &opts).unwrap();
+    let (b, rb) = refine(&plant, &policy, None, 3, &opts).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(ra, rb);
+    assert!(ra.search_after > ra.search_before, "{ra:?}");
+    assert!(ra.threshold_moves > 0);
+    assert!(ra.search_after > 2.0 * ra.search_before, "{ra:?}");
+    let finals = final_start_states(&plant, 3, 20);
+    let held_out = evaluate(&plant, &a, None, &finals, 0.99);
+    assert_eq!(ra.final_after.to_bits(), held_out.mean_return().to_bits());
+}
+
+#[test]
+fn candidates_cut_the_visited_values_differently_nearest_first() {
+    let v = [0.0f32, 1.0, 2.0, 3.0, 4.0, 5.0];
+    let c = threshold_candidates(&v, 2.5);
+    // cut = 3: offsets 1 (cuts 4, 2), 2 (cuts 5, 1), 4 (none left inside).
+    assert_eq!(c, vec![3.5, 1.5, 4.5, 0.5]);
+    assert!(threshold_candidates(&[1.0], 0.0).is_empty());
+}
