@@ -82,6 +82,9 @@ pub enum AlgoArg {
     /// CleanRL's PPO (neural baseline): Gaussian on a box plant, categorical (ppo.py) on a
     /// discrete one.
     Ppo,
+    /// Distillation of a PPO/RPO teacher (--teacher DIR, else PPO trained first in DIR/teacher)
+    /// into a tree: VIPER (DAgger with Q-gap resampling; --weighting dagger: plain DAgger).
+    Viper,
 }
 
 #[derive(Debug, Args)]
@@ -135,6 +138,12 @@ pub struct PolishArgs {
     /// Passes over the leaves (as `--preset best`).
     #[arg(long, default_value_t = dtpo_train::config::POLISH_ROUNDS)]
     pub rounds: usize,
+    /// Also tune the thresholds (and a discrete tree's leaf actions), judged on return.
+    #[arg(long)]
+    pub thresholds: bool,
+    /// With --thresholds: at most this many candidate trees evaluated.
+    #[arg(long, default_value_t = 4000, requires = "thresholds")]
+    pub budget: usize,
 }
 
 #[derive(Debug, Args)]
@@ -348,6 +357,18 @@ pub struct TrainArgs {
     /// RPO: uniform noise ±alpha on the mean during the update.
     #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
     pub rpo_alpha: Option<f64>,
+    /// The teacher's RPO/PPO run directory [default: PPO trained first in DIR/teacher].
+    #[arg(long, value_name = "DIR", help_heading = "Distillation (--algo viper)")]
+    pub teacher: Option<PathBuf>,
+    /// How visited states are weighted: viper (resampled by the teacher's Q-gap proxy) or dagger.
+    #[arg(long, value_parser = ["viper", "dagger"], help_heading = "Distillation (--algo viper)")]
+    pub weighting: Option<String>,
+    /// Refine the selected tree's thresholds and leaves with at most this many evaluations.
+    #[arg(long, help_heading = "Distillation (--algo viper)")]
+    pub refine_budget: Option<usize>,
+    /// Rows resampled from the aggregated data set for each fit (viper weighting).
+    #[arg(long, help_heading = "Distillation (--algo viper)")]
+    pub max_samples: Option<usize>,
     /// No progress bar.
     #[arg(long, help_heading = "Run")]
     pub quiet: bool,
@@ -401,6 +422,15 @@ pub fn flag(field: &str) -> String {
     format!("--{name}")
 }
 
+/// A distillation's field as its flag.
+fn flagged_distill(e: &dtpo_train::Error) -> anyhow::Error {
+    anyhow::anyhow!(e.with_field_names(|f| match f {
+        "iterations" => "--max-iterations".into(),
+        "steps_per_iteration" => "--simulation-steps".into(),
+        other => flag(other),
+    }))
+}
+
 /// A library error as the command line says it: configuration fields spelled as flags.
 pub fn flagged(e: dtpo_train::Error) -> anyhow::Error {
     anyhow::anyhow!(e.with_field_names(flag))
@@ -434,6 +464,25 @@ impl TrainArgs {
         }
         c.target_kl = self.target_kl.or(c.target_kl);
         c.validate_for(&c.env_id, &plant.actions()).map_err(flagged)?;
+        Ok(c)
+    }
+
+    /// A distillation of `--env` with the flags given: `--max-iterations` DAgger iterations of
+    /// `--simulation-steps` steps, `--max-leaf-nodes`, `--eval-episodes` selection episodes,
+    /// `--total-timesteps` of a teacher trained first.
+    pub fn distill_config(&self) -> Result<dtpo_train::algo::distill::DistillConfig> {
+        use dtpo_train::algo::distill::{DistillConfig, Weighting};
+        registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
+        let mut c = DistillConfig::new(&self.env_id);
+        set!(self => c;
+            seed, max_iterations => iterations, simulation_steps => steps_per_iteration,
+            max_leaf_nodes, eval_episodes, evaluation_rollouts, refine_budget, max_samples,
+        );
+        c.teacher_timesteps = self.total_timesteps;
+        if self.weighting.as_deref() == Some("dagger") {
+            c.weighting = Weighting::Dagger;
+        }
+        c.validate().map_err(|e| flagged_distill(&e))?;
         Ok(c)
     }
 

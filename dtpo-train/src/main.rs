@@ -62,6 +62,9 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Show(a) => commands::show(&a.tree, a.dot),
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
         Command::Sweep(a) => run_sweep(&a),
+        Command::Polish(a) if a.thresholds => {
+            dtpo_train::tools::routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget)
+        }
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
         Command::Report(a) => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
         Command::Envs(a) => {
@@ -163,6 +166,30 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
 fn train(args: TrainArgs) -> Result<()> {
     // From here on SIGINT/SIGTERM stop the run after an iteration's checkpoint.
     let stop = dtpo_train::tools::signals::stop_on_signals()?;
+    let resuming_distill = args
+        .resume
+        .as_deref()
+        .is_some_and(dtpo_train::store::distill_run::is_distill_run);
+    if resuming_distill || (args.resume.is_none() && args.algo == Some(cli::AlgoArg::Viper)) {
+        let dir = args
+            .resume
+            .clone()
+            .or_else(|| args.out.clone())
+            .context("--out DIR is required")?;
+        let config = if resuming_distill {
+            None
+        } else {
+            Some(args.distill_config()?)
+        };
+        return dtpo_train::tools::routes::distill(
+            config,
+            args.teacher.clone(),
+            &dir,
+            resuming_distill,
+            args.quiet,
+            &stop,
+        );
+    }
     let resuming_baseline = args.resume.as_deref().and_then(run_kind) == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
         return train_baseline(&args, &stop);

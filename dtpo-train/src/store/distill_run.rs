@@ -1,0 +1,314 @@
+//! A distillation run on disk (`--algo viper`): `config.json` (the [`DistillConfig`] and the
+//! teacher's directory), `metrics.csv` (one row per DAgger iteration), `distill-checkpoint.bin`
+//! (after every iteration: the aggregated data set and the trees, so a killed run resumes to
+//! the same tree), and at the end `tree.json` and `summary.json`.
+//!
+//! The teacher is an RPO/PPO run directory ([`crate::store::baseline_run`]): the one given
+//! (`--teacher DIR`), or `DIR/teacher`, trained by [`run_to_end_or_stop`] first with PPO's
+//! defaults for the plant (CleanRL's `ppo.py` or `ppo_continuous_action.py`), itself
+//! checkpointed and resumed like any baseline run. A teacher that is missing, was trained on
+//! another plant, or whose checkpoint does not decode is an [`Error`] naming it.
+//!
+//! Like the other runs: the directory is locked by the value [`start`] and [`resume`] return,
+//! the loop stops after a checkpoint when asked, and a failed plant is an error.
+
+use crate::algo::baselines::{BaselineConfig, BaselineTrainer, Variant};
+use crate::algo::distill::{BaselineTeacher, DistillCheckpoint, DistillConfig, DistillMetrics, Distiller};
+use crate::algo::refine::{RefineOptions, refine_on};
+use crate::error::Error;
+use crate::sim::failure::catch_plant_failure;
+use crate::sim::registry;
+use crate::sim::rollout::{evaluate, final_start_states};
+use crate::store::artifacts::{document, write_atomic};
+use crate::store::lock::{DirLock, Locked};
+use crate::store::run::{CONFIG, METRICS, SUMMARY, TREE};
+use crate::store::stop::{StopFlag, Stopped};
+use anyhow::{Context, Result, bail};
+use serde_json::json;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The resumable state of a distillation run.
+pub const CHECKPOINT: &str = "distill-checkpoint.bin";
+/// Where a teacher trained in the same command lives, inside the run directory.
+pub const TEACHER: &str = "teacher";
+/// The columns of `metrics.csv`.
+pub const HEADER: &str = "iteration,samples,selection_return,agreement,driver_return";
+
+/// A distillation and the teacher it imitates.
+#[derive(Debug)]
+pub struct DistillRun {
+    /// The distillation.
+    pub distiller: Distiller,
+    /// The teacher's run directory (`None`: `DIR/teacher`, trained first).
+    pub teacher: Option<PathBuf>,
+}
+
+/// True when `dir` holds a distillation run.
+pub fn is_distill_run(dir: &Path) -> bool {
+    dir.join(CHECKPOINT).is_file()
+}
+
+/// The trained RPO/PPO teacher in `dir`, checked to be for `env_id`.
+pub fn load_teacher(dir: &Path, env_id: &str) -> Result<BaselineTrainer, Error> {
+    let d = dir.display();
+    if !dir.is_dir() {
+        return Err(Error::Checkpoint(format!("teacher {d}: no such directory")));
+    }
+    let path = dir.join(crate::store::layout::BASELINE_CHECKPOINT);
+    let bytes = std::fs::read(&path).map_err(|e| {
+        Error::Checkpoint(format!(
+            "teacher {d}: not an RPO/PPO run directory ({}: {e})",
+            crate::store::layout::BASELINE_CHECKPOINT
+        ))
+    })?;
+    let cp: crate::algo::baselines::BaselineCheckpoint = crate::store::checkpoint_file::decode(&bytes, &path)
+        .map_err(|e| Error::Checkpoint(format!("teacher {d}: {e:#}")))?;
+    if cp.config.env_id != env_id {
+        return Err(Error::Plant(format!(
+            "teacher {d}: trained on {}, not on {env_id}",
+            cp.config.env_id
+        )));
+    }
+    catch_plant_failure(|| BaselineTrainer::from_checkpoint(cp))
+        .map_err(|f| Error::Plant(f.0))?
+        .map_err(|e| Error::Checkpoint(format!("teacher {d}: {e}")))
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn save_checkpoint(dir: &Path, cp: &DistillCheckpoint) -> Result<()> {
+    let bytes = crate::store::checkpoint_file::encode(cp).context("encoding the checkpoint")?;
+    let path = dir.join(CHECKPOINT);
+    write_atomic(&path, &bytes).map_err(io(&path))?;
+    Ok(())
+}
+
+/// Starts a distillation in `dir` (which must hold no run) on the registered plant
+/// `config.env_id`; a given teacher is checked before anything is written.
+pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Result<Locked<DistillRun>> {
+    let refuse = || -> Result<()> {
+        if is_distill_run(dir) || crate::store::layout::run_kind(dir).is_some() {
+            bail!(
+                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
+                dir.display()
+            );
+        }
+        Ok(())
+    };
+    refuse()?;
+    if let Some(t) = &teacher {
+        load_teacher(t, &config.env_id)?;
+    }
+    let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
+    let distiller = Distiller::new(config, plant)?;
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let lock = DirLock::acquire(dir)?;
+    refuse()?;
+    let teacher = teacher.map(|t| std::path::absolute(&t).unwrap_or(t));
+    let cfg = json!({"algo": "viper", "distill": distiller.config(), "teacher": teacher});
+    write_atomic(
+        &dir.join(CONFIG),
+        (serde_json::to_string_pretty(&cfg)? + "\n").as_bytes(),
+    )
+    .map_err(io(&dir.join(CONFIG)))?;
+    write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes()).map_err(io(&dir.join(METRICS)))?;
+    save_checkpoint(dir, distiller.checkpoint())?;
+    Ok(Locked::new(DistillRun { distiller, teacher }, lock))
+}
+
+/// Reopens the distillation in `dir`; metrics rows after the checkpoint are dropped.
+pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
+    let path = dir.join(CHECKPOINT);
+    if !path.is_file() {
+        bail!("{}: holds no distillation run", dir.display());
+    }
+    let lock = DirLock::acquire(dir)?;
+    let bytes = std::fs::read(&path).map_err(io(&path))?;
+    let cp: DistillCheckpoint = crate::store::checkpoint_file::decode(&bytes, &path)?;
+    let text = std::fs::read_to_string(dir.join(CONFIG)).map_err(io(&dir.join(CONFIG)))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", dir.join(CONFIG).display()))?;
+    if v.get("distill") != Some(&serde_json::to_value(&cp.config)?) {
+        bail!(
+            "{}: the checkpoint is not of the run config.json describes",
+            path.display()
+        );
+    }
+    let teacher = v.get("teacher").and_then(|t| t.as_str()).map(PathBuf::from);
+    let plant = registry::make(&cp.config.env_id).map_err(Error::Plant)?;
+    let rows = cp.iteration;
+    let distiller = Distiller::from_checkpoint(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let metrics = dir.join(METRICS);
+    let text = std::fs::read_to_string(&metrics).map_err(io(&metrics))?;
+    let kept: String = text
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| {
+            *i == 0
+                || l.split(',')
+                    .next()
+                    .and_then(|v| v.parse::<usize>().ok())
+                    .is_some_and(|it| it < rows)
+        })
+        .map(|(_, l)| format!("{l}\n"))
+        .collect();
+    write_atomic(&metrics, kept.as_bytes()).map_err(io(&metrics))?;
+    Ok(Locked::new(DistillRun { distiller, teacher }, lock))
+}
+
+/// Trains (or finishes) the teacher in `dir/teacher` with PPO's defaults for the plant.
+fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<PathBuf> {
+    let tdir = dir.join(TEACHER);
+    if tdir.join(SUMMARY).is_file() {
+        return Ok(tdir);
+    }
+    let trainer = if crate::store::layout::run_kind(&tdir).is_some() {
+        crate::store::baseline_run::resume(&tdir)?
+    } else {
+        let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
+        let mut c = BaselineConfig::for_plant(Variant::Ppo, plant.as_ref()).map_err(Error::Plant)?;
+        c.seed = config.seed;
+        if let Some(t) = config.teacher_timesteps {
+            c.total_timesteps = t;
+        }
+        crate::store::baseline_run::start(c, &tdir)?
+    };
+    let every = 10;
+    crate::store::baseline_run::run_to_end_every_or_stop(trainer, &tdir, 100, every, &mut |_, _| {}, stop)?;
+    Ok(tdir)
+}
+
+/// Runs the distillation to the end (training its teacher first when none was given), then
+/// refines the selected tree when asked, evaluates it on the final start states and writes
+/// tree.json and summary.json. Ends with [`Stopped`] after an iteration's checkpoint once
+/// `stop` is set. Returns the summary.
+pub fn run_to_end_or_stop(
+    run: Locked<DistillRun>,
+    dir: &Path,
+    progress: &mut dyn FnMut(&DistillMetrics),
+    stop: &StopFlag,
+) -> Result<serde_json::Value> {
+    let (run, _lock) = run.into_parts();
+    catch_plant_failure(|| run_locked(run, dir, progress, stop))?
+}
+
+fn run_locked(
+    run: DistillRun,
+    dir: &Path,
+    progress: &mut dyn FnMut(&DistillMetrics),
+    stop: &StopFlag,
+) -> Result<serde_json::Value> {
+    let DistillRun { mut distiller, teacher } = run;
+    let clock = std::time::Instant::now();
+    let cfg = distiller.config().clone();
+    let teacher_dir = match teacher {
+        Some(t) => t,
+        None => train_teacher(dir, &cfg, stop)?,
+    };
+    let trainer = load_teacher(&teacher_dir, &cfg.env_id)?;
+    let mut teacher = BaselineTeacher::new(&trainer);
+    let mut metrics = std::fs::OpenOptions::new()
+        .append(true)
+        .open(dir.join(METRICS))
+        .map_err(io(&dir.join(METRICS)))?;
+    while let Some(m) = distiller.step(&mut teacher) {
+        writeln!(
+            metrics,
+            "{},{},{},{},{}",
+            m.iteration,
+            m.samples,
+            m.selection_return,
+            m.agreement,
+            m.driver_return.map_or(String::new(), |v| v.to_string())
+        )?;
+        metrics.flush()?;
+        save_checkpoint(dir, distiller.checkpoint())?;
+        progress(&m);
+        if let Some(signal) = stop.reason() {
+            return Err(Stopped {
+                dir: dir.to_path_buf(),
+                iteration: distiller.iteration(),
+                signal,
+            }
+            .into());
+        }
+    }
+    let (best, samples, score, best_iteration) = distiller.best().context("a finished distillation has a tree")?;
+    let plant = distiller.plant();
+    let (policy, refined) = if cfg.refine_budget > 0 {
+        let options = RefineOptions {
+            episodes: cfg.eval_episodes,
+            budget: cfg.refine_budget,
+            ..RefineOptions::default()
+        };
+        let r = refine_on(plant, &best, None, distiller.selection(), &options)?;
+        let note = json!({"budget": cfg.refine_budget, "selection_return_before": r.before,
+                          "selection_return_after": r.after, "threshold_moves": r.threshold_moves,
+                          "leaf_moves": r.leaf_moves, "evaluations": r.evaluations});
+        (r.policy, Some(note))
+    } else {
+        (best, None)
+    };
+    let finals = final_start_states(plant, cfg.seed, cfg.evaluation_rollouts);
+    let eval = evaluate(plant, &policy, None, &finals, 0.99);
+    let teacher_summary: Option<serde_json::Value> = std::fs::read_to_string(teacher_dir.join(SUMMARY))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let teacher_note = json!({
+        "dir": teacher_dir,
+        "algo": teacher_summary.as_ref().and_then(|s| s.get("algo").cloned()),
+        "mean_return": teacher_summary.as_ref().and_then(|s| s.get("mean_return").cloned()),
+        "wall_seconds": teacher_summary.as_ref().and_then(|s| s.get("wall_seconds").cloned()),
+    });
+    let seed = cfg.seed;
+    let final_evaluation = json!({
+        "episodes": cfg.evaluation_rollouts, "mean_return": eval.mean_return(), "sem_return": eval.sem_return(),
+        "initial_states": format!("dtpo-train eval --seed {seed} --episodes {}", cfg.evaluation_rollouts), "seed": seed,
+    });
+    let mut training = serde_json::Map::new();
+    training.insert("algorithm".into(), json!("viper"));
+    training.insert("seed".into(), json!(seed));
+    training.insert("distillation".into(), serde_json::to_value(&cfg)?);
+    training.insert("teacher".into(), teacher_note.clone());
+    training.insert("best_iteration".into(), json!(best_iteration));
+    training.insert("best_selection_return".into(), json!(score));
+    if let Some(r) = &refined {
+        training.insert("refine".into(), r.clone());
+    }
+    training.insert("final_evaluation".into(), final_evaluation);
+    let samples = if refined.is_some() { Vec::new() } else { samples };
+    let doc = document(plant, &policy, None, &samples, training);
+    write_atomic(&dir.join(TREE), doc.to_json().as_bytes()).map_err(io(&dir.join(TREE)))?;
+    let summary = json!({
+        "algo": "viper",
+        "seed": seed,
+        "env": cfg.env_id,
+        "episodes": cfg.evaluation_rollouts,
+        "mean_return": eval.mean_return(),
+        "sem_return": eval.sem_return(),
+        "returns": eval.returns,
+        "iterations": distiller.iteration(),
+        "timesteps": (distiller.iteration() * cfg.steps_per_iteration) as u64,
+        "leaves": policy.tree().n_leaves(),
+        "best_iteration": best_iteration,
+        "best_selection_return": score,
+        "refine": refined,
+        "teacher": teacher_note,
+        "wall_seconds_this_process": clock.elapsed().as_secs_f64(),
+    });
+    write_atomic(
+        &dir.join(SUMMARY),
+        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
+    )
+    .map_err(io(&dir.join(SUMMARY)))?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,102 @@
+//! A distillation run on disk: a bad teacher is refused with one line, and a run stopped after
+//! an iteration's checkpoint resumes to the same tree as an uninterrupted one.
+
+use super::*;
+use crate::algo::distill::Weighting;
+
+/// A tiny CartPole PPO teacher (two iterations of `ppo.py`'s 4 × 128 steps) in `dir`.
+fn teacher(dir: &Path) {
+    let plant = registry::make("CartPole-v1").unwrap();
+    let mut c = BaselineConfig::for_plant(Variant::Ppo, plant.as_ref()).unwrap();
+    c.total_timesteps = 1024;
+    let t = crate::store::baseline_run::start(c, dir).unwrap();
+    crate::store::baseline_run::run_to_end_every(t, dir, 3, 2, &mut |_, _| {}).unwrap();
+}
+
+fn config() -> DistillConfig {
+    DistillConfig {
+        iterations: 3,
+        steps_per_iteration: 600,
+        max_leaf_nodes: 4,
+        max_samples: 1000,
+        weighting: Weighting::Viper,
+        eval_episodes: 3,
+        evaluation_rollouts: 5,
+        refine_budget: 20,
+        ..DistillConfig::new("CartPole-v1")
+    }
+}
+
+fn files(dir: &Path) -> (String, String, String) {
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&read(SUMMARY)).unwrap();
+    (read(TREE), read(METRICS), summary["mean_return"].to_string())
+}
+
+#[test]
+fn a_stopped_distillation_resumes_to_the_same_tree() {
+    let root = tempfile::tempdir().unwrap();
+    let tdir = root.path().join("teacher");
+    teacher(&tdir);
+    let whole = root.path().join("whole");
+    let run = start(config(), Some(tdir.clone()), &whole).unwrap();
+    run_to_end_or_stop(run, &whole, &mut |_| {}, &StopFlag::new()).unwrap();
+
+    let parts = root.path().join("parts");
+    let run = start(config(), Some(tdir), &parts).unwrap();
+    let stop = StopFlag::new();
+    stop.stop(15);
+    let err = run_to_end_or_stop(run, &parts, &mut |_| {}, &stop).unwrap_err();
+    assert!(err.downcast_ref::<Stopped>().is_some(), "{err:#}");
+    // A row written after the checkpoint (a kill between the two) is dropped on resume.
+    let mut m = std::fs::OpenOptions::new()
+        .append(true)
+        .open(parts.join(METRICS))
+        .unwrap();
+    writeln!(m, "1,0,0,0,").unwrap();
+    drop(m);
+    let run = resume(&parts).unwrap();
+    assert_eq!(run.distiller.iteration(), 1);
+    run_to_end_or_stop(run, &parts, &mut |_| {}, &StopFlag::new()).unwrap();
+    let (a, b) = (files(&whole), files(&parts));
+    // tree.json names the teacher's directory, the same for both.
+    assert_eq!(a, b);
+}
+
+#[test]
+fn a_bad_teacher_is_refused_with_one_line_naming_it() {
+    let root = tempfile::tempdir().unwrap();
+    let missing = root.path().join("nowhere");
+    let e = load_teacher(&missing, "CartPole-v1").unwrap_err().to_string();
+    assert!(
+        e.contains("nowhere") && e.contains("no such directory") && !e.contains('\n'),
+        "{e}"
+    );
+
+    let empty = root.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = load_teacher(&empty, "CartPole-v1").unwrap_err().to_string();
+    assert!(e.contains("not an RPO/PPO run directory") && !e.contains('\n'), "{e}");
+
+    let tdir = root.path().join("teacher");
+    teacher(&tdir);
+    let e = load_teacher(&tdir, "Acrobot-v1").unwrap_err().to_string();
+    assert!(
+        e.contains("trained on CartPole-v1, not on Acrobot-v1") && !e.contains('\n'),
+        "{e}"
+    );
+    let out = root.path().join("out");
+    let mut c = config();
+    c.env_id = "Acrobot-v1".into();
+    assert!(start(c, Some(tdir.clone()), &out).is_err());
+    assert!(!out.exists(), "nothing is written for a bad teacher");
+
+    let cp = tdir.join(crate::store::layout::BASELINE_CHECKPOINT);
+    let bytes = std::fs::read(&cp).unwrap();
+    std::fs::write(&cp, &bytes[..bytes.len() / 2]).unwrap();
+    let e = load_teacher(&tdir, "CartPole-v1").unwrap_err().to_string();
+    assert!(
+        e.starts_with(&format!("teacher {}", tdir.display())) && !e.contains('\n'),
+        "{e}"
+    );
+}
