@@ -6,8 +6,8 @@
 use dtpo_codegen::synth::{RandomTree, random_tree};
 use dtpo_codegen::{Code, Layout, ObsBounds, Options, Precision, generate_file};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
-use dtpo_core::tree::{ActionKind, Leaf, Node, TreePolicy};
+use dtpo_core::format::{ObsEncoding, ReadOptions, TreeActions, TreeDocument, read_tree_json};
+use dtpo_core::tree::{Leaf, LeafKind, Node, TreePolicy};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -57,10 +57,10 @@ fn discretized(doc: &TreeDocument) -> TreeDocument {
         params.extend((0..torques.len()).map(|i| if i == a { 0.6f32 } else { 0.1 }));
     }
     let nodes: Vec<Node> = tree.nodes().to_vec();
-    let kind = ActionKind::Discrete { n_actions: 5 };
+    let kind = LeafKind::Discrete { n_actions: 5 };
     let mut out = doc.clone();
     out.tree = TreePolicy::new(doc.features.len(), kind, nodes, params).unwrap();
-    out.action = ActionSpace::Discrete {
+    out.action = TreeActions::Discrete {
         values: torques.iter().map(|t| vec![*t]).collect(),
     };
     out
@@ -99,8 +99,8 @@ fn deep_comb() -> TreeDocument {
         nodes.push(Node::Leaf { leaf: leaf as u32 });
     }
     let params: Vec<f32> = (0..=depth).flat_map(|l| [(l % 7) as f32 * 0.25 - 0.75, 0.5]).collect();
-    let tree = TreePolicy::new(2, ActionKind::Continuous { dim: 1 }, nodes, params).unwrap();
-    let action = ActionSpace::Continuous {
+    let tree = TreePolicy::new(2, LeafKind::Continuous { dim: 1 }, nodes, params).unwrap();
+    let action = TreeActions::Continuous {
         low: vec![-1.0],
         high: vec![1.0],
     };
@@ -276,7 +276,7 @@ fn main() {
             "#[allow(dead_code)] // not every constant is read\npub mod {name} {{\n    include!(concat!(env!(\"OUT_DIR\"), \"/{name}.rs\"));\n}}\n"
         );
         let f = &case.options.fn_name;
-        let discrete = matches!(case.doc.action, ActionSpace::Discrete { .. });
+        let discrete = matches!(case.doc.action, TreeActions::Discrete { .. });
         let precision = case.options.precision.unwrap_or(match case.doc.obs_encoding {
             ObsEncoding::F32 => Precision::F32,
             ObsEncoding::Fixed(_) => Precision::Both,

@@ -7,7 +7,7 @@ use crate::chain::{Spelling, write_chain};
 use crate::ir::{Ir, Test};
 use crate::lit::{c_f32, c_i32, c_str, comment_text, decimal};
 use crate::plan::{Body, Plan};
-use dtpo_core::format::ActionSpace;
+use dtpo_core::format::TreeActions;
 use std::fmt::Write as _;
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -61,7 +61,7 @@ pub(crate) fn header(plan: &Plan<'_>) -> String {
         let _ = writeln!(out, "#define {p}_FRAC_BITS {}", fp.frac_bits());
     }
     match &plan.doc.action {
-        ActionSpace::Continuous { low, high } => {
+        TreeActions::Continuous { low, high } => {
             let _ = writeln!(out, "static const float {p}_ACTION_LOW[{p}_ACT_DIM] = {};", floats(low));
             let _ = writeln!(
                 out,
@@ -79,7 +79,7 @@ pub(crate) fn header(plan: &Plan<'_>) -> String {
                 );
             }
         }
-        ActionSpace::Discrete { values } => {
+        TreeActions::Discrete { values } => {
             let rows: Vec<String> = values.iter().map(|r| floats(r)).collect();
             let _ = writeln!(
                 out,

@@ -6,7 +6,7 @@ use crate::layout::Chosen;
 use crate::lit::{comment_text, decimal};
 use crate::options::{Code, Emit, Layout, Options};
 use crate::plan::{Body, Plan};
-use dtpo_core::format::{ActionSpace, ObsEncoding};
+use dtpo_core::format::{ObsEncoding, TreeActions};
 use serde_json::{Map, Value};
 
 /// The generator's version, as printed in every header.
@@ -29,12 +29,12 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
         ObsEncoding::Fixed(fp) => format!("fixed-point observations (frac_bits {})", fp.frac_bits()),
     };
     let action = match &doc.action {
-        ActionSpace::Continuous { low, high } => format!(
+        TreeActions::Continuous { low, high } => format!(
             "continuous action in [{}, {}]",
             list(low.iter().copied()),
             list(high.iter().copied())
         ),
-        ActionSpace::Discrete { values } => format!("{} discrete actions", values.len()),
+        TreeActions::Discrete { values } => format!("{} discrete actions", values.len()),
     };
     out.push(format!(
         "Tree: {}, {} nodes ({} leaves, depth {}), {encoding}, {action}",
@@ -134,7 +134,7 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
     out.push("dtpo-core's interpreter (TreePolicy::leaf_id) does.".to_owned());
     if plan.options.emit == Emit::Rust && plan.options.code == Code::Size {
         let bits = float.is_some_and(|s| s.comparisons > 0);
-        let tables = matches!(doc.action, ActionSpace::Continuous { .. }) && fixed.is_some_and(|s| s.comparisons > 0);
+        let tables = matches!(doc.action, TreeActions::Continuous { .. }) && fixed.is_some_and(|s| s.comparisons > 0);
         if bits || tables {
             out.push(
                 "Shaped for size (--code speed: f32 comparisons and leaf constants in the code instead):".to_owned(),
@@ -161,19 +161,19 @@ pub(crate) fn lines(plan: &Plan<'_>) -> Vec<String> {
         out.push(format!(
             "`{decider}` compares q <= FixedPoint::threshold(t): it decides as the f32 tree on dequantize(q)."
         ));
-        if !own && matches!(doc.action, ActionSpace::Continuous { .. }) {
+        if !own && matches!(doc.action, TreeActions::Continuous { .. }) {
             out.push("This tree is f32-encoded: its leaf means are rounded to the grid here.".to_owned());
         }
-        if matches!(doc.action, ActionSpace::Discrete { .. }) {
+        if matches!(doc.action, TreeActions::Discrete { .. }) {
             out.push("Commands are quantized with the same format.".to_owned());
         }
     }
     if plan.options.clamp {
         out.push(match doc.action {
-            ActionSpace::Continuous { .. } => {
+            TreeActions::Continuous { .. } => {
                 "--clamp: outputs are saturated to [ACTION_LOW, ACTION_HIGH] at run time.".to_owned()
             }
-            ActionSpace::Discrete { .. } => "--clamp: no effect, commands come from the table.".to_owned(),
+            TreeActions::Discrete { .. } => "--clamp: no effect, commands come from the table.".to_owned(),
         });
     }
     out

@@ -456,7 +456,7 @@ impl<L> Ir<L> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dtpo_core::tree::{ActionKind, TreePolicy};
+    use dtpo_core::tree::{LeafKind, TreePolicy};
 
     const fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
         Node::split(feature, threshold, left, right)
@@ -476,7 +476,7 @@ mod tests {
         ];
         let values = [1.0f32, 2.0, 1.0, 2.0];
         let params: Vec<f32> = values.iter().flat_map(|v| [*v, 1.0]).collect();
-        let tree = TreePolicy::new(2, ActionKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
+        let tree = TreePolicy::new(2, LeafKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
         let ir = Ir::build(
             tree.nodes(),
             |l| values[l].to_bits(),
@@ -517,7 +517,7 @@ mod tests {
             Node::Leaf { leaf: 3 },
         ];
         let values = [1.0f32, 2.0, 3.0, 4.0];
-        let redundant = TreePolicy::new(1, ActionKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
+        let redundant = TreePolicy::new(1, LeafKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
         let ir = Ir::build(
             redundant.nodes(),
             |l| values[l].to_bits(),

@@ -955,8 +955,8 @@ mod tests {
             Node::Leaf { leaf: 3 },
         ];
         let params: Vec<f32> = (0..4).flat_map(|l| [l as f32 * 0.5 - 1.0, 0.1]).collect();
-        let tree = TreePolicy::new(1, ActionKind::Continuous { dim: 1 }, nodes, params).unwrap();
-        let action = ActionSpace::Continuous {
+        let tree = TreePolicy::new(1, LeafKind::Continuous { dim: 1 }, nodes, params).unwrap();
+        let action = TreeActions::Continuous {
             low: vec![-2.0],
             high: vec![2.0],
         };
@@ -966,8 +966,8 @@ mod tests {
         doc
     }
 
-    use dtpo_core::format::ActionSpace;
-    use dtpo_core::tree::ActionKind;
+    use dtpo_core::format::TreeActions;
+    use dtpo_core::tree::LeafKind;
 
     #[test]
     fn a_comb_becomes_balanced_or_follows_the_samples() {

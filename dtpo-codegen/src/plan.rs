@@ -8,7 +8,7 @@ use crate::layout::{InputModel, LayoutInfo, arrange};
 use crate::options::{Options, Precision, valid_fn_name};
 use dtpo_core::env::{Acrobot, CartPole, Env, MountainCar, MountainCarContinuous, Pendulum};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::format::{ActionSpace, ObsEncoding, TreeDocument};
+use dtpo_core::format::{ObsEncoding, TreeActions, TreeDocument};
 use dtpo_core::tree::{Leaf, Node};
 use std::hash::Hash;
 
@@ -173,7 +173,7 @@ impl<'a> Plan<'a> {
         let lay = |ir, slot: &mut Option<LayoutInfo>| lay_out(ir, obs_dim, options, input.as_ref(), slot);
         let tree = &doc.tree;
         let body = match &doc.action {
-            ActionSpace::Continuous { .. } => {
+            TreeActions::Continuous { .. } => {
                 let mean = |leaf: usize| match tree.leaf_by_id(leaf) {
                     Some(Leaf::Continuous { mean, .. }) => mean,
                     _ => &[],
@@ -197,7 +197,7 @@ impl<'a> Plan<'a> {
                     }),
                 }
             }
-            ActionSpace::Discrete { .. } => {
+            TreeActions::Discrete { .. } => {
                 let action = |leaf: usize| match tree.leaf_by_id(leaf) {
                     Some(Leaf::Discrete { action, .. }) => action,
                     _ => 0,

@@ -19,7 +19,7 @@ use crate::ir::{Ir, IrNode, Test};
 use crate::lit::{comment_text, decimal, may_look_like_a_constant, rust_f32, rust_i32, rust_str};
 use crate::options::Code;
 use crate::plan::{Body, Plan};
-use dtpo_core::format::{ActionSpace, ObsEncoding};
+use dtpo_core::format::{ObsEncoding, TreeActions};
 use std::fmt::Write as _;
 
 const APPROX_ALLOW: &str = "#[allow(clippy::approx_constant)] // data that merely looks like a math constant\n";
@@ -140,7 +140,7 @@ fn consts(plan: &Plan<'_>, out: &mut String) {
         );
     }
     match &doc.action {
-        ActionSpace::Continuous { low, high } => {
+        TreeActions::Continuous { low, high } => {
             let _ = write!(
                 out,
                 "/// Lower action bounds.\n{}pub const ACTION_LOW: [f32; ACT_DIM] = {};\n\
@@ -161,7 +161,7 @@ fn consts(plan: &Plan<'_>, out: &mut String) {
                 );
             }
         }
-        ActionSpace::Discrete { values } => {
+        TreeActions::Discrete { values } => {
             let all: Vec<f32> = values.iter().flatten().copied().collect();
             let rows: Vec<String> = values.iter().map(|r| f32_array(r)).collect();
             let _ = write!(
@@ -508,8 +508,8 @@ fn command_fn(plan: &Plan<'_>, name: &str, index: &str, number: Number, out: &mu
          pub fn {name}(obs: &[{ty}; OBS_DIM]) -> [{ty}; ACT_DIM] {{"
     );
     let n = match &plan.doc.action {
-        ActionSpace::Discrete { values } => values.len(),
-        ActionSpace::Continuous { .. } => 1,
+        TreeActions::Discrete { values } => values.len(),
+        TreeActions::Continuous { .. } => 1,
     };
     if n == 1 {
         let _ = writeln!(out, "    let _ = {index}(obs);\n    {table}[0]");

@@ -4,8 +4,8 @@
 //! that equal siblings occur, `-0.0` outputs).
 
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::format::{ActionSpace, ObsEncoding, TreeDocument};
-use dtpo_core::tree::{ActionKind, Node, TreePolicy};
+use dtpo_core::format::{ObsEncoding, TreeActions, TreeDocument};
+use dtpo_core::tree::{LeafKind, Node, TreePolicy};
 use serde_json::{Map, Value};
 
 /// What to make.
@@ -179,8 +179,8 @@ pub fn random_tree(spec: &RandomTree) -> TreeDocument {
                 params.extend((0..act_dim).map(|_| rng.uniform(0.05, 1.0)));
             }
             (
-                ActionKind::Continuous { dim: act_dim as u32 },
-                ActionSpace::Continuous { low, high },
+                LeafKind::Continuous { dim: act_dim as u32 },
+                TreeActions::Continuous { low, high },
                 params,
             )
         }
@@ -196,8 +196,8 @@ pub fn random_tree(spec: &RandomTree) -> TreeDocument {
                 params.extend((0..k).map(|i| if i == a { if k > 1 { 0.6 } else { 1.0 } } else { rest }));
             }
             (
-                ActionKind::Discrete { n_actions: k as u32 },
-                ActionSpace::Discrete { values },
+                LeafKind::Discrete { n_actions: k as u32 },
+                TreeActions::Discrete { values },
                 params,
             )
         }

@@ -8,7 +8,7 @@ mod common;
 
 use common::{data, fixture, generate_data, options};
 use dtpo_codegen::{Emit, Options, Precision, generate_file};
-use dtpo_core::format::{ActionSpace, ReadOptions, read_tree_json};
+use dtpo_core::format::{ReadOptions, TreeActions, read_tree_json};
 use dtpo_core::tree::{Leaf, Node};
 use std::io::Write as _;
 use std::process::{Command, Stdio};
@@ -161,7 +161,7 @@ fn c_output_compiles_and_matches_the_interpreter() {
             let tree = &doc.tree;
             let expected: Vec<f32> = match (tree.leaf(obs).unwrap(), &doc.action) {
                 (Leaf::Continuous { mean, .. }, _) => mean.to_vec(),
-                (Leaf::Discrete { action, .. }, ActionSpace::Discrete { values }) => values[action].clone(),
+                (Leaf::Discrete { action, .. }, TreeActions::Discrete { values }) => values[action].clone(),
                 _ => unreachable!(),
             };
             let want: String = expected.iter().map(|x| format!("{:08x} ", x.to_bits())).collect();

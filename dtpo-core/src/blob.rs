@@ -1,12 +1,12 @@
 //! A compact binary encoding of a tree for devices: postcard, no allocation needed to decode.
 //!
 //! Layout (postcard, varint integers, little-endian `f32`): the magic `b"DTPO"`, the blob version
-//! (1), the observation dimensions, the [`ActionKind`], the fixed-point format if any, the
+//! (1), the observation dimensions, the [`LeafKind`], the fixed-point format if any, the
 //! preorder [`Node`]s and the leaf table. Decoding re-validates the tree, so a corrupted or hostile
 //! blob is an error, never an invalid `TreePolicy`.
 
 use crate::fixed::FixedPoint;
-use crate::tree::{ActionKind, Node, TreeError, TreePolicy};
+use crate::tree::{LeafKind, Node, TreeError, TreePolicy};
 use serde::{Deserialize, Serialize};
 
 /// The blob's first four bytes.
@@ -19,7 +19,7 @@ struct Blob<N, P> {
     magic: [u8; 4],
     version: u8,
     obs_dim: u32,
-    kind: ActionKind,
+    kind: LeafKind,
     encoding: Option<FixedPoint>,
     nodes: N,
     params: P,
@@ -132,7 +132,7 @@ mod tests {
             Node::Leaf { leaf: 1 },
         ];
         let params = [-1.5f32, 0.5, 2.0, 0.25];
-        let tree = TreePolicy::new(3, ActionKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
+        let tree = TreePolicy::new(3, LeafKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
         let mut buf = [0u8; 128];
         let used = encode(&tree, FixedPoint::new(16), &mut buf).unwrap().len();
         let (back, enc) = decode::<8, 8>(&buf[..used]).unwrap();

@@ -164,7 +164,7 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tree::ActionKind;
+    use crate::tree::LeafKind;
     use proptest::prelude::*;
 
     const Q16: FixedPoint = FixedPoint { frac_bits: 16 };
@@ -271,7 +271,7 @@ mod tests {
             let nodes = [Node::Split { feature: 0, threshold: t, left: 1, right: 2 },
                          Node::Leaf { leaf: 0 }, Node::Leaf { leaf: 1 }];
             let params = [0.0f32, 1.0, 0.0, 1.0];
-            let tree = TreePolicy::new(1, ActionKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
+            let tree = TreePolicy::new(1, LeafKind::Continuous { dim: 1 }, &nodes[..], &params[..]).unwrap();
             // the threshold, its neighbours, and integers around their quantizations
             for x in [t, next_up(t), next_down(t), 0.0, -0.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
                 let q0 = i64::from(fp.quantize(x));

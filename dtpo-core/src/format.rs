@@ -14,7 +14,7 @@
 //! in the final fit); readers that do not know it ignore it, as the format asks.
 
 use crate::fixed::FixedPoint;
-use crate::tree::{ActionKind, MAX_DEPTH, MAX_NODES, Node, OwnedTree, TreePolicy, argmax};
+use crate::tree::{LeafKind, MAX_DEPTH, MAX_NODES, Node, OwnedTree, TreePolicy, argmax};
 use alloc::borrow::ToOwned;
 use alloc::format;
 use alloc::string::{String, ToString};
@@ -30,9 +30,12 @@ pub const FORMAT_VERSION: u64 = 1;
 /// How far the probabilities of a discrete leaf may sum away from 1.
 pub const PROBABILITY_SUM_TOLERANCE: f32 = 1e-3;
 
-/// What the tree's actions are.
+/// The actions a tree's leaves choose and what is sent to the plant for them: tree.json's
+/// `action` object. Not the plant's [`ActionSpace`](crate::env::ActionSpace): a discrete tree may
+/// drive a continuous plant through a table of commands (the discretization study), so a
+/// discrete tree carries its commands where a plant has only a count.
 #[derive(Clone, Debug, PartialEq)]
-pub enum ActionSpace {
+pub enum TreeActions {
     /// Continuous actions within per-dimension bounds; leaves hold a Gaussian.
     Continuous {
         /// Lower bounds.
@@ -47,12 +50,12 @@ pub enum ActionSpace {
     },
 }
 
-impl ActionSpace {
+impl TreeActions {
     /// The leaf kind matching this space.
-    pub fn kind(&self) -> ActionKind {
+    pub fn kind(&self) -> LeafKind {
         match self {
-            ActionSpace::Continuous { low, .. } => ActionKind::Continuous { dim: low.len() as u32 },
-            ActionSpace::Discrete { values } => ActionKind::Discrete {
+            TreeActions::Continuous { low, .. } => LeafKind::Continuous { dim: low.len() as u32 },
+            TreeActions::Discrete { values } => LeafKind::Discrete {
                 n_actions: values.len() as u32,
             },
         }
@@ -61,8 +64,8 @@ impl ActionSpace {
     /// Dimensions of the command sent to the plant.
     pub fn command_dim(&self) -> usize {
         match self {
-            ActionSpace::Continuous { low, .. } => low.len(),
-            ActionSpace::Discrete { values } => values.first().map_or(0, Vec::len),
+            TreeActions::Continuous { low, .. } => low.len(),
+            TreeActions::Discrete { values } => values.first().map_or(0, Vec::len),
         }
     }
 }
@@ -85,7 +88,7 @@ pub struct TreeDocument {
     /// One name per observation dimension.
     pub features: Vec<String>,
     /// The action space.
-    pub action: ActionSpace,
+    pub action: TreeActions,
     /// The observation encoding.
     pub obs_encoding: ObsEncoding,
     /// The tree, in preorder.
@@ -451,7 +454,7 @@ fn read_features(v: &Value) -> Result<Vec<String>> {
     Ok(names)
 }
 
-fn read_action(v: &Value, options: ReadOptions) -> Result<ActionSpace> {
+fn read_action(v: &Value, options: ReadOptions) -> Result<TreeActions> {
     let map = as_object(v, || field("action"))?;
     let kind = as_str(require(map, "kind", || field("action.kind"))?, || field("action.kind"))?;
     match kind {
@@ -477,7 +480,7 @@ fn read_action(v: &Value, options: ReadOptions) -> Result<ActionSpace> {
                     ErrorKind::LowAboveHigh,
                 ));
             }
-            Ok(ActionSpace::Continuous { low, high })
+            Ok(TreeActions::Continuous { low, high })
         }
         "discrete" => {
             check_known(map, &["kind", "values"], options.strict, || field("action"))?;
@@ -503,7 +506,7 @@ fn read_action(v: &Value, options: ReadOptions) -> Result<ActionSpace> {
                 }
                 values.push(row);
             }
-            Ok(ActionSpace::Discrete { values })
+            Ok(TreeActions::Discrete { values })
         }
         other => Err(FormatError::at(
             field("action.kind"),
@@ -555,7 +558,7 @@ enum RawNode {
 fn read_nodes(
     list: &[Value],
     obs_dim: usize,
-    action: &ActionSpace,
+    action: &TreeActions,
     encoding: ObsEncoding,
     options: ReadOptions,
 ) -> Result<(OwnedTree, Vec<u32>, Option<Vec<u64>>)> {
@@ -662,7 +665,7 @@ fn read_node(
     map: &Map<String, Value>,
     n: usize,
     obs_dim: usize,
-    action: &ActionSpace,
+    action: &TreeActions,
     encoding: ObsEncoding,
     options: ReadOptions,
 ) -> Result<RawNode> {
@@ -727,7 +730,7 @@ fn read_node(
         });
     }
     match action {
-        ActionSpace::Continuous { low, high } => {
+        TreeActions::Continuous { low, high } => {
             if !is_cont {
                 return Err(FormatError::at(node_loc(), ErrorKind::LeafKindMismatch));
             }
@@ -762,7 +765,7 @@ fn read_node(
             params.extend_from_slice(&std);
             Ok(RawNode::Leaf { params })
         }
-        ActionSpace::Discrete { values } => {
+        TreeActions::Discrete { values } => {
             if !is_disc {
                 return Err(FormatError::at(node_loc(), ErrorKind::LeafKindMismatch));
             }
@@ -819,7 +822,7 @@ fn json_string(s: &str) -> String {
 
 impl TreeDocument {
     /// A document for a tree with raw `f32` observations, no training metadata and identity ids.
-    pub fn new(env: &str, features: &[&str], action: ActionSpace, tree: OwnedTree) -> Self {
+    pub fn new(env: &str, features: &[&str], action: TreeActions, tree: OwnedTree) -> Self {
         let n = tree.nodes().len() as u32;
         TreeDocument {
             env: env.to_owned(),
@@ -844,7 +847,7 @@ impl TreeDocument {
         let names: Vec<String> = self.features.iter().map(|f| json_string(f)).collect();
         let _ = writeln!(out, "  \"features\": [{}],", names.join(", "));
         match &self.action {
-            ActionSpace::Continuous { low, high } => {
+            TreeActions::Continuous { low, high } => {
                 let _ = writeln!(
                     out,
                     "  \"action\": {{\"kind\": \"continuous\", \"low\": {}, \"high\": {}}},",
@@ -852,7 +855,7 @@ impl TreeDocument {
                     f32_array(high)
                 );
             }
-            ActionSpace::Discrete { values } => {
+            TreeActions::Discrete { values } => {
                 let rows: Vec<String> = values.iter().map(|r| f32_array(r)).collect();
                 let _ = writeln!(
                     out,

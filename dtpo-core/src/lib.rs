@@ -2,12 +2,13 @@
 //! shared unchanged by the trainer, the code generator, the generated code's tests and the firmware.
 //!
 //! # Brief overview
-//! - [`env`]: the [`Env`] trait (observations, an [`ActionSpace`] that is a box or `Discrete(n)`,
-//!   save and restore), gymnasium's classic-control plants to the last bit where `libm` allows —
+//! - [`env`]: the [`Env`] trait (observations, an [`ActionSpace`] that is a box or `Discrete(n)`:
+//!   the one type for a plant's actions, also the trainer's; save and restore), gymnasium's classic-control plants to the last bit where `libm` allows —
 //!   [`Pendulum`], [`CartPole`], [`Acrobot`], [`MountainCar`], [`MountainCarContinuous`] — and
 //!   [`DiscreteActions`], the K evenly spaced commands of the paper's discretization study.
 //! - [`tree`]: [`Node`](tree::Node) and [`TreePolicy`](tree::TreePolicy), a validated decision tree whose
-//!   inference allocates nothing and cannot panic: `x[f] <= t` goes left, NaN goes right.
+//!   inference allocates nothing and cannot panic: `x[f] <= t` goes left, NaN goes right;
+//!   [`LeafKind`](tree::LeafKind), what its leaves hold.
 //! - [`fixed`]: the quantizer to signed 32-bit fixed point and the integer tree evaluation that decides
 //!   exactly as the `f32` tree does on quantized inputs.
 //! - [`gaussian`]: the diagonal Gaussian of DTPO-c's leaves (sampling through a `rand_core` RNG,
@@ -16,7 +17,8 @@
 //! - [`wire`]: the frames between a controller and its plant (sensor frames of `N`
 //!   measurements, actuator frames of `M` commands; postcard, COBS, CRC-16) and the safe answer
 //!   to a bad frame.
-//! - `format` (feature `alloc`): `tree.json` format 1 — reading, validating, writing.
+//! - `format` (feature `alloc`): `tree.json` format 1 — reading, validating, writing; its
+//!   `TreeActions` is the file's `action` object (bounds, or a discrete tree's command table).
 //!
 //! # Features
 //! - `alloc`: `tree.json` reading and writing (serde_json), owned trees and blob encoding into a `Vec`.
@@ -49,4 +51,4 @@ pub use fixed::FixedPoint;
 /// The RNG traits [`Env::reset`] takes: a plant in another crate implements `Env` with this
 /// crate's `rand_core`, whatever version that crate depends on itself.
 pub use rand_core;
-pub use tree::{ActionKind, Leaf, Node, TreeError, TreePolicy};
+pub use tree::{Leaf, LeafKind, Node, TreeError, TreePolicy};

@@ -54,9 +54,10 @@ impl Node {
     }
 }
 
-/// What a leaf holds.
+/// What a leaf holds: the kind and number of actions a tree chooses from (the plant's
+/// [`ActionSpace`](crate::env::ActionSpace) has bounds too; this has only sizes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum ActionKind {
+pub enum LeafKind {
     /// A diagonal Gaussian over `dim` continuous action dimensions: per leaf `dim` means then
     /// `dim` standard deviations.
     Continuous {
@@ -70,12 +71,12 @@ pub enum ActionKind {
     },
 }
 
-impl ActionKind {
+impl LeafKind {
     /// Parameters stored per leaf.
     pub fn stride(self) -> usize {
         match self {
-            ActionKind::Continuous { dim } => 2 * dim as usize,
-            ActionKind::Discrete { n_actions } => n_actions as usize,
+            LeafKind::Continuous { dim } => 2 * dim as usize,
+            LeafKind::Discrete { n_actions } => n_actions as usize,
         }
     }
 }
@@ -226,7 +227,7 @@ impl core::error::Error for InferenceError {}
 #[derive(Clone, Debug, PartialEq)]
 pub struct TreePolicy<N, P> {
     obs_dim: usize,
-    kind: ActionKind,
+    kind: LeafKind,
     nodes: N,
     params: P,
     n_leaves: usize,
@@ -246,7 +247,7 @@ const _: () = assert!(MAX_NODES < (1 << NODE_BITS) && MAX_DEPTH < (1 << (32 - NO
 
 impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     /// Validates and wraps a preorder tree (see the module docs for the rules).
-    pub fn new(obs_dim: usize, kind: ActionKind, nodes: N, params: P) -> Result<Self, TreeError> {
+    pub fn new(obs_dim: usize, kind: LeafKind, nodes: N, params: P) -> Result<Self, TreeError> {
         let (n_leaves, depth) = validate(obs_dim, kind, nodes.as_ref(), params.as_ref())?;
         Ok(TreePolicy {
             obs_dim,
@@ -264,7 +265,7 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     }
 
     /// What the leaves hold.
-    pub fn kind(&self) -> ActionKind {
+    pub fn kind(&self) -> LeafKind {
         self.kind
     }
 
@@ -289,7 +290,7 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
     }
 
     /// Gives the storage back.
-    pub fn into_parts(self) -> (usize, ActionKind, N, P) {
+    pub fn into_parts(self) -> (usize, LeafKind, N, P) {
         (self.obs_dim, self.kind, self.nodes, self.params)
     }
 
@@ -361,11 +362,11 @@ impl<N: AsRef<[Node]>, P: AsRef<[f32]>> TreePolicy<N, P> {
             .as_ref()
             .get(id.checked_mul(stride)?..id.checked_add(1)?.checked_mul(stride)?)?;
         Some(match self.kind {
-            ActionKind::Continuous { dim } => {
+            LeafKind::Continuous { dim } => {
                 let (mean, std) = row.split_at(dim as usize);
                 Leaf::Continuous { mean, std }
             }
-            ActionKind::Discrete { .. } => Leaf::Discrete {
+            LeafKind::Discrete { .. } => Leaf::Discrete {
                 action: argmax(row),
                 probs: row,
             },
@@ -419,7 +420,7 @@ pub fn argmax(values: &[f32]) -> usize {
     best.map_or(0, |(i, _)| i)
 }
 
-fn validate(obs_dim: usize, kind: ActionKind, nodes: &[Node], params: &[f32]) -> Result<(usize, usize), TreeError> {
+fn validate(obs_dim: usize, kind: LeafKind, nodes: &[Node], params: &[f32]) -> Result<(usize, usize), TreeError> {
     let n = nodes.len();
     if n == 0 {
         return Err(TreeError::Empty);
@@ -519,17 +520,17 @@ fn validate(obs_dim: usize, kind: ActionKind, nodes: &[Node], params: &[f32]) ->
     Ok((n_leaves, max_depth))
 }
 
-fn check_leaf(node: usize, kind: ActionKind, row: &[f32]) -> Result<(), TreeError> {
+fn check_leaf(node: usize, kind: LeafKind, row: &[f32]) -> Result<(), TreeError> {
     if row.iter().any(|v| !v.is_finite()) {
         return Err(TreeError::NonFiniteLeaf { node });
     }
     match kind {
-        ActionKind::Continuous { dim } => {
+        LeafKind::Continuous { dim } => {
             if row.iter().skip(dim as usize).any(|s| *s <= 0.0) {
                 return Err(TreeError::NonPositiveStd { node });
             }
         }
-        ActionKind::Discrete { .. } => {
+        LeafKind::Discrete { .. } => {
             if row.iter().any(|p| !(0.0..=1.0).contains(p)) {
                 return Err(TreeError::BadProbability { node });
             }
@@ -542,7 +543,7 @@ fn check_leaf(node: usize, kind: ActionKind, row: &[f32]) -> Result<(), TreeErro
 mod tests {
     use super::*;
 
-    const C1: ActionKind = ActionKind::Continuous { dim: 1 };
+    const C1: LeafKind = LeafKind::Continuous { dim: 1 };
 
     const fn split(feature: u32, threshold: f32, left: u32, right: u32) -> Node {
         Node::split(feature, threshold, left, right)
@@ -604,7 +605,7 @@ mod tests {
     fn discrete_leaves_pick_the_lowest_argmax() {
         let n = [split(0, 0.0, 1, 2), leaf(0), leaf(1)];
         let p = [0.4, 0.4, 0.2, 0.1, 0.2, 0.7];
-        let t = TreePolicy::new(1, ActionKind::Discrete { n_actions: 3 }, &n[..], &p[..]).unwrap();
+        let t = TreePolicy::new(1, LeafKind::Discrete { n_actions: 3 }, &n[..], &p[..]).unwrap();
         assert_eq!(t.action_index(&[-1.0]).unwrap(), 0);
         assert_eq!(t.action_index(&[1.0]).unwrap(), 2);
         assert_eq!(argmax(&[f32::NAN, 1.0]), 1);
@@ -666,7 +667,7 @@ mod tests {
         assert_eq!(
             TreePolicy::new(
                 1,
-                ActionKind::Discrete { n_actions: 2 },
+                LeafKind::Discrete { n_actions: 2 },
                 &dq[..],
                 &[0.5, 0.5, 1.5, -0.5][..]
             )

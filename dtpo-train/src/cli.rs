@@ -433,7 +433,7 @@ impl TrainArgs {
             None => {}
         }
         c.target_kl = self.target_kl.or(c.target_kl);
-        c.validate_for(&c.env_id, &plant.actions()).map_err(flagged)?;
+        c.validate_for(&c.env_id, &plant.action_space()).map_err(flagged)?;
         Ok(c)
     }
 
@@ -449,7 +449,7 @@ impl TrainArgs {
             // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
             let algo = algo(&|| {
                 let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
-                Ok(registry::tree_algo_for(&plant.actions()))
+                Ok(registry::tree_algo_for(&plant.action_space()))
             })?;
             registry::config_for(&self.env_id, preset, algo)
         } else {

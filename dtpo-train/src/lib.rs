@@ -56,7 +56,7 @@
 //!     fn observation_bounds(&self) -> ([f32; 2], [f32; 2]) {
 //!         ([-f32::INFINITY; 2], [f32::INFINITY; 2])
 //!     }
-//!     fn action_space(&self) -> ActionSpace<1> {
+//!     fn action_space(&self) -> ActionSpace<[f32; 1]> {
 //!         ActionSpace::Box { low: [-1.0], high: [1.0] }
 //!     }
 //!     fn max_episode_steps(&self) -> u32 {

@@ -334,8 +334,8 @@ impl dtpo_train::sim::plant::Plant for Failing {
     fn obs_dim(&self) -> usize {
         self.inner.obs_dim()
     }
-    fn actions(&self) -> dtpo_train::sim::plant::Actions {
-        self.inner.actions()
+    fn action_space(&self) -> dtpo_core::env::ActionSpace<Vec<f32>> {
+        self.inner.action_space()
     }
     fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
         self.inner.observation_bounds()

@@ -5,7 +5,7 @@
 //! ±1, `i32::MIN`/`MAX` and as many random integers.
 
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::format::{ActionSpace, ReadOptions, TreeDocument, read_tree_json};
+use dtpo_core::format::{ReadOptions, TreeActions, TreeDocument, read_tree_json};
 use dtpo_core::tree::Leaf;
 use dtpo_tests::inputs::{
     SPECIAL_F32, SPECIAL_I32, for_each_row, pick_f32, pick_i32, threshold_probes, threshold_probes_fixed,
@@ -46,7 +46,7 @@ fn expected_f32(doc: &TreeDocument, clamp: bool, obs: &[f32], out: &mut [f32]) -
     let tree = &doc.tree;
     let leaf = tree.leaf_id(obs).unwrap();
     match (tree.leaf_by_id(leaf).unwrap(), &doc.action) {
-        (Leaf::Continuous { mean, .. }, ActionSpace::Continuous { low, high }) => {
+        (Leaf::Continuous { mean, .. }, TreeActions::Continuous { low, high }) => {
             for d in 0..out.len() {
                 out[d] = if clamp {
                     mean[d].max(low[d]).min(high[d])
@@ -56,7 +56,7 @@ fn expected_f32(doc: &TreeDocument, clamp: bool, obs: &[f32], out: &mut [f32]) -
             }
             leaf
         }
-        (Leaf::Discrete { action, .. }, ActionSpace::Discrete { values }) => {
+        (Leaf::Discrete { action, .. }, TreeActions::Discrete { values }) => {
             out.copy_from_slice(&values[action]);
             action
         }
@@ -131,7 +131,7 @@ fn generated_fixed_policies_match_integer_evaluation() {
         let mut check = |obs: &[i32]| {
             let leaf = tree.leaf_id_fixed(obs, fp).unwrap();
             let (want, index): (Vec<i32>, Option<usize>) = match (tree.leaf_by_id(leaf).unwrap(), &doc.action) {
-                (Leaf::Continuous { mean, .. }, ActionSpace::Continuous { low, high }) => (
+                (Leaf::Continuous { mean, .. }, TreeActions::Continuous { low, high }) => (
                     (0..case.act_dim)
                         .map(|d| {
                             let q = fp.quantize(mean[d]);
@@ -144,7 +144,7 @@ fn generated_fixed_policies_match_integer_evaluation() {
                         .collect(),
                     None,
                 ),
-                (Leaf::Discrete { action, .. }, ActionSpace::Discrete { values }) => {
+                (Leaf::Discrete { action, .. }, TreeActions::Discrete { values }) => {
                     (values[action].iter().map(|v| fp.quantize(*v)).collect(), Some(action))
                 }
                 _ => unreachable!(),

@@ -236,7 +236,7 @@ impl Env<6, 1> for Acrobot {
         (high.map(|h| -h), high)
     }
 
-    fn action_space(&self) -> ActionSpace<1> {
+    fn action_space(&self) -> ActionSpace<[f32; 1]> {
         ActionSpace::Discrete(ACTIONS)
     }
 

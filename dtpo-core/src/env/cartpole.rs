@@ -161,7 +161,7 @@ impl Env<4, 1> for CartPole {
         (high.map(|h| -h), high)
     }
 
-    fn action_space(&self) -> ActionSpace<1> {
+    fn action_space(&self) -> ActionSpace<[f32; 1]> {
         ActionSpace::Discrete(ACTIONS)
     }
 

@@ -38,26 +38,29 @@ impl<const OBS: usize> Step<OBS> {
     }
 }
 
-/// The actions a plant accepts, as gymnasium's `action_space` declares them.
+/// The actions a plant accepts, as gymnasium's `action_space` declares them: the one type for a
+/// plant's actions in the project. `B` holds the box's bounds: `[f32; ACT]` for an [`Env`] (sizes
+/// known at compile time), `Vec<f32>` for the trainer's plants of any size ([`ActionSpace::to_vec`]).
 ///
 /// Every plant is stepped with `&[f32; ACT]`, so one rollout, buffer, wire frame and tree leaf
 /// type serves both kinds. A discrete plant has `ACT = 1` and takes action `i` as `[i as f32]`
 /// (exact for every index an `f32` can count to, 2²⁴); anything else is outside the space.
+/// `Display` prints gymnasium's notation, `Box([-2.0], [2.0])` or `Discrete(3)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ActionSpace<const ACT: usize> {
-    /// `ACT` real values; [`Env::step`] clips each to `[low, high]` as the plant's gymnasium code
-    /// does (and may use the unclipped value elsewhere, e.g. in a penalty).
+pub enum ActionSpace<B> {
+    /// Real values, one per dimension; [`Env::step`] clips each to `[low, high]` as the plant's
+    /// gymnasium code does (and may use the unclipped value elsewhere, e.g. in a penalty).
     Box {
         /// Lower bound per dimension.
-        low: [f32; ACT],
+        low: B,
         /// Upper bound per dimension.
-        high: [f32; ACT],
+        high: B,
     },
     /// Actions `0, 1, …, n − 1` (gymnasium's `Discrete(n)`), each passed as `[i as f32]`.
     Discrete(u32),
 }
 
-impl<const ACT: usize> ActionSpace<ACT> {
+impl<B> ActionSpace<B> {
     /// The number of actions of a discrete space (`None` for a box).
     pub fn n(&self) -> Option<u32> {
         match self {
@@ -65,7 +68,40 @@ impl<const ACT: usize> ActionSpace<ACT> {
             ActionSpace::Box { .. } => None,
         }
     }
+}
 
+impl<B: AsRef<[f32]>> ActionSpace<B> {
+    /// Values per action sent to the plant: the box's dimensions, or 1 for an index.
+    pub fn dim(&self) -> usize {
+        match self {
+            ActionSpace::Box { low, .. } => low.as_ref().len(),
+            ActionSpace::Discrete(_) => 1,
+        }
+    }
+
+    /// The same space with its bounds in `Vec`s, for code that handles plants of any size.
+    #[cfg(feature = "alloc")]
+    pub fn to_vec(&self) -> ActionSpace<alloc::vec::Vec<f32>> {
+        match self {
+            ActionSpace::Box { low, high } => ActionSpace::Box {
+                low: low.as_ref().to_vec(),
+                high: high.as_ref().to_vec(),
+            },
+            ActionSpace::Discrete(n) => ActionSpace::Discrete(*n),
+        }
+    }
+}
+
+impl<B: AsRef<[f32]>> core::fmt::Display for ActionSpace<B> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ActionSpace::Box { low, high } => write!(f, "Box({:?}, {:?})", low.as_ref(), high.as_ref()),
+            ActionSpace::Discrete(n) => write!(f, "Discrete({n})"),
+        }
+    }
+}
+
+impl<const ACT: usize> ActionSpace<[f32; ACT]> {
     /// The index `action` stands for in a discrete space: `Some(i)` exactly when `action` is
     /// `[i as f32]` with `i < n`.
     pub fn index(&self, action: &[f32; ACT]) -> Option<usize> {
@@ -106,7 +142,7 @@ pub trait Env<const OBS: usize, const ACT: usize> {
     /// Lower and upper observation bounds: gymnasium's `observation_space`, infinite where it is.
     fn observation_bounds(&self) -> ([f32; OBS], [f32; OBS]);
     /// The actions [`Env::step`] accepts.
-    fn action_space(&self) -> ActionSpace<ACT>;
+    fn action_space(&self) -> ActionSpace<[f32; ACT]>;
     /// Lower and upper action bounds: the box's, or `0` and `n − 1` for a discrete space.
     fn action_bounds(&self) -> ([f32; ACT], [f32; ACT]) {
         match self.action_space() {
@@ -179,7 +215,7 @@ pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R, low: f64, high: f64) -> f64 
 ///
 /// # Panics
 /// When `action` is not in `space`, naming the plant.
-pub(crate) fn discrete_index(id: &str, space: ActionSpace<1>, action: &[f32; 1]) -> usize {
+pub(crate) fn discrete_index(id: &str, space: ActionSpace<[f32; 1]>, action: &[f32; 1]) -> usize {
     match space.index(action) {
         Some(i) => i,
         None => panic!("{id}: action {} is not in {space:?}", action[0]),
@@ -301,7 +337,7 @@ mod tests {
         fn observation_bounds(&self) -> ([f32; 3], [f32; 3]) {
             self.0.observation_bounds()
         }
-        fn action_space(&self) -> ActionSpace<1> {
+        fn action_space(&self) -> ActionSpace<[f32; 1]> {
             self.0.action_space()
         }
         fn max_episode_steps(&self) -> u32 {
@@ -329,7 +365,7 @@ mod tests {
 
     #[test]
     fn discrete_index_is_an_exact_in_range_integer() {
-        let space = ActionSpace::<1>::Discrete(3);
+        let space = ActionSpace::<[f32; 1]>::Discrete(3);
         assert_eq!(space.index(&[0.0]), Some(0));
         assert_eq!(space.index(&[-0.0]), Some(0));
         assert_eq!(space.index(&[2.0]), Some(2));

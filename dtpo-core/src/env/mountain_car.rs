@@ -134,7 +134,7 @@ impl Env<2, 1> for MountainCar {
         )
     }
 
-    fn action_space(&self) -> ActionSpace<1> {
+    fn action_space(&self) -> ActionSpace<[f32; 1]> {
         ActionSpace::Discrete(ACTIONS)
     }
 

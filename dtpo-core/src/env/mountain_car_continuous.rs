@@ -170,7 +170,7 @@ impl Env<2, 1> for MountainCarContinuous {
         )
     }
 
-    fn action_space(&self) -> ActionSpace<1> {
+    fn action_space(&self) -> ActionSpace<[f32; 1]> {
         ActionSpace::Box {
             low: [self.params.min_action],
             high: [self.params.max_action],

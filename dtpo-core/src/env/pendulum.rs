@@ -163,7 +163,7 @@ impl Env<3, 1> for Pendulum {
         ([-1.0, -1.0, -s], [1.0, 1.0, s])
     }
 
-    fn action_space(&self) -> ActionSpace<1> {
+    fn action_space(&self) -> ActionSpace<[f32; 1]> {
         ActionSpace::Box {
             low: [-self.params.max_torque],
             high: [self.params.max_torque],

@@ -571,11 +571,11 @@ proptest! {
 
     #[test]
     fn write_then_read_round_trips_bit_exactly((nodes, params, bound) in arb_tree()) {
-        let tree = TreePolicy::new(3, ActionKind::Continuous { dim: 1 }, nodes, params).unwrap();
+        let tree = TreePolicy::new(3, LeafKind::Continuous { dim: 1 }, nodes, params).unwrap();
         let doc = TreeDocument::new(
             "Pendulum-v1",
             &["a", "b", "c"],
-            ActionSpace::Continuous { low: vec![-bound], high: vec![bound] },
+            TreeActions::Continuous { low: vec![-bound], high: vec![bound] },
             tree,
         );
         let back = read_tree_json(doc.to_json().as_bytes(), ReadOptions { strict: true }).unwrap();

@@ -13,13 +13,14 @@ use crate::learn::convert::to_tree;
 use crate::learn::gae;
 use crate::learn::mlp::{Adam, Mlp, ValueArch, ValueFunction, explained_variance};
 use crate::rng::{Stream, stream};
-use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::plant::{Plant, PlantState};
 use crate::sim::policy::Policy;
 use crate::sim::registry;
 use crate::sim::rollout::{self, EnvSlot, Evaluation, final_start_states, start_states};
+use dtpo_core::env::ActionSpace;
 use dtpo_core::env::DiscreteActions;
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
+use dtpo_core::tree::{Leaf, LeafKind, Node, OwnedTree};
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -44,7 +45,7 @@ impl StoredTree {
         }
     }
 
-    fn to_tree(&self, obs_dim: usize, kind: ActionKind) -> Result<OwnedTree, String> {
+    fn to_tree(&self, obs_dim: usize, kind: LeafKind) -> Result<OwnedTree, String> {
         OwnedTree::new(obs_dim, kind, self.nodes.clone(), self.params.clone()).map_err(|e| e.to_string())
     }
 
@@ -206,14 +207,14 @@ fn value_arch(config: &TrainConfig) -> ValueArch {
 /// The command table of a discrete run: the plant's own actions `[i]` when it is discrete, or
 /// K evenly spaced values over a one-dimensional box (the paper's discretization study).
 pub fn commands(config: &TrainConfig, plant: &dyn Plant) -> Result<Vec<Vec<f32>>, String> {
-    match plant.actions() {
-        Actions::Discrete(n) => Ok((0..n).map(|i| vec![i as f32]).collect()),
-        Actions::Box { low, high } if low.len() == 1 => {
+    match plant.action_space() {
+        ActionSpace::Discrete(n) => Ok((0..n).map(|i| vec![i as f32]).collect()),
+        ActionSpace::Box { low, high } if low.len() == 1 => {
             DiscreteActions::evenly_spaced(low[0], high[0], config.num_discrete_actions, config.add_zero_action)
                 .map(|t| t.commands().iter().map(|c| c.to_vec()).collect())
                 .map_err(|e| format!("--actions {}: {e}", config.num_discrete_actions))
         }
-        Actions::Box { low, .. } => Err(format!(
+        ActionSpace::Box { low, .. } => Err(format!(
             "--algo dtpo discretizes a one-dimensional action; {} has {} dimensions (use --algo dtpo-c)",
             plant.id(),
             low.len()
@@ -223,9 +224,9 @@ pub fn commands(config: &TrainConfig, plant: &dyn Plant) -> Result<Vec<Vec<f32>>
 
 /// The policy a run starts from: the reference's single leaf.
 fn initial_policy(config: &TrainConfig, plant: &dyn Plant) -> Result<Policy, String> {
-    match (config.algo, plant.actions()) {
-        (Algo::DtpoC, Actions::Box { low, high }) => Ok(Policy::initial_continuous(plant.obs_dim(), low, high)),
-        (Algo::DtpoC, Actions::Discrete(n)) => Err(format!(
+    match (config.algo, plant.action_space()) {
+        (Algo::DtpoC, ActionSpace::Box { low, high }) => Ok(Policy::initial_continuous(plant.obs_dim(), low, high)),
+        (Algo::DtpoC, ActionSpace::Discrete(n)) => Err(format!(
             "--algo dtpo-c needs continuous actions; {} has {n} discrete actions (use --algo dtpo)",
             plant.id()
         )),

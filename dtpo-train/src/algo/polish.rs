@@ -9,7 +9,7 @@ use crate::sim::policy::Policy;
 use crate::sim::rollout::evaluate;
 use crate::sim::rollout::{final_start_states, start_states};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::tree::{ActionKind, OwnedTree};
+use dtpo_core::tree::{LeafKind, OwnedTree};
 
 /// What a polish did.
 #[derive(Clone, Debug, PartialEq)]
@@ -60,7 +60,7 @@ fn polish_unguarded(
     let Policy::Continuous { tree, low, high } = policy else {
         return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
     };
-    let ActionKind::Continuous { dim } = tree.kind() else {
+    let LeafKind::Continuous { dim } = tree.kind() else {
         return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
     };
     let dim = dim as usize;

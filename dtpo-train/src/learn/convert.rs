@@ -1,7 +1,7 @@
 //! A fitted regression tree (sklearn's creation order) into a dtpo-core preorder tree.
 
 use crate::learn::cart::{CartNode, RegressionTree};
-use dtpo_core::tree::{ActionKind, Node, OwnedTree, TreeError};
+use dtpo_core::tree::{LeafKind, Node, OwnedTree, TreeError};
 
 /// Converts `reg` into a preorder [`OwnedTree`], mapping each leaf's fitted value through
 /// `leaf_params` (which must return `kind.stride()` values). Also returns the training samples
@@ -9,7 +9,7 @@ use dtpo_core::tree::{ActionKind, Node, OwnedTree, TreeError};
 pub fn to_tree(
     reg: &RegressionTree,
     obs_dim: usize,
-    kind: ActionKind,
+    kind: LeafKind,
     leaf_params: impl Fn(&[f64]) -> Vec<f32>,
 ) -> Result<(OwnedTree, Vec<u64>), TreeError> {
     let n = reg.nodes.len();

@@ -32,7 +32,8 @@
 use crate::rng::TrainRng;
 pub use crate::sim::deadline::GymOptions;
 use crate::sim::deadline::{FrameReader, RecvError, STARTUP_TIMEOUT, seconds};
-use crate::sim::plant::{Actions, Lockstep, Plant, PlantState, Transition};
+use crate::sim::plant::{Lockstep, Plant, PlantState, Transition};
+use dtpo_core::env::ActionSpace;
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -84,7 +85,7 @@ struct Spec {
     id: String,
     obs_low: Vec<f32>,
     obs_high: Vec<f32>,
-    actions: Actions,
+    actions: ActionSpace<Vec<f32>>,
     max_episode_steps: u32,
     reward_threshold: Option<f64>,
     features: Vec<String>,
@@ -216,7 +217,9 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
     );
     let a = &v["action"];
     let actions = match a["discrete"].as_u64() {
-        Some(n) => Actions::Discrete(u32::try_from(n).map_err(|_| format!("{gym_id}: Discrete({n}) is too large"))?),
+        Some(n) => {
+            ActionSpace::Discrete(u32::try_from(n).map_err(|_| format!("{gym_id}: Discrete({n}) is too large"))?)
+        }
         None => {
             let side = |key: &str, missing: f32| -> Vec<f32> {
                 a[key]
@@ -230,7 +233,7 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
                     "{gym_id}: action space Box({low:?}, {high:?}) is unbounded; DTPO-c's leaf means and RPO's clip need finite bounds"
                 ));
             }
-            Actions::Box { low, high }
+            ActionSpace::Box { low, high }
         }
     };
     // A reply of inconsistent sizes is refused here: later code divides by the action dimension
@@ -243,8 +246,8 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
         ));
     }
     match &actions {
-        Actions::Discrete(0) => return Err(format!("{gym_id}: action space Discrete(0) has no actions")),
-        Actions::Box { low, high } if low.is_empty() || low.len() != high.len() => {
+        ActionSpace::Discrete(0) => return Err(format!("{gym_id}: action space Discrete(0) has no actions")),
+        ActionSpace::Box { low, high } if low.is_empty() || low.len() != high.len() => {
             return Err(format!(
                 "{gym_id}: action space Box({low:?}, {high:?}) has no dimensions or bounds of two sizes"
             ));
@@ -742,7 +745,7 @@ impl Plant for GymPlant {
         self.spec.obs_dim()
     }
 
-    fn actions(&self) -> Actions {
+    fn action_space(&self) -> ActionSpace<Vec<f32>> {
         self.spec.actions.clone()
     }
 

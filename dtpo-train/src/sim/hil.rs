@@ -9,8 +9,9 @@
 //! way a bad cable would, to check that the firmware recovers.
 
 use crate::rng::TrainRng;
-use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::plant::{Plant, PlantState};
 use anyhow::{Context, Result, bail};
+use dtpo_core::env::ActionSpace;
 use dtpo_core::wire::{self, Answer, MAX_FRAME, Sensors, Status};
 use rand_core::{Rng, SeedableRng};
 use std::io::{BufRead, BufReader, Write};
@@ -164,8 +165,8 @@ fn corrupt(frame: &[u8], oversized: usize, rng: &mut TrainRng) -> Vec<u8> {
 
 /// The command of a discrete plant must be an action index: anything else would panic the
 /// plant, so it is the firmware's error.
-fn check_command(actions: &Actions, commands: &[f32]) -> Result<()> {
-    if let (Actions::Discrete(n), [c]) = (actions, commands)
+fn check_command(actions: &ActionSpace<Vec<f32>>, commands: &[f32]) -> Result<()> {
+    if let (ActionSpace::Discrete(n), [c]) = (actions, commands)
         && !(c.fract() == 0.0 && (0.0..*n as f32).contains(c))
     {
         bail!("the firmware answered action {c}, not an index below {n}");
@@ -174,10 +175,10 @@ fn check_command(actions: &Actions, commands: &[f32]) -> Result<()> {
 }
 
 /// Flies one episode per start state of `plant` through the firmware at `firmware`, which must
-/// read `plant.measurement_dim()` measurements and answer `plant.actions().dim()` commands.
+/// read `plant.measurement_dim()` measurements and answer `plant.action_space().dim()` commands.
 pub fn fly(firmware: &Path, plant: &dyn Plant, starts: &[PlantState], noise: Option<Noise>) -> Result<FlightReport> {
     let mut env = plant.clone_box();
-    let actions = plant.actions();
+    let actions = plant.action_space();
     let mut measured = vec![0.0f64; plant.measurement_dim()];
     let mut commands = vec![0.0f32; actions.dim()];
     let mut obs = vec![0.0f32; plant.obs_dim()];

@@ -10,50 +10,6 @@ use crate::rng::TrainRng;
 use dtpo_core::env::{ActionSpace, Env};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 
-/// What a plant's actions are, with sizes known at run time.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Actions {
-    /// Real actions, one per dimension, in `[low, high]` (the plant clips what is outside).
-    Box {
-        /// Lower bounds.
-        low: Vec<f32>,
-        /// Upper bounds.
-        high: Vec<f32>,
-    },
-    /// Action indices `0..n`, each sent to the plant as `[i as f32]`.
-    Discrete(u32),
-}
-
-impl Actions {
-    /// Values per action sent to the plant.
-    pub fn dim(&self) -> usize {
-        match self {
-            Actions::Box { low, .. } => low.len(),
-            Actions::Discrete(_) => 1,
-        }
-    }
-
-    /// How `dtpo-train envs` prints the space (gymnasium's notation).
-    pub fn describe(&self) -> String {
-        match self {
-            Actions::Box { low, high } => format!("Box({low:?}, {high:?})"),
-            Actions::Discrete(n) => format!("Discrete({n})"),
-        }
-    }
-}
-
-impl<const ACT: usize> From<ActionSpace<ACT>> for Actions {
-    fn from(space: ActionSpace<ACT>) -> Self {
-        match space {
-            ActionSpace::Box { low, high } => Actions::Box {
-                low: low.to_vec(),
-                high: high.to_vec(),
-            },
-            ActionSpace::Discrete(n) => Actions::Discrete(n),
-        }
-    }
-}
-
 /// A plant's whole state, as checkpoints and fixed start states keep it: the plant's own state
 /// type in postcard (exact: floats are stored as their bits), and the steps into the episode.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -107,7 +63,7 @@ pub trait Plant: std::fmt::Debug + Send {
     /// Observation dimensions.
     fn obs_dim(&self) -> usize;
     /// The action space.
-    fn actions(&self) -> Actions;
+    fn action_space(&self) -> ActionSpace<Vec<f32>>;
     /// Lower and upper observation bounds (infinite where the plant declares none).
     fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>);
     /// Steps per episode before truncation.
@@ -136,7 +92,7 @@ pub trait Plant: std::fmt::Debug + Send {
             *m = f64::from(o);
         }
     }
-    /// Applies `action` (`actions().dim()` values) and writes the next observation.
+    /// Applies `action` (`action_space().dim()` values) and writes the next observation.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition;
     /// A start state (elapsed 0) from JSON: the plant's state type as serde reads it, e.g.
     /// `[θ, θ̇]` or `{"theta": …, "theta_dot": …}` for Pendulum.
@@ -236,8 +192,8 @@ where
         OBS
     }
 
-    fn actions(&self) -> Actions {
-        self.env.action_space().into()
+    fn action_space(&self) -> ActionSpace<Vec<f32>> {
+        self.env.action_space().to_vec()
     }
 
     fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {

@@ -3,7 +3,7 @@
 use crate::rng::TrainRng;
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::gaussian;
-use dtpo_core::tree::{ActionKind, Leaf, Node, OwnedTree};
+use dtpo_core::tree::{Leaf, LeafKind, Node, OwnedTree};
 use rand_core::Rng;
 
 /// A tree policy.
@@ -46,7 +46,7 @@ impl Policy {
         params.extend(std::iter::repeat_n(1.0, dim));
         let tree = OwnedTree::new(
             obs_dim,
-            ActionKind::Continuous { dim: dim as u32 },
+            LeafKind::Continuous { dim: dim as u32 },
             vec![Node::Leaf { leaf: 0 }],
             params,
         )
@@ -59,7 +59,7 @@ impl Policy {
         let k = commands.len();
         let tree = OwnedTree::new(
             obs_dim,
-            ActionKind::Discrete { n_actions: k as u32 },
+            LeafKind::Discrete { n_actions: k as u32 },
             vec![Node::Leaf { leaf: 0 }],
             vec![1.0 / k as f32; k],
         )

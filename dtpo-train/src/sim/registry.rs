@@ -2,7 +2,8 @@
 //! know of each beyond its `Env`: the return that counts as reaching the goal.
 
 use crate::config::{Algo, Preset, TrainConfig};
-use crate::sim::plant::{Actions, EnvPlant, Plant};
+use crate::sim::plant::{EnvPlant, Plant};
+use dtpo_core::env::ActionSpace;
 use dtpo_core::env::{Acrobot, CartPole, MountainCar, MountainCarContinuous, Pendulum};
 
 /// A plant the command line knows by name.
@@ -36,7 +37,7 @@ impl Registered {
 
     /// The tree algorithm for the plant's actions (see [`tree_algo_for`]).
     pub fn natural_algo(&self) -> Algo {
-        tree_algo_for(&(self.make)().actions())
+        tree_algo_for(&(self.make)().action_space())
     }
 }
 
@@ -67,10 +68,10 @@ pub fn config_for(id: &str, preset: Preset, algo: Algo) -> TrainConfig {
 }
 
 /// The tree algorithm for an action space: DTPO-c on a box, DTPO on discrete actions.
-pub fn tree_algo_for(actions: &Actions) -> Algo {
+pub fn tree_algo_for(actions: &ActionSpace<Vec<f32>>) -> Algo {
     match actions {
-        Actions::Box { .. } => Algo::DtpoC,
-        Actions::Discrete(_) => Algo::Dtpo,
+        ActionSpace::Box { .. } => Algo::DtpoC,
+        ActionSpace::Discrete(_) => Algo::Dtpo,
     }
 }
 

@@ -328,7 +328,7 @@ pub fn evaluate_with(
     }
     let mut env = plant.clone_box();
     let mut obs = vec![0.0f32; plant.obs_dim()];
-    let mut action = vec![0.0f32; plant.actions().dim()];
+    let mut action = vec![0.0f32; plant.action_space().dim()];
     for start in starts {
         env.restore(start).expect("a start state of this plant");
         env.observation(&mut obs);
@@ -365,7 +365,7 @@ fn evaluate_lockstep(
     group: usize,
     out: &mut Evaluation,
 ) {
-    let (obs_dim, act_dim) = (plant.obs_dim(), plant.actions().dim());
+    let (obs_dim, act_dim) = (plant.obs_dim(), plant.action_space().dim());
     let mut first = Some(first);
     for chunk in starts.chunks(group.max(1)) {
         let mut envs = match first.take() {

@@ -1,10 +1,11 @@
 //! Turning a policy into a `tree.json` document and back, and writing files atomically.
 
-use crate::sim::plant::{Actions, Plant};
+use crate::sim::plant::Plant;
 use crate::sim::policy::Policy;
 use crate::sim::registry;
+use dtpo_core::env::ActionSpace;
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::format::{ActionSpace, ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
+use dtpo_core::format::{ObsEncoding, ReadOptions, TreeActions, TreeDocument, read_tree_json};
 use dtpo_core::tree::OwnedTree;
 use serde_json::{Map, Value};
 use std::io::Write;
@@ -39,11 +40,11 @@ pub fn document(
     training: Map<String, Value>,
 ) -> TreeDocument {
     let action = match policy {
-        Policy::Continuous { low, high, .. } => ActionSpace::Continuous {
+        Policy::Continuous { low, high, .. } => TreeActions::Continuous {
             low: low.clone(),
             high: high.clone(),
         },
-        Policy::Discrete { commands, .. } => ActionSpace::Discrete {
+        Policy::Discrete { commands, .. } => TreeActions::Discrete {
             values: commands.clone(),
         },
     };
@@ -97,14 +98,14 @@ pub fn read_policy_for(path: &Path, doc: TreeDocument, plant: Box<dyn Plant>) ->
         );
     }
     let tree: OwnedTree = doc.tree.clone();
-    let dim = plant.actions().dim();
-    let policy = match (&doc.action, plant.actions()) {
-        (ActionSpace::Continuous { low, high }, Actions::Box { .. }) if low.len() == dim => Policy::Continuous {
+    let dim = plant.action_space().dim();
+    let policy = match (&doc.action, plant.action_space()) {
+        (TreeActions::Continuous { low, high }, ActionSpace::Box { .. }) if low.len() == dim => Policy::Continuous {
             tree,
             low: low.clone(),
             high: high.clone(),
         },
-        (ActionSpace::Discrete { values }, Actions::Discrete(n)) if values.len() == n as usize => {
+        (TreeActions::Discrete { values }, ActionSpace::Discrete(n)) if values.len() == n as usize => {
             if let Some(i) = (0..n as usize).find(|&i| values[i] != [i as f32]) {
                 anyhow::bail!(
                     "{p}: field \"action\": {id}'s actions are the indices 0..{n}; value {i} is {:?}",
@@ -116,16 +117,13 @@ pub fn read_policy_for(path: &Path, doc: TreeDocument, plant: Box<dyn Plant>) ->
                 commands: values.clone(),
             }
         }
-        (ActionSpace::Discrete { values }, Actions::Box { .. }) if values.iter().all(|v| v.len() == dim) => {
+        (TreeActions::Discrete { values }, ActionSpace::Box { .. }) if values.iter().all(|v| v.len() == dim) => {
             Policy::Discrete {
                 tree,
                 commands: values.clone(),
             }
         }
-        (_, actions) => anyhow::bail!(
-            "{p}: field \"action\": does not fit {id}'s action space {}",
-            actions.describe()
-        ),
+        (_, actions) => anyhow::bail!("{p}: field \"action\": does not fit {id}'s action space {actions}"),
     };
     let encoding = match doc.obs_encoding {
         ObsEncoding::F32 => None,

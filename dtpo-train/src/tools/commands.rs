@@ -58,7 +58,7 @@ pub fn envs(as_json: bool) -> String {
     for r in crate::sim::registry::registered() {
         let plant = (r.make)();
         let (lo, hi) = plant.observation_bounds();
-        let actions = plant.actions();
+        let actions = plant.action_space();
         let algo = json!(crate::sim::registry::tree_algo_for(&actions));
         let algo_name = algo.as_str().unwrap_or("?");
         let threshold = plant
@@ -70,7 +70,7 @@ pub fn envs(as_json: bool) -> String {
             r.id,
             plant.obs_dim(),
             plant.features().join(", "),
-            actions.describe(),
+            actions,
             plant.max_episode_steps(),
             r.summary
         );
@@ -79,7 +79,7 @@ pub fn envs(as_json: bool) -> String {
             "features": plant.features(),
             "observation_low": lo,
             "observation_high": hi,
-            "actions": actions.describe(),
+            "actions": actions.to_string(),
             "algo": algo,
             "max_episode_steps": plant.max_episode_steps(),
             "reward_threshold": plant.reward_threshold(),
@@ -496,14 +496,14 @@ fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
     let starts: Vec<PlantState> = (0..n)
         .map(|_| rollout::draw_start_state(plant.clone_box().as_mut(), &mut rng))
         .collect();
-    let dim = plant.actions().dim();
+    let dim = plant.action_space().dim();
     let rounds = (steps / n).max(1);
     let table: Vec<f32> = (0..rounds.min(1000) * n * dim)
         .map(|k| {
             let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-            match plant.actions() {
-                crate::sim::plant::Actions::Discrete(m) => (u * f64::from(m)).floor() as f32,
-                crate::sim::plant::Actions::Box { low, high } => {
+            match plant.action_space() {
+                dtpo_core::env::ActionSpace::Discrete(m) => (u * f64::from(m)).floor() as f32,
+                dtpo_core::env::ActionSpace::Box { low, high } => {
                     let (l, h) = (f64::from(low[k % dim]), f64::from(high[k % dim]));
                     (l + u * (h - l)) as f32
                 }

@@ -114,7 +114,7 @@ impl Env<OBS, 2> for PlanarArm {
         (OBS_LOW, OBS_HIGH)
     }
 
-    fn action_space(&self) -> ActionSpace<2> {
+    fn action_space(&self) -> ActionSpace<[f32; 2]> {
         ActionSpace::Box {
             low: [-MAX_TORQUE; 2],
             high: [MAX_TORQUE; 2],

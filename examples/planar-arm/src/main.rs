@@ -59,7 +59,7 @@ fn fly(firmware: &Path, tree: &Path) -> Result<()> {
         &std::fs::read(tree).with_context(|| format!("{}", tree.display()))?,
         ReadOptions::default(),
     )?;
-    let dtpo_core::format::ActionSpace::Continuous { low, high } = doc.action else {
+    let dtpo_core::format::TreeActions::Continuous { low, high } = doc.action else {
         bail!("{}: not a continuous tree", tree.display())
     };
     let policy = dtpo_train::sim::policy::Policy::Continuous {
@@ -83,7 +83,7 @@ fn fly(firmware: &Path, tree: &Path) -> Result<()> {
         flight.returns.len(),
         flight.steps,
         plant.measurement_dim(),
-        plant.actions().dim(),
+        plant.action_space().dim(),
         eval.mean_return(),
         flight.safe_answers,
         flight.firmware_errors

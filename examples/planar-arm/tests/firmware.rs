@@ -2,7 +2,7 @@
 //! emulated control loop through its byte stream (6 measurements in, 2 torques out): every
 //! episode's return equals `rollout::evaluate`'s of the checked-in tree, bit for bit.
 
-use dtpo_core::format::{ActionSpace, ReadOptions, read_tree_json};
+use dtpo_core::format::{ReadOptions, TreeActions, read_tree_json};
 use dtpo_tests::firmware::build_firmware;
 use dtpo_tests::firmware_test;
 use dtpo_train::sim::hil::{Noise, fly};
@@ -40,7 +40,7 @@ fn firmware() -> &'static Path {
 
 fn tree() -> Policy {
     let doc = read_tree_json(include_bytes!("../tree.json"), ReadOptions { strict: true }).unwrap();
-    let ActionSpace::Continuous { low, high } = doc.action else {
+    let TreeActions::Continuous { low, high } = doc.action else {
         panic!("a discrete tree")
     };
     Policy::Continuous {
@@ -60,7 +60,7 @@ fn episodes() -> usize {
 firmware_test! {
     fn the_arm_firmware_flies_exactly_like_eval() {
         let plant = EnvPlant::new(PlanarArm::default());
-        assert_eq!((plant.measurement_dim(), plant.obs_dim(), plant.actions().dim()), (6, 8, 2));
+        assert_eq!((plant.measurement_dim(), plant.obs_dim(), plant.action_space().dim()), (6, 8, 2));
         let starts = final_start_states(&plant, 1, episodes());
         let expected = rollout::evaluate(&plant, &tree(), None, &starts, 0.99);
         let report = fly(firmware(), &plant, &starts, None).unwrap();

@@ -4,7 +4,7 @@
 //! when either flies the arm.
 
 use dtpo_core::env::Env;
-use dtpo_core::format::{ActionSpace, ReadOptions, TreeDocument, read_tree_json};
+use dtpo_core::format::{ReadOptions, TreeActions, TreeDocument, read_tree_json};
 use dtpo_core::tree::Leaf;
 use dtpo_tests::inputs::{SPECIAL_F32, for_each_row, pick_f32, threshold_probes};
 use dtpo_train::sim::plant::{EnvPlant, Plant};
@@ -26,7 +26,7 @@ fn the_checked_in_tree_is_a_two_torque_tree_for_this_arm() {
     assert_eq!(doc.env, PlanarArm::ID);
     assert!(doc.features.iter().map(String::as_str).eq(spec::FEATURES));
     assert!(doc.tree.n_leaves() <= 16, "{} leaves", doc.tree.n_leaves());
-    let ActionSpace::Continuous { low, high } = &doc.action else {
+    let TreeActions::Continuous { low, high } = &doc.action else {
         panic!("a discrete tree: {:?}", doc.action)
     };
     assert_eq!((low.as_slice(), high.as_slice()), (&[-1.0f32; 2][..], &[1.0f32; 2][..]));
@@ -69,7 +69,7 @@ fn the_compiled_policy_flies_the_arm_as_the_interpreted_tree_does() {
     let doc = doc();
     let plant = EnvPlant::new(PlanarArm::default());
     let starts = final_start_states(&plant, 1, 20);
-    let ActionSpace::Continuous { low, high } = doc.action.clone() else {
+    let TreeActions::Continuous { low, high } = doc.action.clone() else {
         unreachable!()
     };
     let tree = Policy::Continuous {

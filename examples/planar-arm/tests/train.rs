@@ -3,8 +3,8 @@
 //! started from (both torques 0).
 
 use dtpo_core::env::Env;
-use dtpo_core::format::{ActionSpace, ReadOptions, read_tree_json};
-use dtpo_core::tree::ActionKind;
+use dtpo_core::format::{ReadOptions, TreeActions, read_tree_json};
+use dtpo_core::tree::LeafKind;
 use dtpo_train::algo::dtpo::{IterationMetrics, Trainer};
 use dtpo_train::config::{Algo, Preset};
 use dtpo_train::sim::plant::EnvPlant;
@@ -33,8 +33,8 @@ fn a_short_run_learns_a_two_torque_tree_that_beats_zero_torque() {
     )
     .unwrap();
     assert_eq!(doc.env, PlanarArm::ID);
-    assert_eq!(doc.tree.kind(), ActionKind::Continuous { dim: 2 });
-    assert!(matches!(doc.action, ActionSpace::Continuous { ref low, .. } if low.len() == 2));
+    assert_eq!(doc.tree.kind(), LeafKind::Continuous { dim: 2 });
+    assert!(matches!(doc.action, TreeActions::Continuous { ref low, .. } if low.len() == 2));
     assert!((2..=8).contains(&doc.tree.n_leaves()), "{} leaves", doc.tree.n_leaves());
 
     // Zero torque on the final evaluation's start states: what the initial tree (μ = 0) does.

@@ -11,7 +11,7 @@
 use crate::words;
 use anyhow::{Context, Result, bail};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::format::{ActionSpace, ReadOptions, TreeDocument, read_tree_json};
+use dtpo_core::format::{ReadOptions, TreeActions, TreeDocument, read_tree_json};
 use dtpo_core::tree::{Leaf, Node};
 use dtpo_tests::inputs::{
     SPECIAL_F32, SPECIAL_I32, for_each_row, pick_f32, pick_i32, threshold_probes, threshold_probes_fixed,
@@ -163,7 +163,7 @@ pub fn expected_f32(doc: &TreeDocument, clamp: bool, obs: &[f32]) -> Vec<u32> {
     let tree = &doc.tree;
     let leaf = tree.leaf_id(obs).expect("the row has OBS_DIM values");
     match (tree.leaf_by_id(leaf).expect("a leaf id from leaf_id"), &doc.action) {
-        (Leaf::Continuous { mean, .. }, ActionSpace::Continuous { low, high }) => (0..mean.len())
+        (Leaf::Continuous { mean, .. }, TreeActions::Continuous { low, high }) => (0..mean.len())
             .map(|d| {
                 if clamp {
                     mean[d].max(low[d]).min(high[d])
@@ -173,7 +173,7 @@ pub fn expected_f32(doc: &TreeDocument, clamp: bool, obs: &[f32]) -> Vec<u32> {
                 .to_bits()
             })
             .collect(),
-        (Leaf::Discrete { action, .. }, ActionSpace::Discrete { values }) => {
+        (Leaf::Discrete { action, .. }, TreeActions::Discrete { values }) => {
             let mut out: Vec<u32> = values[action].iter().map(|v| v.to_bits()).collect();
             out.push(action as u32);
             out
@@ -190,7 +190,7 @@ pub fn expected_i32(doc: &TreeDocument, fp: FixedPoint, clamp: bool, q: &[i32]) 
         tree.leaf_by_id(leaf).expect("a leaf id from leaf_id_fixed"),
         &doc.action,
     ) {
-        (Leaf::Continuous { mean, .. }, ActionSpace::Continuous { low, high }) => (0..mean.len())
+        (Leaf::Continuous { mean, .. }, TreeActions::Continuous { low, high }) => (0..mean.len())
             .map(|d| {
                 let v = fp.quantize(mean[d]);
                 (if clamp {
@@ -200,7 +200,7 @@ pub fn expected_i32(doc: &TreeDocument, fp: FixedPoint, clamp: bool, q: &[i32]) 
                 }) as u32
             })
             .collect(),
-        (Leaf::Discrete { action, .. }, ActionSpace::Discrete { values }) => {
+        (Leaf::Discrete { action, .. }, TreeActions::Discrete { values }) => {
             let mut out: Vec<u32> = values[action].iter().map(|v| fp.quantize(*v) as u32).collect();
             out.push(action as u32);
             out

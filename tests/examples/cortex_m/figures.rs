@@ -15,7 +15,7 @@ use dtpo_codegen::synth::SplitMix64;
 use dtpo_codegen::{Layout, Options, Precision, generate_file};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::format::{ObsEncoding, TreeDocument};
-use dtpo_core::tree::{ActionKind, Leaf, Node, TreePolicy};
+use dtpo_core::tree::{Leaf, LeafKind, Node, TreePolicy};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::process::Command;
@@ -164,7 +164,7 @@ fn format_of(doc: &TreeDocument) -> FixedPoint {
 fn trivial(doc: &TreeDocument) -> Result<TreeDocument> {
     let tree = TreePolicy::new(
         doc.features.len(),
-        ActionKind::Continuous { dim: 1 },
+        LeafKind::Continuous { dim: 1 },
         vec![Node::Leaf { leaf: 0 }],
         vec![0.5, 1.0],
     )?;

@@ -4,7 +4,7 @@
 //! logits of the `n` actions), and the one Adam over all of them.
 
 use crate::learn::mlp::{Adam, AdamVariant, CLEANRL_EPS, Mlp, MlpScratch, clip_grad_norm_many};
-use crate::sim::plant::Actions;
+use dtpo_core::env::ActionSpace;
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -35,10 +35,10 @@ pub enum Head {
 
 impl Head {
     /// The head CleanRL's scripts give a plant with these actions.
-    pub fn for_actions(actions: &Actions) -> Self {
+    pub fn for_actions(actions: &ActionSpace<Vec<f32>>) -> Self {
         match actions {
-            Actions::Box { low, .. } => Head::Gaussian { dim: low.len() },
-            Actions::Discrete(n) => Head::Categorical { n: *n as usize },
+            ActionSpace::Box { low, .. } => Head::Gaussian { dim: low.len() },
+            ActionSpace::Discrete(n) => Head::Categorical { n: *n as usize },
         }
     }
 

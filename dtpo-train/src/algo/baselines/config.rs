@@ -2,7 +2,8 @@
 //! (the paper's Table 5) and `ppo.py` (discrete actions), and their checks.
 
 use crate::error::Error;
-use crate::sim::plant::{Actions, Plant};
+use crate::sim::plant::Plant;
+use dtpo_core::env::ActionSpace;
 use serde::{Deserialize, Serialize};
 
 /// Which CleanRL script is reproduced.
@@ -135,11 +136,11 @@ impl BaselineConfig {
     /// plant. RPO on a discrete plant is refused: its noise perturbs a Gaussian mean, which a
     /// categorical head does not have.
     pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, String> {
-        let base = match (variant, plant.actions()) {
-            (Variant::Rpo, Actions::Box { .. }) => Self::rpo(),
-            (Variant::Ppo, Actions::Box { .. }) => Self::ppo(),
-            (Variant::Ppo, Actions::Discrete(_)) => Self::ppo_discrete(),
-            (Variant::Rpo, Actions::Discrete(n)) => return Err(rpo_on_discrete(&plant.id(), n)),
+        let base = match (variant, plant.action_space()) {
+            (Variant::Rpo, ActionSpace::Box { .. }) => Self::rpo(),
+            (Variant::Ppo, ActionSpace::Box { .. }) => Self::ppo(),
+            (Variant::Ppo, ActionSpace::Discrete(_)) => Self::ppo_discrete(),
+            (Variant::Rpo, ActionSpace::Discrete(n)) => return Err(rpo_on_discrete(&plant.id(), n)),
         };
         Ok(BaselineConfig {
             env_id: plant.id(),
@@ -247,15 +248,15 @@ impl BaselineConfig {
     /// [`BaselineConfig::validate`], and that the configuration can run on a plant with `actions`:
     /// RPO needs a box, and a box plant runs one environment (CleanRL normalizes observations per
     /// environment, and the evaluation freezes the statistics of the one there is).
-    pub fn validate_for(&self, env_id: &str, actions: &Actions) -> Result<(), Error> {
+    pub fn validate_for(&self, env_id: &str, actions: &ActionSpace<Vec<f32>>) -> Result<(), Error> {
         self.validate()?;
         match actions {
-            Actions::Discrete(n) if self.variant == Variant::Rpo => Err(Error::Plant(rpo_on_discrete(env_id, *n))),
-            Actions::Discrete(0) => Err(Error::Plant(format!(
+            ActionSpace::Discrete(n) if self.variant == Variant::Rpo => Err(Error::Plant(rpo_on_discrete(env_id, *n))),
+            ActionSpace::Discrete(0) => Err(Error::Plant(format!(
                 "{env_id}: a Discrete(0) action space has no action to take"
             ))),
-            Actions::Discrete(_) => Ok(()),
-            Actions::Box { .. } if self.num_envs != 1 => Err(Error::config(
+            ActionSpace::Discrete(_) => Ok(()),
+            ActionSpace::Box { .. } if self.num_envs != 1 => Err(Error::config(
                 "num_envs",
                 format!(
                     "{}: a box plant ({env_id}) runs one environment (each has its own \
@@ -263,7 +264,7 @@ impl BaselineConfig {
                     self.num_envs
                 ),
             )),
-            Actions::Box { low, high } => {
+            ActionSpace::Box { low, high } => {
                 if low.is_empty() || low.len() != high.len() {
                     return Err(Error::Plant(format!(
                         "{env_id}: an action box needs one low and one high bound per dimension"

@@ -60,7 +60,7 @@ impl Env<3, 2> for Drift2 {
         ([f32::NEG_INFINITY; 3], [f32::INFINITY; 3])
     }
 
-    fn action_space(&self) -> ActionSpace<2> {
+    fn action_space(&self) -> ActionSpace<[f32; 2]> {
         ActionSpace::Box {
             low: DRIFT2_LOW,
             high: DRIFT2_HIGH,
@@ -153,7 +153,7 @@ impl Env<2, 1> for Walk {
         ([0.0, 0.0], [1.0, 1.0])
     }
 
-    fn action_space(&self) -> ActionSpace<1> {
+    fn action_space(&self) -> ActionSpace<[f32; 1]> {
         ActionSpace::Discrete(2)
     }
 

@@ -11,7 +11,8 @@ use super::wrappers::{RMS_INITIAL_COUNT, RewardNormalizer, RunningMeanStd, Wrapp
 use super::*;
 use crate::learn::mlp::init::uniform_f64;
 use crate::rng::TrainRng;
-use crate::sim::plant::{Actions, EnvPlant, Plant};
+use crate::sim::plant::{EnvPlant, Plant};
+use dtpo_core::env::ActionSpace;
 
 /// Pendulum's observation width.
 const OBS_DIM: usize = 3;
@@ -207,7 +208,7 @@ fn running_mean_std_matches_a_two_pass_computation() {
 
 #[test]
 fn clip_action_is_pendulums_action_box() {
-    let Actions::Box { low, high } = EnvPlant::new(Pendulum::default()).actions() else {
+    let ActionSpace::Box { low, high } = EnvPlant::new(Pendulum::default()).action_space() else {
         panic!("Pendulum has a box")
     };
     assert_eq!((low.as_slice(), high.as_slice()), (&[-2.0f32][..], &[2.0f32][..]));

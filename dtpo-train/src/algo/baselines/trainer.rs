@@ -18,9 +18,10 @@ use crate::learn::gae;
 use crate::learn::mlp::init::shuffle;
 use crate::learn::mlp::{MlpScratch, explained_variance};
 use crate::rng::{Stream, stream};
-use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::plant::{Plant, PlantState};
 use crate::sim::registry;
 use crate::sim::rollout::Evaluation;
+use dtpo_core::env::ActionSpace;
 use dtpo_core::gaussian::standard_normal;
 use serde::{Deserialize, Serialize};
 
@@ -161,7 +162,7 @@ fn check_plant(config: &BaselineConfig, plant: &dyn Plant) -> Result<(), String>
         ));
     }
     config
-        .validate_for(&config.env_id, &plant.actions())
+        .validate_for(&config.env_id, &plant.action_space())
         .map_err(String::from)
 }
 
@@ -178,7 +179,7 @@ impl BaselineTrainer {
     pub fn with_plant(config: BaselineConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
         config.validate()?;
         check_plant(&config, plant.as_ref())?;
-        let head = Head::for_actions(&plant.actions());
+        let head = Head::for_actions(&plant.action_space());
         let agent = Agent::new(plant.obs_dim(), head, &mut stream(config.seed, Stream::Init, 0));
         let optimizer = AgentOptimizer::new(&agent, config.learning_rate);
         let obs_dim = plant.obs_dim();
@@ -203,9 +204,9 @@ impl BaselineTrainer {
         envs: Vec<WrappedEnv>,
         next_obs: Vec<f32>,
     ) -> Self {
-        let action_box = match plant.actions() {
-            Actions::Box { low, high } => Some((low, high)),
-            Actions::Discrete(_) => None,
+        let action_box = match plant.action_space() {
+            ActionSpace::Box { low, high } => Some((low, high)),
+            ActionSpace::Discrete(_) => None,
         };
         BaselineTrainer {
             config,
@@ -244,7 +245,7 @@ impl BaselineTrainer {
             return Err("checkpoint: iteration and timesteps do not match the configuration".into());
         }
         let obs_dim = plant.obs_dim();
-        let head = Head::for_actions(&plant.actions());
+        let head = Head::for_actions(&plant.action_space());
         let agent = Agent::from_params(obs_dim, head, &cp.critic, &cp.actor, &cp.logstd)?;
         cp.optimizer.check(&agent)?;
         if cp.envs.len() != cp.config.num_envs {

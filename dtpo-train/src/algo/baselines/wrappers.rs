@@ -13,7 +13,8 @@
 //! Pendulum it runs across episodes for the whole run.
 
 use crate::rng::TrainRng;
-use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::plant::{Plant, PlantState};
+use dtpo_core::env::ActionSpace;
 use serde::{Deserialize, Serialize};
 
 /// `RunningMeanStd`'s initial count (`epsilon` in gymnasium), so the first update does not
@@ -286,8 +287,8 @@ impl WrappedEnv {
     /// `plant` (in whatever state it is) inside its stack, with fresh statistics; call
     /// [`WrappedEnv::reset`] before stepping.
     pub fn new(plant: Box<dyn Plant>, gamma: f64) -> Self {
-        let (clip, normalizers) = match plant.actions() {
-            Actions::Box { low, high } => (
+        let (clip, normalizers) = match plant.action_space() {
+            ActionSpace::Box { low, high } => (
                 Some(ActionBox {
                     clipped: vec![0.0; low.len()],
                     low,
@@ -298,7 +299,7 @@ impl WrappedEnv {
                     reward: RewardNormalizer::default(),
                 }),
             ),
-            Actions::Discrete(_) => (None, None),
+            ActionSpace::Discrete(_) => (None, None),
         };
         WrappedEnv {
             raw: vec![0.0; plant.obs_dim()],
