@@ -30,9 +30,10 @@ use crate::learn::cart::{CartParams, CartWorkspace};
 use crate::learn::convert::to_tree;
 use crate::learn::mlp::MlpScratch;
 use crate::rng::{Stream, stream};
-use crate::sim::plant::{Actions, Plant, PlantState};
+use crate::sim::plant::{Plant, PlantState};
 use crate::sim::policy::Policy;
 use crate::sim::rollout::{evaluate, start_states};
+use dtpo_core::env::ActionSpace;
 use dtpo_core::tree::OwnedTree;
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
@@ -85,7 +86,7 @@ impl Teacher for BaselineTeacher<'_> {
     }
 
     fn weight(&mut self, obs: &[f32]) -> f64 {
-        if !matches!(self.trainer.plant().actions(), Actions::Discrete(_)) {
+        if !matches!(self.trainer.plant().action_space(), ActionSpace::Discrete(_)) {
             return 1.0;
         }
         let agent = self.trainer.agent();
@@ -248,11 +249,11 @@ impl Distiller {
             )));
         }
         let obs_dim = plant.obs_dim();
-        let template = match plant.actions() {
-            Actions::Box { low, high } => Policy::initial_continuous(obs_dim, low, high),
-            Actions::Discrete(n) => Policy::initial_discrete(obs_dim, (0..n).map(|i| vec![i as f32]).collect()),
+        let template = match plant.action_space() {
+            ActionSpace::Box { low, high } => Policy::initial_continuous(obs_dim, low, high),
+            ActionSpace::Discrete(n) => Policy::initial_discrete(obs_dim, (0..n).map(|i| vec![i as f32]).collect()),
         };
-        let width = plant.actions().dim();
+        let width = plant.action_space().dim();
         let n = cp.weights.len();
         let bad = |what: &str| Err(Error::Checkpoint(format!("distillation checkpoint: {what}")));
         if cp.obs.len() != n * obs_dim || cp.labels.len() != n * width {
@@ -332,7 +333,7 @@ impl Distiller {
         let cfg = self.state.config.clone();
         let i = self.state.iteration;
         let obs_dim = self.plant.obs_dim();
-        let width = self.plant.actions().dim();
+        let width = self.plant.action_space().dim();
         let driver = self.state.current.as_ref().map(|t| self.policy_of(t));
         // Roll out the driver, labelling every visited state.
         let mut rng = stream(cfg.seed, Stream::Rollout, i as u64);
@@ -389,14 +390,14 @@ impl Distiller {
 
     /// Share of the rows from `first` on where `policy` acts as labelled.
     fn agreement(&self, policy: &Policy, first: usize) -> f64 {
-        let (obs_dim, width) = (self.plant.obs_dim(), self.plant.actions().dim());
+        let (obs_dim, width) = (self.plant.obs_dim(), self.plant.action_space().dim());
         let n = self.state.weights.len() - first;
         if n == 0 {
             return 1.0;
         }
-        let tol: Vec<f32> = match self.plant.actions() {
-            Actions::Box { low, high } => low.iter().zip(&high).map(|(l, h)| 0.01 * (h - l)).collect(),
-            Actions::Discrete(_) => vec![0.0; width],
+        let tol: Vec<f32> = match self.plant.action_space() {
+            ActionSpace::Box { low, high } => low.iter().zip(&high).map(|(l, h)| 0.01 * (h - l)).collect(),
+            ActionSpace::Discrete(_) => vec![0.0; width],
         };
         let mut a = vec![0.0f32; width];
         let same = (first..first + n)
@@ -436,12 +437,12 @@ impl Distiller {
 
     fn fit(&mut self, i: usize) -> StoredTree {
         let cfg = &self.state.config;
-        let (obs_dim, width) = (self.plant.obs_dim(), self.plant.actions().dim());
+        let (obs_dim, width) = (self.plant.obs_dim(), self.plant.action_space().dim());
         let rows = self.training_rows(i);
-        let actions = self.plant.actions();
+        let actions = self.plant.action_space();
         let outputs = match actions {
-            Actions::Discrete(n) => n as usize,
-            Actions::Box { .. } => width,
+            ActionSpace::Discrete(n) => n as usize,
+            ActionSpace::Box { .. } => width,
         };
         let mut x = Vec::with_capacity(rows.len() * obs_dim);
         let mut y = Vec::with_capacity(rows.len() * outputs);
@@ -449,11 +450,11 @@ impl Distiller {
             x.extend_from_slice(&self.state.obs[r * obs_dim..(r + 1) * obs_dim]);
             let l = &self.state.labels[r * width..(r + 1) * width];
             match actions {
-                Actions::Discrete(n) => {
+                ActionSpace::Discrete(n) => {
                     let a = (l[0].max(0.0) as usize).min(n as usize - 1);
                     y.extend((0..n as usize).map(|k| if k == a { 1.0 } else { 0.0 }));
                 }
-                Actions::Box { .. } => y.extend(l.iter().map(|v| f64::from(*v))),
+                ActionSpace::Box { .. } => y.extend(l.iter().map(|v| f64::from(*v))),
             }
         }
         let random_state = (stream(cfg.seed, Stream::Cart, i as u64).next_u64() % 100_000) as u32;

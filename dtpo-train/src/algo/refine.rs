@@ -21,7 +21,7 @@ use crate::sim::plant::{Plant, PlantState};
 use crate::sim::policy::{Policy, tree_input};
 use crate::sim::rollout::{evaluate, evaluate_with, final_start_states, start_states};
 use dtpo_core::fixed::FixedPoint;
-use dtpo_core::tree::{ActionKind, Node, OwnedTree, argmax};
+use dtpo_core::tree::{LeafKind, Node, OwnedTree, argmax};
 
 /// What to search and for how long.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -190,7 +190,7 @@ pub fn refine_on(
             continue;
         }
         match (&current, kind) {
-            (Policy::Continuous { low, high, .. }, ActionKind::Continuous { dim }) => {
+            (Policy::Continuous { low, high, .. }, LeafKind::Continuous { dim }) => {
                 let (low, high) = (low.clone(), high.clone());
                 let dim = dim as usize;
                 for leaf in 0..tree.n_leaves() {
@@ -219,7 +219,7 @@ pub fn refine_on(
                     }
                 }
             }
-            (Policy::Discrete { .. }, ActionKind::Discrete { n_actions }) => {
+            (Policy::Discrete { .. }, LeafKind::Discrete { n_actions }) => {
                 let k = n_actions as usize;
                 for leaf in 0..tree.n_leaves() {
                     for a in 0..k {

@@ -25,7 +25,7 @@ fn cartpole_teacher() -> Policy {
     ];
     let tree = OwnedTree::new(
         4,
-        dtpo_core::tree::ActionKind::Discrete { n_actions: 2 },
+        dtpo_core::tree::LeafKind::Discrete { n_actions: 2 },
         nodes,
         vec![0.9, 0.1, 0.1, 0.9, 0.1, 0.9],
     )
@@ -95,7 +95,7 @@ fn distillation_reproduces_a_continuous_teacher() {
     // Bang-bang on the velocity: the classic MountainCarContinuous rule.
     let tree = OwnedTree::new(
         2,
-        dtpo_core::tree::ActionKind::Continuous { dim: 1 },
+        dtpo_core::tree::LeafKind::Continuous { dim: 1 },
         vec![
             Node::Split {
                 feature: 1,

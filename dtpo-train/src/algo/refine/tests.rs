@@ -7,7 +7,7 @@ use proptest::prelude::*;
 /// thresholds, and leaf parameters `leaf(i)`.
 fn small_tree(
     obs_dim: usize,
-    kind: ActionKind,
+    kind: LeafKind,
     deep: bool,
     f: &[u32],
     t: &[f32],
@@ -64,14 +64,14 @@ proptest! {
     ) {
         let (plant, policy): (Box<dyn Plant>, Policy) = if discrete {
             let plant = EnvPlant::boxed(CartPole::default());
-            let tree = small_tree(4, ActionKind::Discrete { n_actions: 2 }, deep, &features, &thresholds, &|i| {
+            let tree = small_tree(4, LeafKind::Discrete { n_actions: 2 }, deep, &features, &thresholds, &|i| {
                 let p = values[i];
                 vec![p, 1.0 - p]
             });
             (plant, Policy::Discrete { tree, commands: vec![vec![0.0], vec![1.0]] })
         } else {
             let plant = EnvPlant::boxed(Pendulum::default());
-            let tree = small_tree(3, ActionKind::Continuous { dim: 1 }, deep, &features, &thresholds, &|i| {
+            let tree = small_tree(3, LeafKind::Continuous { dim: 1 }, deep, &features, &thresholds, &|i| {
                 vec![4.0 * values[i] - 2.0, 0.5]
             });
             (plant, Policy::Continuous { tree, low: vec![-2.0], high: vec![2.0] })
@@ -98,7 +98,7 @@ fn refinement_is_deterministic_and_reports_the_held_out_return_apart() {
     let plant = EnvPlant::new(CartPole::default());
     // Push left unless the pole leans right by more than 0.3 rad: the right rule (push towards
     // the lean) with a threshold past where the pole falls (0.21 rad).
-    let tree = small_tree(4, ActionKind::Discrete { n_actions: 2 }, false, &[2], &[0.3], &|i| {
+    let tree = small_tree(4, LeafKind::Discrete { n_actions: 2 }, false, &[2], &[0.3], &|i| {
         if i == 0 { vec![0.6, 0.4] } else { vec![0.3, 0.7] }
     });
     let policy = Policy::Discrete {
