@@ -82,7 +82,7 @@ pub enum AlgoArg {
     /// CleanRL's PPO (neural baseline): Gaussian on a box plant, categorical (ppo.py) on a
     /// discrete one.
     Ppo,
-    /// Distillation of a PPO/RPO teacher (--teacher DIR, else PPO trained first in DIR/teacher)
+    /// Distillation of a PPO/RPO teacher (--teacher DIR, else one trained first in DIR/teacher)
     /// into a tree: VIPER (DAgger with Q-gap resampling; --weighting dagger: plain DAgger).
     Viper,
 }
@@ -360,6 +360,10 @@ pub struct TrainArgs {
     /// The teacher's RPO/PPO run directory [default: PPO trained first in DIR/teacher].
     #[arg(long, value_name = "DIR", help_heading = "Distillation (--algo viper)")]
     pub teacher: Option<PathBuf>,
+    /// The algorithm of a teacher trained first [default: ppo on discrete actions, rpo (1 M
+    /// steps) on a box].
+    #[arg(long, value_parser = ["ppo", "rpo"], help_heading = "Distillation (--algo viper)")]
+    pub teacher_algo: Option<String>,
     /// How visited states are weighted: viper (resampled by the teacher's Q-gap proxy) or dagger.
     #[arg(long, value_parser = ["viper", "dagger"], help_heading = "Distillation (--algo viper)")]
     pub weighting: Option<String>,
@@ -473,7 +477,13 @@ impl TrainArgs {
     pub fn distill_config(&self) -> Result<dtpo_train::algo::distill::DistillConfig> {
         use dtpo_train::algo::distill::{DistillConfig, Weighting};
         registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
-        let mut c = DistillConfig::new(&self.env_id);
+        let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+        let mut c = DistillConfig::for_actions(&self.env_id, &plant.action_space());
+        match self.teacher_algo.as_deref() {
+            Some("ppo") => c.teacher_algo = Variant::Ppo,
+            Some(_) => c.teacher_algo = Variant::Rpo,
+            None => {}
+        }
         set!(self => c;
             seed, max_iterations => iterations, simulation_steps => steps_per_iteration,
             max_leaf_nodes, eval_episodes, evaluation_rollouts, refine_budget, max_samples,

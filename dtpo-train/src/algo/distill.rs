@@ -133,12 +133,16 @@ pub struct DistillConfig {
     /// After the last iteration, refine the selected tree ([`crate::algo::refine`]) with at
     /// most this many candidate evaluations on the same selection episodes (0 = off).
     pub refine_budget: usize,
-    /// Environment steps of a teacher trained in the same command (`None`: its script's).
+    /// The algorithm of a teacher trained in the same command.
+    pub teacher_algo: crate::algo::baselines::Variant,
+    /// Environment steps of a teacher trained in the same command (`None`: its script's, but
+    /// 1 M for RPO, whose script's 8 M take minutes).
     pub teacher_timesteps: Option<u64>,
 }
 
 impl DistillConfig {
-    /// The defaults for `env_id`: VIPER, 15 iterations of 10 000 steps, 16 leaves.
+    /// The defaults for `env_id`: VIPER, 15 iterations of 10 000 steps, 16 leaves, a PPO
+    /// teacher (see [`DistillConfig::for_actions`] for the teacher by action space).
     pub fn new(env_id: &str) -> Self {
         DistillConfig {
             env_id: env_id.to_owned(),
@@ -151,8 +155,20 @@ impl DistillConfig {
             eval_episodes: 20,
             evaluation_rollouts: 1000,
             refine_budget: 0,
+            teacher_algo: crate::algo::baselines::Variant::Ppo,
             teacher_timesteps: None,
         }
+    }
+
+    /// [`DistillConfig::new`] with the teacher that learns the plant best at CleanRL's
+    /// settings: PPO (`ppo.py`) on discrete actions, RPO on a box (`ppo_continuous_action.py`
+    /// reaches −984 on Pendulum-v1 in 1 M steps where RPO reaches −152; docs/paper.md).
+    pub fn for_actions(env_id: &str, actions: &ActionSpace<Vec<f32>>) -> Self {
+        let mut c = Self::new(env_id);
+        if matches!(actions, ActionSpace::Box { .. }) {
+            c.teacher_algo = crate::algo::baselines::Variant::Rpo;
+        }
+        c
     }
 
     /// Every field usable.

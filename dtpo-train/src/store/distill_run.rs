@@ -4,8 +4,8 @@
 //! the same tree), and at the end `tree.json` and `summary.json`.
 //!
 //! The teacher is an RPO/PPO run directory ([`crate::store::baseline_run`]): the one given
-//! (`--teacher DIR`), or `DIR/teacher`, trained by [`run_to_end_or_stop`] first with PPO's
-//! defaults for the plant (CleanRL's `ppo.py` or `ppo_continuous_action.py`), itself
+//! (`--teacher DIR`), or `DIR/teacher`, trained by [`run_to_end_or_stop`] first with CleanRL's
+//! defaults for the plant (`ppo.py` on discrete actions, RPO for 1 M steps on a box), itself
 //! checkpointed and resumed like any baseline run. A teacher that is missing, was trained on
 //! another plant, or whose checkpoint does not decode is an [`Error`] naming it.
 //!
@@ -162,7 +162,7 @@ pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
     Ok(Locked::new(DistillRun { distiller, teacher }, lock))
 }
 
-/// Trains (or finishes) the teacher in `dir/teacher` with PPO's defaults for the plant.
+/// Trains (or finishes) the teacher in `dir/teacher` with its script's defaults for the plant.
 fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<PathBuf> {
     let tdir = dir.join(TEACHER);
     if tdir.join(SUMMARY).is_file() {
@@ -172,8 +172,11 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
         crate::store::baseline_run::resume(&tdir)?
     } else {
         let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
-        let mut c = BaselineConfig::for_plant(Variant::Ppo, plant.as_ref()).map_err(Error::Plant)?;
+        let mut c = BaselineConfig::for_plant(config.teacher_algo, plant.as_ref()).map_err(Error::Plant)?;
         c.seed = config.seed;
+        if config.teacher_algo == Variant::Rpo {
+            c.total_timesteps = 1_000_000;
+        }
         if let Some(t) = config.teacher_timesteps {
             c.total_timesteps = t;
         }
