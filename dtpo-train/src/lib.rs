@@ -14,9 +14,11 @@
 //!   bridge ([`sim::gym`]), the [`sim::registry`] of named plants and their presets, the
 //!   firmware rig ([`sim::hil`]).
 //! - [`algo`]: [`algo::dtpo::Trainer`] runs the loop one iteration at a time and checkpoints it;
-//!   the [`algo::surrogate`], the leaf [`algo::polish`], and the neural baselines
+//!   the [`algo::surrogate`], the leaf [`algo::polish`], the structure-keeping
+//!   [`algo::refine`], the [`algo::distill`]ation of a teacher, and the neural baselines
 //!   [`algo::baselines`].
-//! - [`store`]: run directories ([`store::run`], [`store::baseline_run`]), checkpoints
+//! - [`store`]: run directories ([`store::run`], [`store::baseline_run`],
+//!   [`store::distill_run`]), checkpoints
 //!   ([`store::checkpoint_file`]), tree.json documents ([`store::artifacts`]).
 //! - With feature `cli` (on by default; the binary needs it): [`tools`] (the subcommands, the
 //!   only code that prints) and [`paper`] (the paper's sweeps and report). Without it the
