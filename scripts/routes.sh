@@ -3,7 +3,8 @@
 # viper`, a PPO teacher trained first in the same command), the distilled tree refined
 # (`polish --thresholds`), and DTPO's own tree (`train`, the plant's preset) refined the same
 # way. Every figure is the deterministic tree over the 1000 held-out episodes of the seed
-# (`eval --seed S --episodes 1000`), which no route's selection sees. Not a test.
+# (`eval --seed S --episodes 1000`), which no route's selection sees. Not a test. BUDGET
+# (default 4000, polish's) caps the trees a refinement evaluates; ROUTES picks viper and/or dtpo.
 #
 #   scripts/routes.sh OUT [SEEDS] [PLANTS]    e.g. scripts/routes.sh /tmp/routes "1 2 3"
 #
@@ -13,7 +14,7 @@ out=${1:?usage: routes.sh OUT [SEEDS] [PLANTS]}
 seeds=${2:-1 2 3}
 plants=${3:-CartPole-v1 Acrobot-v1 MountainCar-v0 MountainCarContinuous-v0 Pendulum-v1}
 routes=${ROUTES:-viper dtpo}
-budget=${BUDGET:-1500}
+budget=${BUDGET:-4000}
 bin=${DTPO_TRAIN:-target/release/dtpo-train}
 leaves() {
   case $1 in
@@ -44,11 +45,12 @@ for plant in $plants; do
         secs=$(python3 -c "import time; print(round(time.time() - $t0, 1))")
         record "$plant" "$route" "$seed" "$dir/tree.json" "$secs"
       fi
-      if [ ! -f "$dir/refined.json" ]; then
+      refined=$dir/refined-b$budget.json
+      if [ ! -f "$refined" ]; then
         t0=$(date +%s.%N)
-        "$bin" polish "$dir/tree.json" --out "$dir/refined.json" --thresholds --budget "$budget" --seed "$seed" >/dev/null
+        "$bin" polish "$dir/tree.json" --out "$refined" --thresholds --budget "$budget" --seed "$seed" >/dev/null
         secs=$(python3 -c "import time; print(round(time.time() - $t0, 1))")
-        record "$plant" "$route+refine" "$seed" "$dir/refined.json" "$secs"
+        record "$plant" "$route+refine$budget" "$seed" "$refined" "$secs"
       fi
     done
   done
