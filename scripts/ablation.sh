@@ -47,7 +47,7 @@ for entry in configs:
     unpol = [r.get("unpolished_mean_return", r["mean_return"]) for r in rows]
     se = statistics.stdev(finals) / len(finals) ** 0.5 if len(finals) > 1 else 0.0
     def first(r):
-        f = r.get("first_reach_minus_200")
+        f = r.get("first_reach_target") or r.get("first_reach_minus_200")
         return "never" if not f else f"{f['timesteps'] / 1e6:.2f} M / {f['wall_seconds']:.1f}"
     label = f"`{flags}`" if flags else "`--preset best` (all on)"
     print(f"| {name}: {label} | {', '.join(f'{x:.1f}' for x in finals)} | {statistics.mean(finals):.1f} ± {se:.1f} "

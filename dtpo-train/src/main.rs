@@ -151,8 +151,8 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
         stop,
     );
     bar.finish_and_clear();
-    let summary = summary?;
-    let mut summary = summary;
+    // summary.json without the per-episode returns: one line to read.
+    let mut summary = serde_json::to_value(summary?)?;
     if let Some(obj) = summary.as_object_mut() {
         obj.remove("returns");
     }
@@ -188,7 +188,7 @@ fn train(args: TrainArgs) -> Result<()> {
             "iterations": summary.iterations,
             "timesteps": summary.timesteps,
             "wall_seconds": summary.wall_seconds,
-            "first_reach_target": summary.first_reach_target.map(|(t, s)| serde_json::json!({"timesteps": t, "wall_seconds": s})),
+            "first_reach_target": summary.first_reach_target,
             "target_return": summary.target_return,
         })
     );

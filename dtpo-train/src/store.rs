@@ -1,6 +1,7 @@
 //! What goes to disk: a tree run's directory ([`run`]) and an RPO/PPO run's ([`baseline_run`]), the
-//! versioned checkpoint envelope ([`checkpoint_file`]), which kind of run a directory holds
-//! ([`layout`]), tree.json documents and atomic writes
+//! versioned checkpoint envelope ([`checkpoint_file`]), the summary.json both write
+//! ([`summary`]), which kind of run a directory holds ([`layout`]), the directory's lock
+//! ([`lock`]) and the stop flag ([`stop`]), tree.json documents and atomic writes
 //! ([`artifacts`]).
 
 pub mod artifacts;
@@ -10,3 +11,4 @@ pub mod layout;
 pub mod lock;
 pub mod run;
 pub mod stop;
+pub mod summary;

@@ -37,7 +37,8 @@ fn an_rpo_run_reports_its_plant_and_target_and_resumes() {
     assert_eq!(summary["env"], "Pendulum-v1");
     assert_eq!(summary["target_return"], -200.0);
     assert_eq!(summary["iterations"], 2);
-    assert!(summary.get("first_reach_minus_200").is_some());
+    // The first reach has one key on every plant, Pendulum's −200 included.
+    assert!(summary.get("first_reach_target").is_some() && summary.get("first_reach_minus_200").is_none());
     // A finished run resumes to the same summary (nothing left to train). The final evaluation's
     // size is a flag, not part of the run's config, so it is given again.
     let out = dtpo_train(&[

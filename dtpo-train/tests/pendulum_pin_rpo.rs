@@ -71,19 +71,16 @@ fn short_rpo_run_files() {
     let summary = baseline_run::run_to_end(trainer, dir.path(), 20, &mut |_, _| {}).unwrap();
     let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     let episodes = std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap();
-    let returns: Vec<String> = summary["returns"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r.to_string())
-        .collect();
+    // Printed as serde_json prints them in summary.json.
+    let json = |x: f64| serde_json::Value::from(x).to_string();
+    let returns: Vec<String> = summary.returns.iter().map(|&r| json(r)).collect();
     insta::assert_snapshot!(
         "rpo_short_run",
         format!(
             "{}--- episodes.csv\n{episodes}--- final evaluation\nmean {} sem {}\n{}\n",
             without_wall_time(&metrics),
-            summary["mean_return"],
-            summary["sem_return"],
+            json(summary.mean_return),
+            json(summary.sem_return),
             returns.join("\n")
         )
     );

@@ -2,7 +2,8 @@
 //! treat both alike: `config.json`, `metrics.csv` (one row per iteration, with a deterministic
 //! evaluation on the same 50 start states every iteration), `episodes.csv` (every stochastic
 //! training episode), `rpo-checkpoint.bin` (after every iteration) and, at the end,
-//! `summary.json` with the final evaluation on the same start states as every tree.
+//! `summary.json` ([`RunSummary`], the shape a tree run writes too) with the final evaluation on the
+//! same start states as every tree.
 //!
 //! Like a tree run's ([`crate::store::run`]): the directory is locked by the value [`start`] and
 //! [`resume`] return until the run ends, [`run_to_end_every_or_stop`] stops after a checkpoint
@@ -19,8 +20,9 @@ use crate::sim::rollout::Evaluation;
 use crate::sim::rollout::{final_start_states, start_states};
 use crate::store::artifacts::write_atomic;
 use crate::store::lock::{DirLock, Locked};
-use crate::store::run::{CONFIG, SUMMARY, first_reach_key};
+use crate::store::run::CONFIG;
 use crate::store::stop::{StopFlag, Stopped};
+use crate::store::summary::{Reach, RunSummary};
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use std::fs::OpenOptions;
@@ -224,26 +226,16 @@ fn drop_rows_after_checkpoint(dir: &Path, trainer: BaselineTrainer) -> Result<Ba
     Ok(trainer)
 }
 
-/// The key of the training moving-average reach, named like the first reach
-/// ([`first_reach_key`]): Pendulum's −200 keeps the name of the paper's tables.
-fn ma_reach_key(target: Option<f64>) -> &'static str {
-    if target == Some(-200.0) {
-        "first_training_ma20_reach_minus_200"
-    } else {
-        "first_training_ma20_reach_target"
-    }
-}
-
 /// Runs to the end, evaluating every iteration on the fixed start states, then the final
 /// evaluation on `evaluation_rollouts` of the final stream (the same start states as every
 /// tree of the seed). The first reach is of the plant's target return
-/// ([`registry::target_return`]). Returns the summary JSON.
+/// ([`registry::target_return`]). Returns what it writes to summary.json.
 pub fn run_to_end(
     trainer: Locked<BaselineTrainer>,
     dir: &Path,
     evaluation_rollouts: usize,
     progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
-) -> Result<serde_json::Value> {
+) -> Result<RunSummary> {
     run_to_end_every(trainer, dir, evaluation_rollouts, 1, progress)
 }
 
@@ -258,7 +250,7 @@ pub fn run_to_end_every(
     evaluation_rollouts: usize,
     eval_interval: usize,
     progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
-) -> Result<serde_json::Value> {
+) -> Result<RunSummary> {
     run_to_end_every_or_stop(
         trainer,
         dir,
@@ -278,7 +270,7 @@ pub fn run_to_end_every_or_stop(
     eval_interval: usize,
     progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
     stop: &StopFlag,
-) -> Result<serde_json::Value> {
+) -> Result<RunSummary> {
     let (trainer, _lock) = trainer.into_parts();
     catch_plant_failure(|| run_locked(trainer, dir, evaluation_rollouts, eval_interval, progress, stop))?
 }
@@ -290,7 +282,7 @@ fn run_locked(
     eval_interval: usize,
     progress: &mut dyn FnMut(&BaselineTrainer, Option<f64>),
     stop: &StopFlag,
-) -> Result<serde_json::Value> {
+) -> Result<RunSummary> {
     let seed = trainer.config().seed;
     let gamma = trainer.config().gamma;
     let target = trainer.target_return();
@@ -342,27 +334,33 @@ fn run_locked(
         .collect();
     let ma = target.and_then(|target| first_moving_average_at_least(&eps, 20, target));
     let final_eval = trainer.evaluate(&final_start_states(trainer.plant(), seed, evaluation_rollouts), gamma);
-    let summary = json!({
-        "algo": match trainer.config().variant { crate::algo::baselines::Variant::Rpo => "rpo", crate::algo::baselines::Variant::Ppo => "ppo" },
-        "seed": seed,
-        "env": trainer.config().env_id,
-        "episodes": evaluation_rollouts,
-        "mean_return": final_eval.mean_return(),
-        "sem_return": final_eval.sem_return(),
-        "returns": final_eval.returns,
-        "iterations": trainer.iteration(),
-        "timesteps": trainer.timesteps(),
-        "wall_seconds": trainer.wall_seconds(),
-        "target_return": target,
-        (first_reach_key(target)): first_reach.map(|(t, s): (u64, f64)| json!({"timesteps": t, "wall_seconds": s, "target_return": target})),
-        (ma_reach_key(target)): ma,
-        "leaves": null,
-        "num_discrete_actions": null,
-    });
-    write_atomic(
-        &dir.join(SUMMARY),
-        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
-    )?;
+    let summary = RunSummary {
+        algo: match trainer.config().variant {
+            crate::algo::baselines::Variant::Rpo => "rpo",
+            crate::algo::baselines::Variant::Ppo => "ppo",
+        }
+        .to_owned(),
+        seed,
+        env: trainer.config().env_id.clone(),
+        episodes: evaluation_rollouts,
+        mean_return: final_eval.mean_return(),
+        sem_return: final_eval.sem_return(),
+        unpolished_mean_return: None,
+        returns: final_eval.returns,
+        iterations: trainer.iteration(),
+        timesteps: trainer.timesteps(),
+        wall_seconds: trainer.wall_seconds(),
+        target_return: target,
+        first_reach_target: first_reach.map(|(timesteps, wall_seconds)| Reach {
+            timesteps,
+            wall_seconds,
+            target_return: target,
+        }),
+        first_training_ma20_reach: ma,
+        leaves: None,
+        num_discrete_actions: None,
+    };
+    summary.write(dir)?;
     Ok(summary)
 }
 

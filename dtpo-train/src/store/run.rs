@@ -16,11 +16,12 @@ use crate::sim::plant::Plant;
 use crate::store::artifacts::{document, write_atomic};
 use crate::store::lock::{DirLock, Locked};
 use crate::store::stop::{StopFlag, Stopped};
+use crate::store::summary::{Reach, RunSummary};
 use anyhow::{Context, Result, bail};
 use serde_json::{Map, Value, json};
 use std::fs::OpenOptions;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// File names inside a run directory.
 pub const TREE: &str = "tree.json";
@@ -30,8 +31,8 @@ pub const METRICS: &str = "metrics.csv";
 pub const CONFIG: &str = "config.json";
 /// The resumable state.
 pub const CHECKPOINT: &str = crate::store::layout::TREE_CHECKPOINT;
-/// Written when a run is complete: what reports and sweeps read.
-pub const SUMMARY: &str = "summary.json";
+/// Written when a run is complete: what reports and sweeps read ([`RunSummary`]).
+pub const SUMMARY: &str = crate::store::summary::SUMMARY;
 
 /// The header row of metrics.csv.
 pub const HEADER: &str = "iteration,timesteps,wall_seconds,surrogate,surrogate_before,accepted,sigma,eval_return,eval_discounted,best_score,value_loss,explained_variance,train_return,grad_norm,leaves";
@@ -86,31 +87,8 @@ impl<F: FnMut(&Trainer, &IterationMetrics)> Progress for F {
     }
 }
 
-/// What a finished run reports.
-#[derive(Clone, Debug)]
-pub struct RunSummary {
-    /// The run directory.
-    pub dir: PathBuf,
-    /// Final mean return of the best tree.
-    pub mean_return: f64,
-    /// Its standard error.
-    pub sem_return: f64,
-    /// Episodes of the final evaluation.
-    pub episodes: usize,
-    /// Iterations run.
-    pub iterations: usize,
-    /// Environment steps.
-    pub timesteps: u64,
-    /// Wall seconds.
-    pub wall_seconds: f64,
-    /// First in-training evaluation at or above the plant's target return (timesteps, seconds).
-    pub first_reach_target: Option<(u64, f64)>,
-    /// That target (−200 for Pendulum-v1, gymnasium's solve threshold elsewhere).
-    pub target_return: Option<f64>,
-}
-
-/// The key a first reach is recorded under: Pendulum's −200 keeps the name the paper's tables
-/// and earlier runs use.
+/// The key tree.json's training metadata records a first reach under: Pendulum's −200 keeps the
+/// name the paper's tables and earlier trees use (summary.json has one key for every plant).
 pub(crate) fn first_reach_key(target: Option<f64>) -> &'static str {
     if target == Some(-200.0) {
         "first_reach_minus_200"
@@ -405,42 +383,33 @@ fn run_to_end_locked(
         save_tree(dir, &trainer, Some((episodes, mean, sem)))?;
     }
     let cfg = trainer.config();
-    let summary = json!({
-        "algo": cfg.algo,
-        "seed": cfg.seed,
-        "episodes": episodes,
-        "mean_return": mean,
-        "sem_return": sem,
-        "unpolished_mean_return": unpolished,
-        "returns": eval.returns,
-        "iterations": trainer.iteration(),
-        "timesteps": trainer.timesteps(),
-        "wall_seconds": trainer.wall_seconds(),
-        "env": cfg.env_id,
-        (first_reach_key(trainer.target_return())): trainer
-            .first_reach_target()
-            .map(|(t, s)| json!({"timesteps": t, "wall_seconds": s, "target_return": trainer.target_return()})),
-        "leaves": trainer.best_policy().0.tree().n_leaves(),
-        "num_discrete_actions": match trainer.policy() {
-            crate::sim::policy::Policy::Discrete { commands, .. } => Some(commands.len()),
-            crate::sim::policy::Policy::Continuous { .. } => None,
-        },
-    });
-    write_atomic(
-        &dir.join(SUMMARY),
-        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
-    )?;
-    Ok(RunSummary {
-        dir: dir.to_path_buf(),
+    let summary = RunSummary {
+        algo: serde_json::to_value(cfg.algo)?.as_str().unwrap_or_default().to_owned(),
+        seed: cfg.seed,
+        env: cfg.env_id.clone(),
+        episodes,
         mean_return: mean,
         sem_return: sem,
-        episodes,
+        unpolished_mean_return: Some(unpolished),
+        returns: eval.returns,
         iterations: trainer.iteration(),
         timesteps: trainer.timesteps(),
         wall_seconds: trainer.wall_seconds(),
-        first_reach_target: trainer.first_reach_target(),
         target_return: trainer.target_return(),
-    })
+        first_reach_target: trainer.first_reach_target().map(|(timesteps, wall_seconds)| Reach {
+            timesteps,
+            wall_seconds,
+            target_return: trainer.target_return(),
+        }),
+        first_training_ma20_reach: None,
+        leaves: Some(trainer.best_policy().0.tree().n_leaves()),
+        num_discrete_actions: match trainer.policy() {
+            crate::sim::policy::Policy::Discrete { commands, .. } => Some(commands.len()),
+            crate::sim::policy::Policy::Continuous { .. } => None,
+        },
+    };
+    summary.write(dir)?;
+    Ok(summary)
 }
 
 #[cfg(test)]

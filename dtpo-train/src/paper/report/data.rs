@@ -1,8 +1,9 @@
-//! Reading a sweep directory: `DIR/<setting>/seed<N>/` with `summary.json`, `metrics.csv` and
-//! `config.json`, every file read defensively (a missing key is `None`, a malformed row is
-//! skipped).
+//! Reading a sweep directory: `DIR/<setting>/seed<N>/` with `summary.json` (a
+//! [`RunSummary`], read with serde), `metrics.csv` and `config.json`, the last two read
+//! defensively (a missing key is `None`, a malformed row is skipped).
 
 use crate::store::run::{CONFIG, METRICS, SUMMARY, TREE};
+use crate::store::summary::RunSummary;
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -95,7 +96,8 @@ impl Kind {
     }
 }
 
-/// A run's `summary.json`.
+/// A run's `summary.json` as the report shows it: a [`RunSummary`] with its non-finite numbers
+/// (written as `null`) as `None`.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Summary {
     pub algo: Option<String>,
@@ -106,7 +108,7 @@ pub(crate) struct Summary {
     pub iterations: Option<u64>,
     pub timesteps: Option<u64>,
     pub wall_seconds: Option<f64>,
-    /// `first_reach_minus_200` (Pendulum-v1) or `first_reach_target`: (timesteps, wall seconds).
+    /// `first_reach_target` (older Pendulum-v1 files: `first_reach_minus_200`): (timesteps, wall seconds).
     pub first_reach: Option<(Option<u64>, Option<f64>)>,
     pub leaves: Option<u64>,
     pub num_discrete_actions: Option<u64>,
@@ -125,41 +127,29 @@ pub(crate) fn u64_key(v: &Value, key: &str) -> Option<u64> {
         .or_else(|| x.as_f64().filter(|f| f.is_finite() && *f >= 0.0).map(|f| f as u64))
 }
 
-pub(crate) fn f64_key(v: &Value, key: &str) -> Option<f64> {
-    v.get(key).and_then(Value::as_f64).filter(|f| f.is_finite())
-}
-
 impl Summary {
+    /// Reads summary.json through [`RunSummary`], the type both kinds of run write.
     pub(crate) fn parse(text: &str) -> Result<Summary> {
-        let v: Value = serde_json::from_str(text).context("not JSON")?;
-        let Some(mean_return) = f64_key(&v, "mean_return") else {
+        let s = RunSummary::parse(text)?;
+        if !s.mean_return.is_finite() {
             bail!("no finite \"mean_return\"");
-        };
-        let returns = v
-            .get("returns")
-            .and_then(Value::as_array)
-            .map(|a| a.iter().filter_map(Value::as_f64).filter(|x| x.is_finite()).collect())
-            .unwrap_or_default();
-        // Pendulum's runs record it under the paper's name, every other plant's under the
-        // generic one.
-        let first_reach = ["first_reach_minus_200", "first_reach_target"]
-            .iter()
-            .find_map(|k| v.get(*k).filter(|r| r.is_object()))
-            .map(|r| (u64_key(r, "timesteps"), f64_key(r, "wall_seconds")));
+        }
+        let finite = |x: f64| x.is_finite().then_some(x);
         Ok(Summary {
-            algo: str_key(&v, "algo"),
-            episodes: u64_key(&v, "episodes"),
-            mean_return,
-            sem_return: f64_key(&v, "sem_return"),
-            returns,
-            iterations: u64_key(&v, "iterations"),
-            timesteps: u64_key(&v, "timesteps"),
-            wall_seconds: f64_key(&v, "wall_seconds"),
-            first_reach,
-            leaves: u64_key(&v, "leaves"),
-            num_discrete_actions: u64_key(&v, "num_discrete_actions"),
-            ma20_reach: u64_key(&v, "first_training_ma20_reach_minus_200")
-                .or_else(|| u64_key(&v, "first_training_ma20_reach_target")),
+            algo: Some(s.algo),
+            episodes: Some(s.episodes as u64),
+            mean_return: s.mean_return,
+            sem_return: finite(s.sem_return),
+            returns: s.returns.into_iter().filter(|x| x.is_finite()).collect(),
+            iterations: Some(s.iterations as u64),
+            timesteps: Some(s.timesteps),
+            wall_seconds: finite(s.wall_seconds),
+            first_reach: s
+                .first_reach_target
+                .map(|r| (Some(r.timesteps), finite(r.wall_seconds))),
+            leaves: s.leaves.map(|l| l as u64),
+            num_discrete_actions: s.num_discrete_actions.map(|n| n as u64),
+            ma20_reach: s.first_training_ma20_reach,
         })
     }
 

@@ -151,7 +151,7 @@ fn tree_run(dir: &Path, setting: &str, r: &TreeRun<'_>) {
         let rets = returns(r.final_mean, 150.0, &mut noise);
         write_json(
             &run.join("summary.json"),
-            &json!({"algo": r.algo, "seed": r.seed, "episodes": 1000, "mean_return": r.final_mean,
+            &json!({"algo": r.algo, "seed": r.seed, "env": "Pendulum-v1", "episodes": 1000, "mean_return": r.final_mean,
                     "sem_return": 4.8, "returns": rets, "iterations": r.iterations,
                     "timesteps": r.iterations as u64 * batch, "wall_seconds": wall,
                     "first_reach_minus_200": r.reach.map(|(t, s)| json!({"timesteps": t, "wall_seconds": s})),
@@ -186,7 +186,7 @@ fn rpo_run(dir: &Path, setting: &str, seed: u64, final_mean: f64, reach: Option<
     let rets = returns(final_mean, 90.0, &mut noise);
     write_json(
         &run.join("summary.json"),
-        &json!({"algo": setting, "seed": seed, "episodes": 1000, "mean_return": final_mean, "sem_return": 3.2,
+        &json!({"algo": setting, "seed": seed, "env": "Pendulum-v1", "episodes": 1000, "mean_return": final_mean, "sem_return": 3.2,
                 "returns": rets, "iterations": iterations, "timesteps": iterations * 2048, "wall_seconds": wall,
                 "first_reach_minus_200": reach.map(|(t, s)| json!({"timesteps": t, "wall_seconds": s})),
                 "first_training_ma20_reach_minus_200": reach.map(|(t, _)| t + 20_000),
