@@ -38,7 +38,8 @@ pub enum Command {
     Polish(PolishArgs),
     /// Run one of the paper's experiment grids (restartable; one run per core).
     Sweep(SweepArgs),
-    /// Write DIR/report.md with the paper's tables and plots for a sweep directory.
+    /// Write DIR/report.md with the paper's tables and plots for a sweep directory, or print
+    /// one study's table (--table).
     Report(ReportArgs),
     /// List the plants `--env` knows: spaces, episode length, solve threshold.
     Envs(EnvsArgs),
@@ -141,6 +142,9 @@ pub struct PolishArgs {
 pub struct ReportArgs {
     /// The sweep directory.
     pub dir: PathBuf,
+    /// Print this study's markdown table to stdout instead of writing DIR/report.md.
+    #[arg(long, value_enum)]
+    pub table: Option<dtpo_train::paper::tables::Table>,
 }
 
 #[derive(Debug, Args)]

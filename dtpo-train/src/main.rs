@@ -63,7 +63,10 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
         Command::Sweep(a) => run_sweep(&a),
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
-        Command::Report(a) => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        Command::Report(a) => match a.table {
+            Some(table) => dtpo_train::paper::tables::table(table, &a.dir).map(|md| print!("{md}")),
+            None => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        },
         Command::Envs(a) => {
             print!("{}", commands::envs(a.json));
             Ok(())

@@ -19,6 +19,36 @@ pub enum Study {
     /// beside it CleanRL's PPO (`<env>-ppo`) and, on a box, RPO (`<env>-rpo`) with their scripts'
     /// defaults; Pendulum's baselines are the comparison study's.
     ClassicControl,
+    /// `--preset best` on Pendulum-v1 with each improvement switched off in turn
+    /// ([`ABLATION`]); `dtpo-train report --table ablation` makes its table.
+    Ablation,
+    /// The gymnasium bridge: LunarLander-v3 (DTPO) and LunarLanderContinuous-v3 (DTPO-c) with
+    /// their bridged presets, CartPole-v1 native and bridged (`<env>/<setting>/seed<N>`), and
+    /// CleanRL's PPO and RPO through the bridge on the first seed only (hours each), evaluated
+    /// every 10 iterations.
+    GymBridge,
+}
+
+/// The ablation's settings: name and the flags added to `--preset best` (none: all on).
+pub const ABLATION: &[(&str, &str)] = &[
+    ("best", ""),
+    ("no-bootstrap", "--bootstrap-truncation false"),
+    ("eta-1", "--learning-rate 1"),
+    ("no-critic-fix", "--value-clip 0.2 --reward-scale 1"),
+    ("one-candidate", "--max-policy-updates 1"),
+    ("fresh-selection", "--selection fresh"),
+    ("paper-budget", "--max-iterations 2000"),
+];
+
+/// `args` followed by each `--flag value` pair of `budget` whose flag `args` does not set
+/// already (a setting's own budget wins over the sweep's).
+fn with_budget(mut args: Vec<String>, budget: &[String]) -> Vec<String> {
+    for pair in budget.chunks(2) {
+        if !args.contains(&pair[0]) {
+            args.extend(pair.iter().cloned());
+        }
+    }
+    args
 }
 
 /// Budget overrides for a reduced sweep (`None` keeps the paper's).
@@ -76,8 +106,17 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
     if let Some(n) = budget.evaluation_rollouts {
         tree_budget.extend(["--evaluation-rollouts".to_owned(), n.to_string()]);
     }
+    let mut baseline_budget = Vec::new();
+    if let Some(n) = budget.total_timesteps {
+        baseline_budget.extend(["--total-timesteps".to_owned(), n.to_string()]);
+    }
+    if let Some(n) = budget.evaluation_rollouts {
+        baseline_budget.extend(["--evaluation-rollouts".to_owned(), n.to_string()]);
+    }
     let strings = |v: &[&str]| v.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
     let mut settings: Vec<(String, Vec<String>)> = Vec::new();
+    // Settings run on the first seed only.
+    let mut first_seed_only: Vec<(String, Vec<String>)> = Vec::new();
     match study {
         Study::Discretization => {
             for k in [2usize, 3, 4, 5, 6, 7, 8, 9, 10, 16, 32, 64] {
@@ -132,9 +171,54 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
                 }
             }
         }
+        Study::Ablation => {
+            for (name, flags) in ABLATION {
+                let mut args = strings(&["--preset", "best"]);
+                args.extend(flags.split_whitespace().map(str::to_owned));
+                settings.push(((*name).to_owned(), with_budget(args, &tree_budget)));
+            }
+        }
+        Study::GymBridge => {
+            for (setting, env) in [
+                ("LunarLander-v3/dtpo", "gym:LunarLander-v3"),
+                ("LunarLanderContinuous-v3/dtpo-c", "gym:LunarLanderContinuous-v3"),
+                ("CartPole-v1/native", "CartPole-v1"),
+                ("CartPole-v1/bridge", "gym:CartPole-v1"),
+            ] {
+                settings.push((setting.to_owned(), with_budget(strings(&["--env", env]), &tree_budget)));
+            }
+            // ppo.py's defaults (500 k steps) on the discrete lander; 1 M steps of the
+            // continuous scripts (RPO's own 8 M would take hours through the bridge).
+            for (setting, env, algo, steps) in [
+                ("LunarLander-v3/ppo", "gym:LunarLander-v3", "ppo", None),
+                (
+                    "LunarLanderContinuous-v3/ppo",
+                    "gym:LunarLanderContinuous-v3",
+                    "ppo",
+                    Some("1000000"),
+                ),
+                (
+                    "LunarLanderContinuous-v3/rpo",
+                    "gym:LunarLanderContinuous-v3",
+                    "rpo",
+                    Some("1000000"),
+                ),
+            ] {
+                let mut args = strings(&["--env", env, "--algo", algo, "--eval-interval", "10"]);
+                if let Some(steps) = steps {
+                    args.extend(strings(&["--total-timesteps", steps]));
+                }
+                first_seed_only.push((setting.to_owned(), with_budget(args, &baseline_budget)));
+            }
+        }
     }
     let mut out = Vec::new();
-    for (setting, args) in settings {
+    let first = &seeds[..seeds.len().min(1)];
+    let all = settings
+        .into_iter()
+        .map(|s| (s, seeds))
+        .chain(first_seed_only.into_iter().map(|s| (s, first)));
+    for ((setting, args), seeds) in all {
         for seed in seeds {
             let mut a = args.clone();
             a.extend(["--seed".to_owned(), seed.to_string(), "--quiet".to_owned()]);
@@ -270,6 +354,34 @@ mod tests {
         assert!(
             cc.iter()
                 .any(|j| j.setting == "CartPole-v1" && j.args[..2] == ["--env", "CartPole-v1"])
+        );
+        let ab = jobs(
+            Study::Ablation,
+            &[1, 2],
+            &Budget {
+                max_iterations: Some(9),
+                ..Budget::default()
+            },
+        );
+        assert_eq!(ab.len(), ABLATION.len() * 2);
+        let paper_budget = ab.iter().find(|j| j.setting == "paper-budget").unwrap();
+        assert_eq!(paper_budget.args.iter().filter(|a| *a == "--max-iterations").count(), 1);
+        assert!(paper_budget.args.windows(2).any(|w| w == ["--max-iterations", "2000"]));
+        assert!(
+            ab.iter()
+                .any(|j| j.setting == "eta-1" && j.args.windows(2).any(|w| w == ["--max-iterations", "9"]))
+        );
+        let gym = jobs(Study::GymBridge, &[1, 2, 3], &Budget::default());
+        // Four tree settings on three seeds, three baselines on seed 1.
+        assert_eq!(gym.len(), 4 * 3 + 3);
+        assert!(
+            gym.iter()
+                .filter(|j| j.setting.ends_with("/rpo") || j.setting.ends_with("/ppo"))
+                .all(|j| j.seed == 1)
+        );
+        assert_eq!(
+            run_dir(Path::new("g"), &gym[0]),
+            Path::new("g/LunarLander-v3/dtpo/seed1")
         );
         let line = command_line("dtpo-train", Path::new("sw"), &c[0]);
         assert!(
