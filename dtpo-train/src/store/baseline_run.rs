@@ -19,11 +19,11 @@ use crate::sim::registry;
 use crate::sim::rollout::Evaluation;
 use crate::sim::rollout::{final_start_states, start_states};
 use crate::store::artifacts::write_atomic;
-use crate::store::lock::{DirLock, Locked};
+use crate::store::lock::{DirLock, Locked, claim_new_run_dir};
 use crate::store::run::CONFIG;
 use crate::store::stop::{StopFlag, Stopped};
 use crate::store::summary::{Reach, RunSummary};
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde_json::json;
 use std::fs::OpenOptions;
 use std::io::Write;
@@ -134,21 +134,9 @@ pub fn start(config: BaselineConfig, dir: &Path) -> Result<Locked<BaselineTraine
 
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
 pub fn start_with_plant(config: BaselineConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Locked<BaselineTrainer>> {
-    let refuse_a_run = || -> Result<()> {
-        if crate::store::layout::run_kind(dir).is_some() {
-            bail!(
-                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
-                dir.display()
-            );
-        }
-        Ok(())
-    };
-    refuse_a_run()?;
-    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    // The lock before anything is written; then again: a run may have started here meanwhile.
-    let lock = DirLock::acquire(dir)?;
-    refuse_a_run()?;
-    let trainer = catch_plant_failure(|| BaselineTrainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)?;
+    let trainer = claim_new_run_dir(dir, || {
+        catch_plant_failure(|| BaselineTrainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)
+    })?;
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(trainer.config())? + "\n").as_bytes(),
@@ -156,7 +144,7 @@ pub fn start_with_plant(config: BaselineConfig, plant: Box<dyn Plant>, dir: &Pat
     write_atomic(&dir.join("metrics.csv"), format!("{HEADER}\n").as_bytes())?;
     write_atomic(&dir.join("episodes.csv"), b"global_step,episodic_return,length\n")?;
     save_checkpoint(dir, &trainer)?;
-    Ok(Locked::new(trainer, lock))
+    Ok(trainer)
 }
 
 /// Locks the run directory `dir` (refused when it holds no RPO/PPO checkpoint, leaving no lock

@@ -8,7 +8,11 @@
 //! not locked, and the next `train --resume` takes it at once. The holder writes its pid into the
 //! file after locking, so that a refused process can say who holds it. The file is never removed
 //! (removing a lock file while another process waits on it would let two hold "the" lock).
+//!
+//! Both kinds of run start through [`claim_new_run_dir`]: refuse a directory holding a run, build
+//! the trainer, create, lock, refuse again.
 
+use anyhow::Context as _;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::ops::{Deref, DerefMut};
@@ -114,6 +118,28 @@ pub fn lock_if_run_dir(dir: &Path) -> Result<Option<DirLock>, LockError> {
     } else {
         Ok(None)
     }
+}
+
+/// Claims `dir` for a new run of either kind: refuses a directory that holds a run already,
+/// builds the trainer with `make` before creating the directory (a config that does not fit the
+/// plant leaves no empty directory behind), creates and locks it, then refuses again (a run may
+/// have started there meanwhile). The caller writes the run's first files under the lock.
+pub fn claim_new_run_dir<T>(dir: &Path, make: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<Locked<T>> {
+    let refuse_a_run = || -> anyhow::Result<()> {
+        if crate::store::layout::run_kind(dir).is_some() {
+            anyhow::bail!(
+                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
+                dir.display()
+            );
+        }
+        Ok(())
+    };
+    refuse_a_run()?;
+    let trainer = make()?;
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let lock = DirLock::acquire(dir)?;
+    refuse_a_run()?;
+    Ok(Locked::new(trainer, lock))
 }
 
 /// A trainer (or anything else) together with the lock on the run directory it writes to:

@@ -14,7 +14,7 @@ use crate::config::TrainConfig;
 use crate::sim::failure::catch_plant_failure;
 use crate::sim::plant::Plant;
 use crate::store::artifacts::{document, write_atomic};
-use crate::store::lock::{DirLock, Locked};
+use crate::store::lock::{DirLock, Locked, claim_new_run_dir};
 use crate::store::stop::{StopFlag, Stopped};
 use crate::store::summary::{Reach, RunSummary};
 use anyhow::{Context, Result, bail};
@@ -244,27 +244,14 @@ pub fn start(config: TrainConfig, dir: &Path) -> Result<Locked<Trainer>> {
 /// [`start`] on the caller's own plant (a registered one, or any `Env` wrapped in
 /// [`EnvPlant`](crate::sim::plant::EnvPlant)); `config.env_id` must be its id.
 pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Locked<Trainer>> {
-    let refuse_a_run = || -> Result<()> {
-        if crate::store::layout::run_kind(dir).is_some() {
-            bail!(
-                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
-                dir.display()
-            );
-        }
-        Ok(())
-    };
-    refuse_a_run()?;
-    // The trainer first: a config that does not fit the plant leaves no empty directory behind.
-    let trainer = catch_plant_failure(|| Trainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)?;
-    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    // The lock before anything is written; then again: a run may have started here meanwhile.
-    let lock = DirLock::acquire(dir)?;
-    refuse_a_run()?;
+    let trainer = claim_new_run_dir(dir, || {
+        catch_plant_failure(|| Trainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)
+    })?;
     let cfg = serde_json::to_string_pretty(trainer.config())? + "\n";
     write_atomic(&dir.join(CONFIG), cfg.as_bytes())?;
     write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes())?;
     save_checkpoint(dir, &trainer)?;
-    Ok(Locked::new(trainer, lock))
+    Ok(trainer)
 }
 
 /// Reopens a run in `dir` from its checkpoint, on the registered plant its config names.
