@@ -425,7 +425,7 @@ impl TrainArgs {
             Variant::Rpo
         };
         let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
-        let mut c = BaselineConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
+        let mut c = BaselineConfig::for_plant(variant, plant.as_ref())?;
         set!(self => c;
             total_timesteps, num_envs, num_steps, num_minibatches, update_epochs,
             normalize_advantage => norm_adv, ppo_epsilon => clip_coef, clip_vloss, ent_coef,

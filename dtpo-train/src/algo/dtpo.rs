@@ -8,6 +8,7 @@
 
 use crate::algo::surrogate::{self, sigma_schedule_from};
 use crate::config::{Algo, ObsEncodingConfig, Selection, SigmaMode, TrainConfig};
+use crate::error::Error;
 use crate::learn::cart::{CartParams, CartWorkspace};
 use crate::learn::convert::to_tree;
 use crate::learn::gae;
@@ -183,15 +184,15 @@ pub struct Trainer {
 }
 
 /// The config names the plant it is run on (so that a checkpoint or tree.json says which).
-fn check_plant(config: &TrainConfig, plant: &dyn Plant) -> Result<(), String> {
+fn check_plant(config: &TrainConfig, plant: &dyn Plant) -> Result<(), Error> {
     if config.env_id == plant.id() {
         Ok(())
     } else {
-        Err(format!(
+        Err(Error::Plant(format!(
             "the config is for {:?}, the plant is {:?}",
             config.env_id,
             plant.id()
-        ))
+        )))
     }
 }
 
@@ -206,30 +207,35 @@ fn value_arch(config: &TrainConfig) -> ValueArch {
 
 /// The command table of a discrete run: the plant's own actions `[i]` when it is discrete, or
 /// K evenly spaced values over a one-dimensional box (the paper's discretization study).
-pub fn commands(config: &TrainConfig, plant: &dyn Plant) -> Result<Vec<Vec<f32>>, String> {
+pub fn commands(config: &TrainConfig, plant: &dyn Plant) -> Result<Vec<Vec<f32>>, Error> {
     match plant.action_space() {
         ActionSpace::Discrete(n) => Ok((0..n).map(|i| vec![i as f32]).collect()),
         ActionSpace::Box { low, high } if low.len() == 1 => {
             DiscreteActions::evenly_spaced(low[0], high[0], config.num_discrete_actions, config.add_zero_action)
                 .map(|t| t.commands().iter().map(|c| c.to_vec()).collect())
-                .map_err(|e| format!("--actions {}: {e}", config.num_discrete_actions))
+                .map_err(|e| {
+                    Error::config(
+                        "num_discrete_actions",
+                        format!("({}): {e}", config.num_discrete_actions),
+                    )
+                })
         }
-        ActionSpace::Box { low, .. } => Err(format!(
+        ActionSpace::Box { low, .. } => Err(Error::Plant(format!(
             "--algo dtpo discretizes a one-dimensional action; {} has {} dimensions (use --algo dtpo-c)",
             plant.id(),
             low.len()
-        )),
+        ))),
     }
 }
 
 /// The policy a run starts from: the reference's single leaf.
-fn initial_policy(config: &TrainConfig, plant: &dyn Plant) -> Result<Policy, String> {
+fn initial_policy(config: &TrainConfig, plant: &dyn Plant) -> Result<Policy, Error> {
     match (config.algo, plant.action_space()) {
         (Algo::DtpoC, ActionSpace::Box { low, high }) => Ok(Policy::initial_continuous(plant.obs_dim(), low, high)),
-        (Algo::DtpoC, ActionSpace::Discrete(n)) => Err(format!(
+        (Algo::DtpoC, ActionSpace::Discrete(n)) => Err(Error::Plant(format!(
             "--algo dtpo-c needs continuous actions; {} has {n} discrete actions (use --algo dtpo)",
             plant.id()
-        )),
+        ))),
         (Algo::Dtpo, _) => Ok(Policy::initial_discrete(plant.obs_dim(), commands(config, plant)?)),
     }
 }
@@ -244,14 +250,14 @@ pub fn encoding_of(config: &TrainConfig) -> Option<FixedPoint> {
 
 impl Trainer {
     /// A new run on the registered plant `config.env_id`.
-    pub fn new(config: TrainConfig) -> Result<Self, String> {
-        let plant = registry::make(&config.env_id)?;
+    pub fn new(config: TrainConfig) -> Result<Self, Error> {
+        let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
         Self::with_plant(config, plant)
     }
 
     /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
     /// its id.
-    pub fn with_plant(config: TrainConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
+    pub fn with_plant(config: TrainConfig, plant: Box<dyn Plant>) -> Result<Self, Error> {
         config.validate()?;
         check_plant(&config, plant.as_ref())?;
         let policy = initial_policy(&config, plant.as_ref())?;
@@ -303,13 +309,13 @@ impl Trainer {
     /// Continues a run from a checkpoint, refusing one whose parts do not fit its own config
     /// (a damaged file, or one written by a build with other network sizes): every size is
     /// checked here, so that nothing further down can panic on it or silently fall back.
-    pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, String> {
-        let plant = registry::make(&cp.config.env_id)?;
+    pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, Error> {
+        let plant = registry::make(&cp.config.env_id).map_err(Error::Plant)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 
     /// [`Trainer::from_checkpoint`] on the caller's own plant.
-    pub fn from_checkpoint_with_plant(cp: Checkpoint, plant: Box<dyn Plant>) -> Result<Self, String> {
+    pub fn from_checkpoint_with_plant(cp: Checkpoint, plant: Box<dyn Plant>) -> Result<Self, Error> {
         cp.config.validate()?;
         check_plant(&cp.config, plant.as_ref())?;
         let initial = initial_policy(&cp.config, plant.as_ref())?;
@@ -317,50 +323,52 @@ impl Trainer {
         let tree = cp
             .tree
             .to_tree(obs_dim, kind)
-            .map_err(|e| format!("checkpoint tree: {e}"))?;
-        cp.tree.check_samples().map_err(|e| format!("checkpoint tree: {e}"))?;
+            .map_err(|e| Error::Checkpoint(format!("checkpoint tree: {e}")))?;
+        cp.tree
+            .check_samples()
+            .map_err(|e| Error::Checkpoint(format!("checkpoint tree: {e}")))?;
         if let Some(best) = &cp.best {
             best.tree
                 .to_tree(obs_dim, kind)
-                .map_err(|e| format!("checkpoint best tree: {e}"))?;
+                .map_err(|e| Error::Checkpoint(format!("checkpoint best tree: {e}")))?;
             best.tree
                 .check_samples()
-                .map_err(|e| format!("checkpoint best tree: {e}"))?;
+                .map_err(|e| Error::Checkpoint(format!("checkpoint best tree: {e}")))?;
         }
         let sizes = value_arch(&cp.config).sizes(obs_dim);
         if cp.value_sizes != sizes {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint value network: layer sizes {:?}, the config's network has {sizes:?}",
                 cp.value_sizes
-            ));
+            )));
         }
         let n_params = Mlp::zeros(&sizes).num_params();
         if cp.value_params.len() != n_params {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint value network: {} parameters, a {sizes:?} network has {n_params}",
                 cp.value_params.len()
-            ));
+            )));
         }
         if !cp.value_adam.is_sized_for(n_params) {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint value optimizer: moments sized for {} parameters, the network has {n_params}",
                 cp.value_adam.num_params()
-            ));
+            )));
         }
         if cp.slots.len() != cp.config.num_envs {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint rollout: {} environment slots, the config runs {} environments",
                 cp.slots.len(),
                 cp.config.num_envs
-            ));
+            )));
         }
         let mut scratch = plant.clone_box();
         for (e, slot) in cp.slots.iter().enumerate() {
             scratch.restore(&slot.state).map_err(|why| {
-                format!(
+                Error::Checkpoint(format!(
                     "checkpoint rollout: environment slot {e} is not a {} state: {why}",
                     plant.id()
-                )
+                ))
             })?;
         }
         let policy = initial.with_tree(tree);
@@ -971,7 +979,7 @@ mod tests {
         // with a huge eval_episodes aborted the trainer (memory allocation failed).
         let mut cp = Trainer::new(tiny(Algo::DtpoC)).unwrap().checkpoint();
         cp.config.eval_episodes = 1 << 40;
-        let err = Trainer::from_checkpoint(cp).err().unwrap();
+        let err = Trainer::from_checkpoint(cp).err().unwrap().to_string();
         assert!(err.contains("eval_episodes must be at most 100000"), "{err}");
     }
 

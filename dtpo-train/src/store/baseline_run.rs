@@ -135,7 +135,7 @@ pub fn start(config: BaselineConfig, dir: &Path) -> Result<Locked<BaselineTraine
 /// [`start`] on the caller's own plant (`config.env_id` must be its id).
 pub fn start_with_plant(config: BaselineConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Locked<BaselineTrainer>> {
     let trainer = claim_new_run_dir(dir, || {
-        catch_plant_failure(|| BaselineTrainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)
+        catch_plant_failure(|| BaselineTrainer::with_plant(config, plant))?.map_err(anyhow::Error::from)
     })?;
     write_atomic(
         &dir.join(CONFIG),

@@ -245,7 +245,7 @@ pub fn start(config: TrainConfig, dir: &Path) -> Result<Locked<Trainer>> {
 /// [`EnvPlant`](crate::sim::plant::EnvPlant)); `config.env_id` must be its id.
 pub fn start_with_plant(config: TrainConfig, plant: Box<dyn Plant>, dir: &Path) -> Result<Locked<Trainer>> {
     let trainer = claim_new_run_dir(dir, || {
-        catch_plant_failure(|| Trainer::with_plant(config, plant))?.map_err(anyhow::Error::msg)
+        catch_plant_failure(|| Trainer::with_plant(config, plant))?.map_err(anyhow::Error::from)
     })?;
     let cfg = serde_json::to_string_pretty(trainer.config())? + "\n";
     write_atomic(&dir.join(CONFIG), cfg.as_bytes())?;
@@ -266,7 +266,10 @@ pub fn resume_with_plant(dir: &Path, plant: Box<dyn Plant>) -> Result<Locked<Tra
     resume_on(dir, |cp| Trainer::from_checkpoint_with_plant(cp, plant))
 }
 
-fn resume_on(dir: &Path, open: impl FnOnce(Checkpoint) -> Result<Trainer, String>) -> Result<Locked<Trainer>> {
+fn resume_on(
+    dir: &Path,
+    open: impl FnOnce(Checkpoint) -> Result<Trainer, crate::error::Error>,
+) -> Result<Locked<Trainer>> {
     if !dir.join(CHECKPOINT).is_file() {
         // Not a run directory: say so (and leave no lock file in it).
         load_checkpoint(dir)?;

@@ -3,6 +3,7 @@
 //! log-std per action dimension) or a categorical one (`ppo.py`: the actor's outputs are the
 //! logits of the `n` actions), and the one Adam over all of them.
 
+use crate::error::Error;
 use crate::learn::mlp::{Adam, AdamVariant, CLEANRL_EPS, Mlp, MlpScratch, clip_grad_norm_many};
 use dtpo_core::env::ActionSpace;
 use rand_core::Rng;
@@ -111,7 +112,7 @@ impl Agent {
         critic: &[f32],
         actor: &[f32],
         logstd: &[f32],
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Error> {
         let (critic_sizes, actor_sizes) = (network_sizes(obs_dim, 1), network_sizes(obs_dim, head.actor_outputs()));
         for (what, sizes, got) in [
             ("critic", &critic_sizes, critic.len()),
@@ -119,17 +120,17 @@ impl Agent {
         ] {
             let expected = Mlp::zeros(sizes).num_params();
             if got != expected {
-                return Err(format!(
+                return Err(Error::Checkpoint(format!(
                     "checkpoint {what}: {got} parameters, a {sizes:?} network has {expected}"
-                ));
+                )));
             }
         }
         if logstd.len() != head.logstd_len() {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint log-std: {} parameters, the {head:?} head has {}",
                 logstd.len(),
                 head.logstd_len()
-            ));
+            )));
         }
         Ok(Agent {
             head,
@@ -251,7 +252,7 @@ impl AgentOptimizer {
     }
 
     /// Errors unless the states are sized for `agent` and have taken the same steps.
-    pub fn check(&self, agent: &Agent) -> Result<(), String> {
+    pub fn check(&self, agent: &Agent) -> Result<(), Error> {
         let sized = self.critic.num_params() == agent.critic.num_params()
             && self.actor.num_params() == agent.actor.num_params()
             && self.logstd.num_params() == agent.logstd.len();
@@ -260,7 +261,9 @@ impl AgentOptimizer {
         if sized && in_step {
             Ok(())
         } else {
-            Err("checkpoint: optimizer state does not match the networks".into())
+            Err(Error::Checkpoint(
+                "checkpoint: optimizer state does not match the networks".into(),
+            ))
         }
     }
 

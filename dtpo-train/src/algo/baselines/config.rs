@@ -135,12 +135,12 @@ impl BaselineConfig {
     /// [`BaselineConfig::ppo`] on a box, [`BaselineConfig::ppo_discrete`] on `Discrete(n)`), for that
     /// plant. RPO on a discrete plant is refused: its noise perturbs a Gaussian mean, which a
     /// categorical head does not have.
-    pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, String> {
+    pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, Error> {
         let base = match (variant, plant.action_space()) {
             (Variant::Rpo, ActionSpace::Box { .. }) => Self::rpo(),
             (Variant::Ppo, ActionSpace::Box { .. }) => Self::ppo(),
             (Variant::Ppo, ActionSpace::Discrete(_)) => Self::ppo_discrete(),
-            (Variant::Rpo, ActionSpace::Discrete(n)) => return Err(rpo_on_discrete(&plant.id(), n)),
+            (Variant::Rpo, ActionSpace::Discrete(n)) => return Err(Error::Plant(rpo_on_discrete(&plant.id(), n))),
         };
         Ok(BaselineConfig {
             env_id: plant.id(),

@@ -7,6 +7,7 @@ use serde::Serialize;
 use super::config::{BaselineConfig, Variant};
 use super::trainer::{BaselineIterationMetrics, BaselineTrainer};
 use super::wrappers::TrainingEpisode;
+use crate::error::Error;
 use crate::sim::rollout::final_start_states;
 
 /// Episodes in the moving average of the acceptance criterion.
@@ -68,7 +69,7 @@ pub fn run_experiment(
     config: BaselineConfig,
     eval_episodes: usize,
     progress: &mut dyn FnMut(&BaselineIterationMetrics),
-) -> Result<ExperimentReport, String> {
+) -> Result<ExperimentReport, Error> {
     let mut trainer = BaselineTrainer::new(config)?;
     let mut episodes = Vec::new();
     while let Some(m) = trainer.step() {

@@ -309,7 +309,9 @@ fn ppo_py_defaults_and_the_script_each_plant_gets() {
 
 #[test]
 fn rpo_on_a_discrete_plant_is_refused_with_the_way_out() {
-    let e = BaselineConfig::for_plant(Variant::Rpo, Walk::boxed().as_ref()).unwrap_err();
+    let e = BaselineConfig::for_plant(Variant::Rpo, Walk::boxed().as_ref())
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("Walk-test has a Discrete(2) action space") && e.contains("--algo ppo"),
         "{e}"
@@ -319,7 +321,7 @@ fn rpo_on_a_discrete_plant_is_refused_with_the_way_out() {
         rpo_alpha: 0.5,
         ..walk_config()
     };
-    let e = BaselineTrainer::with_plant(rpo, Walk::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(rpo, Walk::boxed()).unwrap_err().to_string();
     assert!(e.contains("Discrete(2)") && e.contains("--algo ppo"), "{e}");
 }
 
@@ -329,12 +331,16 @@ fn a_box_plant_runs_one_environment_and_the_config_names_its_plant() {
         num_envs: 2,
         ..drift2_config()
     };
-    let e = BaselineTrainer::with_plant(two, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(two, Drift2::boxed())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("num_envs 2") && e.contains("Drift2-test"), "{e}");
-    let e = BaselineTrainer::with_plant(drift2_config(), Walk::boxed()).unwrap_err();
+    let e = BaselineTrainer::with_plant(drift2_config(), Walk::boxed())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("\"Drift2-test\"") && e.contains("\"Walk-test\""), "{e}");
     // Not registered: only with_plant can run it.
-    let e = BaselineTrainer::new(drift2_config()).unwrap_err();
+    let e = BaselineTrainer::new(drift2_config()).unwrap_err().to_string();
     assert!(e.contains("unknown environment \"Drift2-test\""), "{e}");
 }
 
@@ -608,7 +614,9 @@ fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
     let refused = |edit: &dyn Fn(&mut BaselineCheckpoint), needle: &str| {
         let mut cp = walk.checkpoint();
         edit(&mut cp);
-        let e = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap_err();
+        let e = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(needle), "expected {needle:?} in: {e}");
     };
     refused(&|cp| cp.logstd.push(0.0), "checkpoint log-std: 1 parameters");
@@ -659,17 +667,23 @@ fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
     let drift = BaselineTrainer::with_plant(drift2_config(), Drift2::boxed()).unwrap();
     let mut cp = drift.checkpoint();
     cp.envs[0].normalizers.as_mut().unwrap().obs.rms.var.pop();
-    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed())
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("checkpoint observation statistics: 3 means and 2 variances"),
         "{e}"
     );
     let mut cp = drift.checkpoint();
     cp.envs[0].normalizers = None;
-    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no normalizer statistics"), "{e}");
     let mut cp = drift.checkpoint();
     cp.optimizer = AgentOptimizer::new(walk.agent(), 1e-3);
-    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap_err();
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("optimizer"), "{e}");
 }

@@ -14,6 +14,7 @@
 
 use std::time::Instant;
 
+use crate::error::Error;
 use crate::learn::gae;
 use crate::learn::mlp::init::shuffle;
 use crate::learn::mlp::{MlpScratch, explained_variance};
@@ -153,30 +154,28 @@ pub struct BaselineTrainer {
 }
 
 /// The config names the plant it runs on, and fits its action space.
-fn check_plant(config: &BaselineConfig, plant: &dyn Plant) -> Result<(), String> {
+fn check_plant(config: &BaselineConfig, plant: &dyn Plant) -> Result<(), Error> {
     if config.env_id != plant.id() {
-        return Err(format!(
+        return Err(Error::Plant(format!(
             "the config is for {:?}, the plant is {:?}",
             config.env_id,
             plant.id()
-        ));
+        )));
     }
-    config
-        .validate_for(&config.env_id, &plant.action_space())
-        .map_err(String::from)
+    config.validate_for(&config.env_id, &plant.action_space())
 }
 
 impl BaselineTrainer {
     /// A new run on the registered plant `config.env_id`.
-    pub fn new(config: BaselineConfig) -> Result<Self, String> {
-        let plant = registry::make(&config.env_id)?;
+    pub fn new(config: BaselineConfig) -> Result<Self, Error> {
+        let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
         Self::with_plant(config, plant)
     }
 
     /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
     /// its id. Initial parameters from `Init`; the environments are reset in order from
     /// `Rollout` at `u64::MAX`.
-    pub fn with_plant(config: BaselineConfig, plant: Box<dyn Plant>) -> Result<Self, String> {
+    pub fn with_plant(config: BaselineConfig, plant: Box<dyn Plant>) -> Result<Self, Error> {
         config.validate()?;
         check_plant(&config, plant.as_ref())?;
         let head = Head::for_actions(&plant.action_space());
@@ -230,39 +229,41 @@ impl BaselineTrainer {
     }
 
     /// Continues a run from a checkpoint, on the registered plant its config names.
-    pub fn from_checkpoint(cp: BaselineCheckpoint) -> Result<Self, String> {
-        let plant = registry::make(&cp.config.env_id)?;
+    pub fn from_checkpoint(cp: BaselineCheckpoint) -> Result<Self, Error> {
+        let plant = registry::make(&cp.config.env_id).map_err(Error::Plant)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 
     /// [`BaselineTrainer::from_checkpoint`] on the caller's own plant. Every size is checked against
     /// the plant and the config (a damaged file, or one from another plant or build, is an error
     /// naming the part, never a panic further down).
-    pub fn from_checkpoint_with_plant(cp: BaselineCheckpoint, plant: Box<dyn Plant>) -> Result<Self, String> {
+    pub fn from_checkpoint_with_plant(cp: BaselineCheckpoint, plant: Box<dyn Plant>) -> Result<Self, Error> {
         cp.config.validate()?;
         check_plant(&cp.config, plant.as_ref())?;
         if cp.iteration > cp.config.num_iterations() || cp.timesteps != (cp.iteration * cp.config.batch_size()) as u64 {
-            return Err("checkpoint: iteration and timesteps do not match the configuration".into());
+            return Err(Error::Checkpoint(
+                "checkpoint: iteration and timesteps do not match the configuration".into(),
+            ));
         }
         let obs_dim = plant.obs_dim();
         let head = Head::for_actions(&plant.action_space());
         let agent = Agent::from_params(obs_dim, head, &cp.critic, &cp.actor, &cp.logstd)?;
         cp.optimizer.check(&agent)?;
         if cp.envs.len() != cp.config.num_envs {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint: {} environments, the config runs {}",
                 cp.envs.len(),
                 cp.config.num_envs
-            ));
+            )));
         }
         if cp.next_obs.len() != cp.config.num_envs * obs_dim {
-            return Err(format!(
+            return Err(Error::Checkpoint(format!(
                 "checkpoint next observations: {} values, {} environments of {} observations need {}",
                 cp.next_obs.len(),
                 cp.config.num_envs,
                 obs_dim,
                 cp.config.num_envs * obs_dim
-            ));
+            )));
         }
         let envs = cp
             .envs
@@ -270,7 +271,7 @@ impl BaselineTrainer {
             .enumerate()
             .map(|(e, s)| {
                 WrappedEnv::from_snapshot(plant.clone_box(), s, cp.config.gamma)
-                    .map_err(|m| format!("environment {e}: {m}"))
+                    .map_err(|m| Error::Checkpoint(format!("environment {e}: {m}")))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let mut t = Self::assemble(cp.config, plant, agent, cp.optimizer, envs, cp.next_obs);

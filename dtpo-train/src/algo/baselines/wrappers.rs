@@ -12,6 +12,7 @@
 //! normalizer's return accumulator is cut only by termination (never by the time limit), so on
 //! Pendulum it runs across episodes for the whole run.
 
+use crate::error::Error;
 use crate::rng::TrainRng;
 use crate::sim::plant::{Plant, PlantState};
 use dtpo_core::env::ActionSpace;
@@ -314,7 +315,7 @@ impl WrappedEnv {
 
     /// Continues from a snapshot taken on the same kind of plant; errors (naming the part) if
     /// the plant state is not one of `plant`'s or the statistics do not fit it.
-    pub fn from_snapshot(plant: Box<dyn Plant>, s: EnvSnapshot, gamma: f64) -> Result<Self, String> {
+    pub fn from_snapshot(plant: Box<dyn Plant>, s: EnvSnapshot, gamma: f64) -> Result<Self, Error> {
         let mut env = Self::new(plant, gamma);
         let obs_dim = env.plant.obs_dim();
         match (&env.normalizers, &s.normalizers) {
@@ -322,33 +323,35 @@ impl WrappedEnv {
             (Some(_), Some(n)) => {
                 let widths_ok = |r: &RunningMeanStd, dim| r.mean.len() == dim && r.var.len() == dim;
                 if !widths_ok(&n.obs.rms, obs_dim) {
-                    return Err(format!(
+                    return Err(Error::Checkpoint(format!(
                         "checkpoint observation statistics: {} means and {} variances, {} has {obs_dim} observations",
                         n.obs.rms.mean.len(),
                         n.obs.rms.var.len(),
                         env.plant.id()
-                    ));
+                    )));
                 }
                 if !widths_ok(&n.reward.rms, 1) {
-                    return Err("checkpoint reward statistics: not one-dimensional".into());
+                    return Err(Error::Checkpoint(
+                        "checkpoint reward statistics: not one-dimensional".into(),
+                    ));
                 }
             }
             (Some(_), None) => {
-                return Err(format!(
+                return Err(Error::Checkpoint(format!(
                     "checkpoint: no normalizer statistics, but {} (a box plant) has them",
                     env.plant.id()
-                ));
+                )));
             }
             (None, Some(_)) => {
-                return Err(format!(
+                return Err(Error::Checkpoint(format!(
                     "checkpoint: normalizer statistics, but {} (a discrete plant) has none",
                     env.plant.id()
-                ));
+                )));
             }
         }
         env.plant
             .restore(&s.state)
-            .map_err(|e| format!("checkpoint plant state: {e}"))?;
+            .map_err(|e| Error::Checkpoint(format!("checkpoint plant state: {e}")))?;
         env.normalizers = s.normalizers;
         env.episode_return = s.episode_return;
         env.episode_length = s.episode_length;
