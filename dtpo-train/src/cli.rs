@@ -38,7 +38,8 @@ pub enum Command {
     Polish(PolishArgs),
     /// Run one of the paper's experiment grids (restartable; one run per core).
     Sweep(SweepArgs),
-    /// Write DIR/report.md with the paper's tables and plots for a sweep directory.
+    /// Write DIR/report.md with the paper's tables and plots for a sweep directory, or print
+    /// one study's table (--table).
     Report(ReportArgs),
     /// List the plants `--env` knows: spaces, episode length, solve threshold.
     Envs(EnvsArgs),
@@ -150,6 +151,9 @@ pub struct PolishArgs {
 pub struct ReportArgs {
     /// The sweep directory.
     pub dir: PathBuf,
+    /// Print this study's markdown table to stdout instead of writing DIR/report.md.
+    #[arg(long, value_enum)]
+    pub table: Option<dtpo_train::paper::tables::Table>,
 }
 
 #[derive(Debug, Args)]
@@ -455,7 +459,7 @@ impl TrainArgs {
             Variant::Rpo
         };
         let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
-        let mut c = BaselineConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
+        let mut c = BaselineConfig::for_plant(variant, plant.as_ref())?;
         set!(self => c;
             total_timesteps, num_envs, num_steps, num_minibatches, update_epochs,
             normalize_advantage => norm_adv, ppo_epsilon => clip_coef, clip_vloss, ent_coef,

@@ -66,7 +66,10 @@ fn dispatch(cli: Cli) -> Result<()> {
             dtpo_train::tools::routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget)
         }
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
-        Command::Report(a) => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        Command::Report(a) => match a.table {
+            Some(table) => dtpo_train::paper::tables::table(table, &a.dir).map(|md| print!("{md}")),
+            None => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        },
         Command::Envs(a) => {
             print!("{}", commands::envs(a.json));
             Ok(())
@@ -154,8 +157,8 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
         stop,
     );
     bar.finish_and_clear();
-    let summary = summary?;
-    let mut summary = summary;
+    // summary.json without the per-episode returns: one line to read.
+    let mut summary = serde_json::to_value(summary?)?;
     if let Some(obj) = summary.as_object_mut() {
         obj.remove("returns");
     }
@@ -215,7 +218,7 @@ fn train(args: TrainArgs) -> Result<()> {
             "iterations": summary.iterations,
             "timesteps": summary.timesteps,
             "wall_seconds": summary.wall_seconds,
-            "first_reach_target": summary.first_reach_target.map(|(t, s)| serde_json::json!({"timesteps": t, "wall_seconds": s})),
+            "first_reach_target": summary.first_reach_target,
             "target_return": summary.target_return,
         })
     );

@@ -172,7 +172,7 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
         crate::store::baseline_run::resume(&tdir)?
     } else {
         let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
-        let mut c = BaselineConfig::for_plant(config.teacher_algo, plant.as_ref()).map_err(Error::Plant)?;
+        let mut c = BaselineConfig::for_plant(config.teacher_algo, plant.as_ref())?;
         c.seed = config.seed;
         if config.teacher_algo == Variant::Rpo {
             c.total_timesteps = 1_000_000;
