@@ -21,8 +21,9 @@ use crate::sim::registry;
 use crate::sim::rollout::{evaluate, final_start_states};
 use crate::store::artifacts::{document, write_atomic};
 use crate::store::lock::{DirLock, Locked};
-use crate::store::run::{CONFIG, METRICS, SUMMARY, TREE};
+use crate::store::run::{CONFIG, METRICS, TREE};
 use crate::store::stop::{StopFlag, Stopped};
+use crate::store::summary::SUMMARY;
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use std::io::Write;
@@ -189,8 +190,10 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
 
 /// Runs the distillation to the end (training its teacher first when none was given), then
 /// refines the selected tree when asked, evaluates it on the final start states and writes
-/// tree.json and summary.json. Ends with [`Stopped`] after an iteration's checkpoint once
-/// `stop` is set. Returns the summary.
+/// tree.json and summary.json (a [`crate::store::summary::RunSummary`]; `wall_seconds` is this
+/// process's, the teacher's is in its own directory). Ends with [`Stopped`] after an
+/// iteration's checkpoint once `stop` is set. Returns the summary with the selection, the
+/// refinement and the teacher beside it.
 pub fn run_to_end_or_stop(
     run: Locked<DistillRun>,
     dir: &Path,
@@ -288,28 +291,39 @@ fn run_locked(
     let samples = if refined.is_some() { Vec::new() } else { samples };
     let doc = document(plant, &policy, None, &samples, training);
     write_atomic(&dir.join(TREE), doc.to_json().as_bytes()).map_err(io(&dir.join(TREE)))?;
-    let summary = json!({
-        "algo": "viper",
-        "seed": seed,
-        "env": cfg.env_id,
-        "episodes": cfg.evaluation_rollouts,
-        "mean_return": eval.mean_return(),
-        "sem_return": eval.sem_return(),
-        "returns": eval.returns,
-        "iterations": distiller.iteration(),
-        "timesteps": (distiller.iteration() * cfg.steps_per_iteration) as u64,
-        "leaves": policy.tree().n_leaves(),
-        "best_iteration": best_iteration,
-        "best_selection_return": score,
-        "refine": refined,
-        "teacher": teacher_note,
-        "wall_seconds_this_process": clock.elapsed().as_secs_f64(),
-    });
-    write_atomic(
-        &dir.join(SUMMARY),
-        (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
-    )
-    .map_err(io(&dir.join(SUMMARY)))?;
+    let unrefined = match &refined {
+        Some(_) => {
+            let (before, ..) = distiller.best().context("a finished distillation has a tree")?;
+            evaluate(plant, &before, None, &finals, 0.99).mean_return()
+        }
+        None => eval.mean_return(),
+    };
+    let summary = crate::store::summary::RunSummary {
+        algo: "viper".into(),
+        seed,
+        env: cfg.env_id.clone(),
+        episodes: cfg.evaluation_rollouts,
+        mean_return: eval.mean_return(),
+        sem_return: eval.sem_return(),
+        unpolished_mean_return: Some(unrefined),
+        returns: eval.returns.clone(),
+        iterations: distiller.iteration(),
+        timesteps: (distiller.iteration() * cfg.steps_per_iteration) as u64,
+        wall_seconds: clock.elapsed().as_secs_f64(),
+        target_return: registry::target_return(plant),
+        first_reach_target: None,
+        first_training_ma20_reach: None,
+        leaves: Some(policy.tree().n_leaves()),
+        num_discrete_actions: plant.action_space().n().map(|n| n as usize),
+    };
+    summary.write(dir)?;
+    let mut summary = serde_json::to_value(&summary)?;
+    if let Some(m) = summary.as_object_mut() {
+        m.insert("best_iteration".into(), json!(best_iteration));
+        m.insert("best_selection_return".into(), json!(score));
+        m.insert("refine".into(), json!(refined));
+        m.insert("teacher".into(), teacher_note);
+    }
     Ok(summary)
 }
 
