@@ -251,7 +251,7 @@ pub fn encoding_of(config: &TrainConfig) -> Option<FixedPoint> {
 impl Trainer {
     /// A new run on the registered plant `config.env_id`.
     pub fn new(config: TrainConfig) -> Result<Self, Error> {
-        let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
+        let plant = registry::make(&config.env_id)?;
         Self::with_plant(config, plant)
     }
 
@@ -310,7 +310,7 @@ impl Trainer {
     /// (a damaged file, or one written by a build with other network sizes): every size is
     /// checked here, so that nothing further down can panic on it or silently fall back.
     pub fn from_checkpoint(cp: Checkpoint) -> Result<Self, Error> {
-        let plant = registry::make(&cp.config.env_id).map_err(Error::Plant)?;
+        let plant = registry::make(&cp.config.env_id)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 

@@ -2,6 +2,7 @@
 //! know of each beyond its `Env`: the return that counts as reaching the goal.
 
 use crate::config::{Algo, Preset, TrainConfig};
+use crate::error::Error;
 use crate::sim::plant::{EnvPlant, Plant};
 use dtpo_core::env::ActionSpace;
 use dtpo_core::env::{Acrobot, CartPole, MountainCar, MountainCarContinuous, Pendulum};
@@ -149,20 +150,20 @@ pub fn registered() -> &'static [Registered] {
 }
 
 /// The plant registered as `id`.
-pub fn lookup(id: &str) -> Result<&'static Registered, String> {
+pub fn lookup(id: &str) -> Result<&'static Registered, Error> {
     PLANTS.iter().find(|p| p.id == id).ok_or_else(|| {
         let known: Vec<&str> = PLANTS.iter().map(|p| p.id).collect();
-        format!("unknown environment {id:?}; known: {}", known.join(", "))
+        Error::Plant(format!("unknown environment {id:?}; known: {}", known.join(", ")))
     })
 }
 
 /// A fresh plant registered as `id`, or for `gym:ID` a gymnasium environment stepped by the
 /// bridge ([`crate::sim::gym`]; the error says why it cannot start: no Python, no gymnasium, an
 /// unknown id, an unsupported space).
-pub fn make(id: &str) -> Result<Box<dyn Plant>, String> {
+pub fn make(id: &str) -> Result<Box<dyn Plant>, Error> {
     if crate::sim::gym::gym_id(id).is_some() {
         let native = native_of(id).map(|p| (p.make)().features());
-        return crate::sim::gym::GymPlant::boxed(id, native).map_err(|e| format!("{id}: {e}"));
+        return crate::sim::gym::GymPlant::boxed(id, native).map_err(|e| Error::Plant(format!("{id}: {e}")));
     }
     lookup(id).map(|p| (p.make)())
 }
@@ -220,7 +221,7 @@ mod tests {
             assert_eq!(plant.features().len(), plant.obs_dim());
             assert_eq!(target_return(plant.as_ref()), Some(p.target_return));
         }
-        let e = make("CartPole-v0").unwrap_err();
+        let e = make("CartPole-v0").err().unwrap().to_string();
         assert!(
             e.contains("unknown environment \"CartPole-v0\"") && e.contains("Pendulum-v1"),
             "{e}"

@@ -168,7 +168,7 @@ fn check_plant(config: &BaselineConfig, plant: &dyn Plant) -> Result<(), Error> 
 impl BaselineTrainer {
     /// A new run on the registered plant `config.env_id`.
     pub fn new(config: BaselineConfig) -> Result<Self, Error> {
-        let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
+        let plant = registry::make(&config.env_id)?;
         Self::with_plant(config, plant)
     }
 
@@ -230,7 +230,7 @@ impl BaselineTrainer {
 
     /// Continues a run from a checkpoint, on the registered plant its config names.
     pub fn from_checkpoint(cp: BaselineCheckpoint) -> Result<Self, Error> {
-        let plant = registry::make(&cp.config.env_id).map_err(Error::Plant)?;
+        let plant = registry::make(&cp.config.env_id)?;
         Self::from_checkpoint_with_plant(cp, plant)
     }
 
