@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-/// What went wrong, and with which configuration field, plant, checkpoint, bridge or file.
+/// What went wrong, and with which configuration field, plant, checkpoint, policy, bridge or file.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -22,6 +22,9 @@ pub enum Error {
     /// A checkpoint that does not decode or does not fit its configuration or plant.
     #[error("{0}")]
     Checkpoint(String),
+    /// A policy that does not suit what is asked of it (e.g. polishing a discrete tree).
+    #[error("{0}")]
+    Policy(String),
     /// The gymnasium bridge failed.
     #[error("gymnasium bridge: {0}")]
     Bridge(String),

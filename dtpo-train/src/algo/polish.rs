@@ -3,6 +3,7 @@
 //! the torques change, so it is as readable as before. The result is scored on the final
 //! evaluation's start states, which the search never sees.
 
+use crate::error::Error;
 use crate::rng::Stream;
 use crate::sim::plant::Plant;
 use crate::sim::policy::Policy;
@@ -41,11 +42,11 @@ pub fn polish(
     episodes: usize,
     rounds: usize,
     final_episodes: usize,
-) -> Result<(Policy, PolishReport), String> {
+) -> Result<(Policy, PolishReport), Error> {
     crate::sim::failure::catch_plant_failure(|| {
         polish_unguarded(plant, policy, encoding, seed, episodes, rounds, final_episodes)
     })
-    .map_err(|failure| failure.0)?
+    .map_err(|failure| Error::Plant(failure.0))?
 }
 
 fn polish_unguarded(
@@ -56,12 +57,16 @@ fn polish_unguarded(
     episodes: usize,
     rounds: usize,
     final_episodes: usize,
-) -> Result<(Policy, PolishReport), String> {
+) -> Result<(Policy, PolishReport), Error> {
     let Policy::Continuous { tree, low, high } = policy else {
-        return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
+        return Err(Error::Policy(
+            "polishing tunes continuous leaf means; this is a discrete tree".into(),
+        ));
     };
     let LeafKind::Continuous { dim } = tree.kind() else {
-        return Err("polishing tunes continuous leaf means; this is a discrete tree".into());
+        return Err(Error::Policy(
+            "polishing tunes continuous leaf means; this is a discrete tree".into(),
+        ));
     };
     let dim = dim as usize;
     let search = start_states(plant, seed, Stream::Selection, episodes);
@@ -70,9 +75,9 @@ fn polish_unguarded(
     // The steps were tuned on Pendulum's [−2, 2]; other ranges scale them (by exactly 1 there).
     let scale: Vec<f32> = low.iter().zip(high).map(|(l, h)| (h - l) / 4.0).collect();
     let mut params = tree.params().to_vec();
-    let build = |params: &[f32]| -> Result<Policy, String> {
+    let build = |params: &[f32]| -> Result<Policy, Error> {
         let t = OwnedTree::new(tree.obs_dim(), tree.kind(), tree.nodes().to_vec(), params.to_vec())
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| Error::Policy(format!("the polished tree: {e}")))?;
         Ok(policy.with_tree(t))
     };
     let mut best = score(policy);
