@@ -106,7 +106,7 @@ pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Res
     if let Some(t) = &teacher {
         load_teacher(t, &config.env_id)?;
     }
-    let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
+    let plant = registry::make(&config.env_id)?;
     let distiller = Distiller::new(config, plant)?;
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let lock = DirLock::acquire(dir)?;
@@ -142,7 +142,7 @@ pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
         );
     }
     let teacher = v.get("teacher").and_then(|t| t.as_str()).map(PathBuf::from);
-    let plant = registry::make(&cp.config.env_id).map_err(Error::Plant)?;
+    let plant = registry::make(&cp.config.env_id)?;
     let rows = cp.iteration;
     let distiller = Distiller::from_checkpoint(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let metrics = dir.join(METRICS);
@@ -172,7 +172,7 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
     let trainer = if crate::store::layout::run_kind(&tdir).is_some() {
         crate::store::baseline_run::resume(&tdir)?
     } else {
-        let plant = registry::make(&config.env_id).map_err(Error::Plant)?;
+        let plant = registry::make(&config.env_id)?;
         let mut c = BaselineConfig::for_plant(config.teacher_algo, plant.as_ref())?;
         c.seed = config.seed;
         if config.teacher_algo == Variant::Rpo {
