@@ -38,7 +38,8 @@ pub enum Command {
     Polish(PolishArgs),
     /// Run one of the paper's experiment grids (restartable; one run per core).
     Sweep(SweepArgs),
-    /// Write DIR/report.md with the paper's tables and plots for a sweep directory.
+    /// Write DIR/report.md with the paper's tables and plots for a sweep directory, or print
+    /// one study's table (--table).
     Report(ReportArgs),
     /// List the plants `--env` knows: spaces, episode length, solve threshold.
     Envs(EnvsArgs),
@@ -82,6 +83,9 @@ pub enum AlgoArg {
     /// CleanRL's PPO (neural baseline): Gaussian on a box plant, categorical (ppo.py) on a
     /// discrete one.
     Ppo,
+    /// Distillation of a PPO/RPO teacher (--teacher DIR, else one trained first in DIR/teacher)
+    /// into a tree: VIPER (DAgger with Q-gap resampling; --weighting dagger: plain DAgger).
+    Viper,
 }
 
 #[derive(Debug, Args)]
@@ -135,12 +139,21 @@ pub struct PolishArgs {
     /// Passes over the leaves (as `--preset best`).
     #[arg(long, default_value_t = dtpo_train::config::POLISH_ROUNDS)]
     pub rounds: usize,
+    /// Also tune the thresholds (and a discrete tree's leaf actions), judged on return.
+    #[arg(long)]
+    pub thresholds: bool,
+    /// With --thresholds: at most this many candidate trees evaluated.
+    #[arg(long, default_value_t = 4000, requires = "thresholds")]
+    pub budget: usize,
 }
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
     /// The sweep directory.
     pub dir: PathBuf,
+    /// Print this study's markdown table to stdout instead of writing DIR/report.md.
+    #[arg(long, value_enum)]
+    pub table: Option<dtpo_train::paper::tables::Table>,
 }
 
 #[derive(Debug, Args)]
@@ -352,6 +365,22 @@ pub struct TrainArgs {
     /// RPO: uniform noise ±alpha on the mean during the update.
     #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
     pub rpo_alpha: Option<f64>,
+    /// The teacher's RPO/PPO run directory [default: PPO trained first in DIR/teacher].
+    #[arg(long, value_name = "DIR", help_heading = "Distillation (--algo viper)")]
+    pub teacher: Option<PathBuf>,
+    /// The algorithm of a teacher trained first [default: ppo on discrete actions, rpo (1 M
+    /// steps) on a box].
+    #[arg(long, value_parser = ["ppo", "rpo"], help_heading = "Distillation (--algo viper)")]
+    pub teacher_algo: Option<String>,
+    /// How visited states are weighted: viper (resampled by the teacher's Q-gap proxy) or dagger.
+    #[arg(long, value_parser = ["viper", "dagger"], help_heading = "Distillation (--algo viper)")]
+    pub weighting: Option<String>,
+    /// Refine the selected tree's thresholds and leaves with at most this many evaluations.
+    #[arg(long, help_heading = "Distillation (--algo viper)")]
+    pub refine_budget: Option<usize>,
+    /// Rows resampled from the aggregated data set for each fit (viper weighting).
+    #[arg(long, help_heading = "Distillation (--algo viper)")]
+    pub max_samples: Option<usize>,
     /// No progress bar.
     #[arg(long, help_heading = "Run")]
     pub quiet: bool,
@@ -405,6 +434,15 @@ pub fn flag(field: &str) -> String {
     format!("--{name}")
 }
 
+/// A distillation's field as its flag.
+fn flagged_distill(e: &dtpo_train::Error) -> anyhow::Error {
+    anyhow::anyhow!(e.with_field_names(|f| match f {
+        "iterations" => "--max-iterations".into(),
+        "steps_per_iteration" => "--simulation-steps".into(),
+        other => flag(other),
+    }))
+}
+
 /// A library error as the command line says it: configuration fields spelled as flags.
 pub fn flagged(e: dtpo_train::Error) -> anyhow::Error {
     anyhow::anyhow!(e.with_field_names(flag))
@@ -425,7 +463,7 @@ impl TrainArgs {
             Variant::Rpo
         };
         let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
-        let mut c = BaselineConfig::for_plant(variant, plant.as_ref()).map_err(anyhow::Error::msg)?;
+        let mut c = BaselineConfig::for_plant(variant, plant.as_ref())?;
         set!(self => c;
             total_timesteps, num_envs, num_steps, num_minibatches, update_epochs,
             normalize_advantage => norm_adv, ppo_epsilon => clip_coef, clip_vloss, ent_coef,
@@ -437,7 +475,32 @@ impl TrainArgs {
             None => {}
         }
         c.target_kl = self.target_kl.or(c.target_kl);
-        c.validate_for(&c.env_id, &plant.actions()).map_err(flagged)?;
+        c.validate_for(&c.env_id, &plant.action_space()).map_err(flagged)?;
+        Ok(c)
+    }
+
+    /// A distillation of `--env` with the flags given: `--max-iterations` DAgger iterations of
+    /// `--simulation-steps` steps, `--max-leaf-nodes`, `--eval-episodes` selection episodes,
+    /// `--total-timesteps` of a teacher trained first.
+    pub fn distill_config(&self) -> Result<dtpo_train::algo::distill::DistillConfig> {
+        use dtpo_train::algo::distill::{DistillConfig, Weighting};
+        registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
+        let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+        let mut c = DistillConfig::for_actions(&self.env_id, &plant.action_space());
+        match self.teacher_algo.as_deref() {
+            Some("ppo") => c.teacher_algo = Variant::Ppo,
+            Some(_) => c.teacher_algo = Variant::Rpo,
+            None => {}
+        }
+        set!(self => c;
+            seed, max_iterations => iterations, simulation_steps => steps_per_iteration,
+            max_leaf_nodes, eval_episodes, evaluation_rollouts, refine_budget, max_samples,
+        );
+        c.teacher_timesteps = self.total_timesteps;
+        if self.weighting.as_deref() == Some("dagger") {
+            c.weighting = Weighting::Dagger;
+        }
+        c.validate().map_err(|e| flagged_distill(&e))?;
         Ok(c)
     }
 
@@ -453,7 +516,7 @@ impl TrainArgs {
             // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
             let algo = algo(&|| {
                 let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
-                Ok(registry::tree_algo_for(&plant.actions()))
+                Ok(registry::tree_algo_for(&plant.action_space()))
             })?;
             registry::config_for(&self.env_id, preset, algo)
         } else {

@@ -62,8 +62,14 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Show(a) => commands::show(&a.tree, a.dot),
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
         Command::Sweep(a) => run_sweep(&a),
+        Command::Polish(a) if a.thresholds => {
+            dtpo_train::tools::routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget)
+        }
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
-        Command::Report(a) => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        Command::Report(a) => match a.table {
+            Some(table) => dtpo_train::paper::tables::table(table, &a.dir).map(|md| print!("{md}")),
+            None => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
+        },
         Command::Envs(a) => {
             print!("{}", commands::envs(a.json));
             Ok(())
@@ -152,8 +158,8 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
         stop,
     );
     bar.finish_and_clear();
-    let summary = summary?;
-    let mut summary = summary;
+    // summary.json without the per-episode returns: one line to read.
+    let mut summary = serde_json::to_value(summary?)?;
     if let Some(obj) = summary.as_object_mut() {
         obj.remove("returns");
     }
@@ -164,6 +170,30 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
 fn train(args: TrainArgs) -> Result<()> {
     // From here on SIGINT/SIGTERM stop the run after an iteration's checkpoint.
     let stop = dtpo_train::tools::signals::stop_on_signals()?;
+    let resuming_distill = args
+        .resume
+        .as_deref()
+        .is_some_and(dtpo_train::store::distill_run::is_distill_run);
+    if resuming_distill || (args.resume.is_none() && args.algo == Some(cli::AlgoArg::Viper)) {
+        let dir = args
+            .resume
+            .clone()
+            .or_else(|| args.out.clone())
+            .context("--out DIR is required")?;
+        let config = if resuming_distill {
+            None
+        } else {
+            Some(args.distill_config()?)
+        };
+        return dtpo_train::tools::routes::distill(
+            config,
+            args.teacher.clone(),
+            &dir,
+            resuming_distill,
+            args.quiet,
+            &stop,
+        );
+    }
     let resuming_baseline = args.resume.as_deref().and_then(run_kind) == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
         return train_baseline(&args, &stop);
@@ -189,7 +219,7 @@ fn train(args: TrainArgs) -> Result<()> {
             "iterations": summary.iterations,
             "timesteps": summary.timesteps,
             "wall_seconds": summary.wall_seconds,
-            "first_reach_target": summary.first_reach_target.map(|(t, s)| serde_json::json!({"timesteps": t, "wall_seconds": s})),
+            "first_reach_target": summary.first_reach_target,
             "target_return": summary.target_return,
         })
     );

@@ -61,7 +61,7 @@ fn fly(transport: &dtpo_train::sim::hil::Transport, episodes: usize, firmware: &
         &std::fs::read(tree).with_context(|| format!("{}", tree.display()))?,
         ReadOptions::default(),
     )?;
-    let dtpo_core::format::ActionSpace::Continuous { low, high } = doc.action else {
+    let dtpo_core::format::TreeActions::Continuous { low, high } = doc.action else {
         bail!("{}: not a continuous tree", tree.display())
     };
     let policy = dtpo_train::sim::policy::Policy::Continuous {
@@ -85,7 +85,7 @@ fn fly(transport: &dtpo_train::sim::hil::Transport, episodes: usize, firmware: &
         flight.returns.len(),
         flight.steps,
         plant.measurement_dim(),
-        plant.actions().dim(),
+        plant.action_space().dim(),
         eval.mean_return(),
         flight.safe_answers,
         flight.firmware_errors
