@@ -1,6 +1,7 @@
 //! A training run on disk: `tree.json` (the best tree so far, replaced atomically), `metrics.csv`
 //! (one row per iteration), `config.json`, and `checkpoint.bin` (written after every iteration,
-//! so a killed run loses at most the iteration in flight and `--resume` continues it exactly).
+//! so a killed run loses at most the iteration in flight and `--resume` continues it exactly),
+//! and at the end `summary.json` ([`RunSummary`]).
 //!
 //! One process at a time: [`start`] and [`resume`] lock the directory ([`crate::store::lock`]) and
 //! return the trainer with the lock ([`Locked`]), which [`run_to_end`] holds until the run ends;
