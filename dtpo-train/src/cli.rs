@@ -462,7 +462,7 @@ impl TrainArgs {
         } else {
             Variant::Rpo
         };
-        let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+        let plant = registry::make(&self.env_id)?;
         let mut c = BaselineConfig::for_plant(variant, plant.as_ref())?;
         set!(self => c;
             total_timesteps, num_envs, num_steps, num_minibatches, update_epochs,
@@ -485,7 +485,7 @@ impl TrainArgs {
     pub fn distill_config(&self) -> Result<dtpo_train::algo::distill::DistillConfig> {
         use dtpo_train::algo::distill::{DistillConfig, Weighting};
         registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
-        let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+        let plant = registry::make(&self.env_id)?;
         let mut c = DistillConfig::for_actions(&self.env_id, &plant.action_space());
         match self.teacher_algo.as_deref() {
             Some("ppo") => c.teacher_algo = Variant::Ppo,
@@ -515,7 +515,7 @@ impl TrainArgs {
         let mut c = if gym::gym_id(&self.env_id).is_some() {
             // A bridged plant: its actions (so its algorithm) are known once the bridge is up.
             let algo = algo(&|| {
-                let plant = registry::make(&self.env_id).map_err(anyhow::Error::msg)?;
+                let plant = registry::make(&self.env_id)?;
                 Ok(registry::tree_algo_for(&plant.action_space()))
             })?;
             registry::config_for(&self.env_id, preset, algo)

@@ -92,7 +92,7 @@ fn dispatch(cli: Cli) -> Result<()> {
 }
 
 fn run_sweep(a: &SweepArgs) -> Result<()> {
-    let seeds = sweep::parse_seeds(&a.seeds).map_err(anyhow::Error::msg)?;
+    let seeds = sweep::parse_seeds(&a.seeds).map_err(cli::flagged)?;
     let budget = sweep::Budget {
         max_iterations: a.max_iterations,
         simulation_steps: a.simulation_steps,

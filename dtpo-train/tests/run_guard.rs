@@ -352,7 +352,7 @@ impl dtpo_train::sim::plant::Plant for Failing {
     fn save(&self) -> dtpo_train::sim::plant::PlantState {
         self.inner.save()
     }
-    fn restore(&mut self, state: &dtpo_train::sim::plant::PlantState) -> Result<(), String> {
+    fn restore(&mut self, state: &dtpo_train::sim::plant::PlantState) -> Result<(), dtpo_train::Error> {
         self.inner.restore(state)
     }
     fn observation(&self, obs: &mut [f32]) {
@@ -366,7 +366,10 @@ impl dtpo_train::sim::plant::Plant for Failing {
         }
         self.inner.step(action, obs)
     }
-    fn state_from_json(&self, value: &serde_json::Value) -> Result<dtpo_train::sim::plant::PlantState, String> {
+    fn state_from_json(
+        &self,
+        value: &serde_json::Value,
+    ) -> Result<dtpo_train::sim::plant::PlantState, dtpo_train::Error> {
         self.inner.state_from_json(value)
     }
     fn clone_box(&self) -> Box<dyn dtpo_train::sim::plant::Plant> {

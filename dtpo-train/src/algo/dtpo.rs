@@ -46,20 +46,21 @@ impl StoredTree {
         }
     }
 
-    fn to_tree(&self, obs_dim: usize, kind: LeafKind) -> Result<OwnedTree, String> {
-        OwnedTree::new(obs_dim, kind, self.nodes.clone(), self.params.clone()).map_err(|e| e.to_string())
+    fn to_tree(&self, obs_dim: usize, kind: LeafKind) -> Result<OwnedTree, Error> {
+        OwnedTree::new(obs_dim, kind, self.nodes.clone(), self.params.clone())
+            .map_err(|e| Error::Checkpoint(e.to_string()))
     }
 
     /// The per-node sample counts are absent (the initial tree) or one per node.
-    fn check_samples(&self) -> Result<(), String> {
+    fn check_samples(&self) -> Result<(), Error> {
         if self.samples.is_empty() || self.samples.len() == self.nodes.len() {
             Ok(())
         } else {
-            Err(format!(
+            Err(Error::Checkpoint(format!(
                 "{} sample counts for {} nodes",
                 self.samples.len(),
                 self.nodes.len()
-            ))
+            )))
         }
     }
 }

@@ -76,11 +76,11 @@ pub struct Job {
 }
 
 /// Parses `1-6`, `1,3,5` or `2`.
-pub fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
+pub fn parse_seeds(text: &str) -> Result<Vec<u64>, crate::error::Error> {
     let mut seeds = Vec::new();
     for part in text.split(',') {
         let part = part.trim();
-        let bad = || format!("--seeds {text:?}: expected e.g. 1-6 or 1,2,3");
+        let bad = || crate::error::Error::config("seeds", format!("{text:?}: expected e.g. 1-6 or 1,2,3"));
         if let Some((a, b)) = part.split_once('-') {
             let (a, b): (u64, u64) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
             if a > b {

@@ -29,6 +29,7 @@
 //! has a deadline ([`GymOptions::timeout`], 60 s by default, `--bridge-timeout`): a bridge that
 //! does not answer in time is killed and fails the same way ([`crate::sim::deadline`]).
 
+use crate::error::Error;
 use crate::rng::TrainRng;
 pub use crate::sim::deadline::GymOptions;
 use crate::sim::deadline::{FrameReader, RecvError, STARTUP_TIMEOUT, seconds};
@@ -202,13 +203,13 @@ fn read_reply(r: &mut impl std::io::Read, reply: &mut Vec<u8>) -> std::io::Resul
 }
 
 /// The environment as the bridge describes it (the SPEC reply's JSON).
-fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) -> Result<Spec, String> {
+fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) -> Result<Spec, Error> {
     let v: serde_json::Value =
-        serde_json::from_slice(reply).map_err(|e| format!("the bridge's description of {gym_id}: {e}"))?;
-    let bounds = |key: &str, missing: f32| -> Result<Vec<f32>, String> {
+        serde_json::from_slice(reply).map_err(|e| Error::Bridge(format!("its description of {gym_id}: {e}")))?;
+    let bounds = |key: &str, missing: f32| -> Result<Vec<f32>, Error> {
         v[key]
             .as_array()
-            .ok_or_else(|| format!("the bridge's description of {gym_id}: no {key}"))
+            .ok_or_else(|| Error::Bridge(format!("its description of {gym_id}: no {key}")))
             .map(|a| a.iter().map(|x| x.as_f64().map_or(missing, |f| f as f32)).collect())
     };
     let (obs_low, obs_high) = (
@@ -217,9 +218,9 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
     );
     let a = &v["action"];
     let actions = match a["discrete"].as_u64() {
-        Some(n) => {
-            ActionSpace::Discrete(u32::try_from(n).map_err(|_| format!("{gym_id}: Discrete({n}) is too large"))?)
-        }
+        Some(n) => ActionSpace::Discrete(
+            u32::try_from(n).map_err(|_| Error::Bridge(format!("{gym_id}: Discrete({n}) is too large")))?,
+        ),
         None => {
             let side = |key: &str, missing: f32| -> Vec<f32> {
                 a[key]
@@ -229,9 +230,9 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
             };
             let (low, high) = (side("low", f32::NEG_INFINITY), side("high", f32::INFINITY));
             if low.iter().chain(&high).any(|x| !x.is_finite()) {
-                return Err(format!(
+                return Err(Error::Bridge(format!(
                     "{gym_id}: action space Box({low:?}, {high:?}) is unbounded; DTPO-c's leaf means and RPO's clip need finite bounds"
-                ));
+                )));
             }
             ActionSpace::Box { low, high }
         }
@@ -239,25 +240,33 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
     // A reply of inconsistent sizes is refused here: later code divides by the action dimension
     // and zips the bounds.
     if obs_low.is_empty() || obs_low.len() != obs_high.len() {
-        return Err(format!(
-            "the bridge's description of {gym_id}: {} lower and {} upper observation bounds",
+        return Err(Error::Bridge(format!(
+            "its description of {gym_id}: {} lower and {} upper observation bounds",
             obs_low.len(),
             obs_high.len()
-        ));
+        )));
     }
     match &actions {
-        ActionSpace::Discrete(0) => return Err(format!("{gym_id}: action space Discrete(0) has no actions")),
+        ActionSpace::Discrete(0) => {
+            return Err(Error::Bridge(format!(
+                "{gym_id}: action space Discrete(0) has no actions"
+            )));
+        }
         ActionSpace::Box { low, high } if low.is_empty() || low.len() != high.len() => {
-            return Err(format!(
+            return Err(Error::Bridge(format!(
                 "{gym_id}: action space Box({low:?}, {high:?}) has no dimensions or bounds of two sizes"
-            ));
+            )));
         }
         _ => {}
     }
     let max_episode_steps = v["max_episode_steps"]
         .as_u64()
         .and_then(|n| u32::try_from(n).ok())
-        .ok_or_else(|| format!("{gym_id}: no time limit (max_episode_steps); the trainer needs episodes that end"))?;
+        .ok_or_else(|| {
+            Error::Bridge(format!(
+                "{gym_id}: no time limit (max_episode_steps); the trainer needs episodes that end"
+            ))
+        })?;
     let features = feature_names(gym_id, obs_low.len(), native_features);
     Ok(Spec {
         id: format!("{PREFIX}{gym_id}"),
@@ -280,15 +289,15 @@ fn parse_spec(gym_id: &str, reply: &[u8], native_features: Option<Vec<String>>) 
 /// environment, until the stream ends. Returns the replies read; the first refused one is the
 /// error. What the fuzz harness (`dtpo-fuzz`) drives; the trainer itself never calls it.
 #[doc(hidden)]
-pub fn read_replies(gym_id: &str, mut stream: &[u8], lanes: usize) -> Result<usize, String> {
+pub fn read_replies(gym_id: &str, mut stream: &[u8], lanes: usize) -> Result<usize, Error> {
     let mut reply = Vec::new();
-    let mut next = |reply: &mut Vec<u8>| -> Result<bool, String> {
+    let mut next = |reply: &mut Vec<u8>| -> Result<bool, Error> {
         if stream.is_empty() {
             return Ok(false);
         }
-        match read_reply(&mut stream, reply).map_err(|e| e.to_string())? {
+        match read_reply(&mut stream, reply).map_err(|e| Error::Bridge(e.to_string()))? {
             0 => Ok(true),
-            _ => Err(String::from_utf8_lossy(reply).into_owned()),
+            _ => Err(Error::Bridge(String::from_utf8_lossy(reply).into_owned())),
         }
     };
     if !next(&mut reply)? {
@@ -309,19 +318,19 @@ pub fn read_replies(gym_id: &str, mut stream: &[u8], lanes: usize) -> Result<usi
     Ok(read)
 }
 
-fn check_len(reply: &[u8], want: usize) -> Result<(), String> {
+fn check_len(reply: &[u8], want: usize) -> Result<(), Error> {
     if reply.len() == want {
         Ok(())
     } else {
-        Err(format!(
-            "the gymnasium bridge answered {} bytes where {want} were due",
+        Err(Error::Bridge(format!(
+            "answered {} bytes where {want} were due",
             reply.len()
-        ))
+        )))
     }
 }
 
 impl Bridge {
-    fn spawn(options: &GymOptions) -> Result<Self, String> {
+    fn spawn(options: &GymOptions) -> Result<Self, Error> {
         let python = python();
         let mut command = Command::new(&python);
         // A process group of its own: a Ctrl-C at the terminal reaches the trainer alone, which
@@ -336,15 +345,15 @@ impl Bridge {
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| {
-                if e.kind() == std::io::ErrorKind::NotFound {
+                Error::Bridge(if e.kind() == std::io::ErrorKind::NotFound {
                     format!("{python} not found (set {PYTHON_VAR} to a Python with gymnasium)")
                 } else {
                     format!("cannot start {python}: {e}")
-                }
+                })
             })?;
         let (Some(stdin), Some(stdout), Some(stderr)) = (child.stdin.take(), child.stdout.take(), child.stderr.take())
         else {
-            return Err(format!("{python}: no pipes"));
+            return Err(Error::Bridge(format!("{python}: no pipes")));
         };
         // Keep the last lines the bridge wrote to stderr (a traceback, gymnasium's warnings), to
         // say why it died; nothing of it reaches the user's terminal otherwise.
@@ -410,21 +419,21 @@ impl Bridge {
             .map(|t| t.iter().rev().find(|l| !l.trim().is_empty()).cloned())
             .unwrap_or_default();
         match last {
-            Some(l) => format!("the gymnasium bridge ({}) {how}: {}", self.python, l.trim()),
-            None => format!("the gymnasium bridge ({}) {how}", self.python),
+            Some(l) => format!("{} {how}: {}", self.python, l.trim()),
+            None => format!("{} {how}", self.python),
         }
     }
 
     /// Sends one request (the payload is in `self.frame` after its 5-byte header) and reads the
     /// reply into `self.reply`.
-    fn call(&mut self) -> Result<(), String> {
+    fn call(&mut self) -> Result<(), Error> {
         if let Some(f) = &self.failed {
-            return Err(f.clone());
+            return Err(Error::Bridge(f.clone()));
         }
-        let len = u32::try_from(self.frame.len() - 4).map_err(|_| "request too large".to_owned())?;
+        let len = u32::try_from(self.frame.len() - 4).map_err(|_| Error::Bridge("request too large".to_owned()))?;
         self.frame[..4].copy_from_slice(&len.to_le_bytes());
         let Some(stdin) = self.stdin.as_mut() else {
-            return Err("the gymnasium bridge is closed".into());
+            return Err(Error::Bridge("closed".into()));
         };
         let timeout = if self.answered {
             self.timeout
@@ -438,11 +447,11 @@ impl Bridge {
         self.answered |= result.is_ok();
         match result {
             Ok(0) => Ok(()),
-            Ok(_) => Err(String::from_utf8_lossy(&self.reply).into_owned()),
+            Ok(_) => Err(Error::Bridge(String::from_utf8_lossy(&self.reply).into_owned())),
             Err(RecvError::Io(e)) => {
                 let why = self.death(&e.to_string());
                 self.failed = Some(why.clone());
-                Err(why)
+                Err(Error::Bridge(why))
             }
             Err(RecvError::Timeout) => {
                 let _ = self.child.kill();
@@ -454,12 +463,12 @@ impl Bridge {
                     _ => "replay",
                 };
                 let why = format!(
-                    "the gymnasium bridge ({}) did not answer a {op} request within {} (--bridge-timeout); stopped it",
+                    "{} did not answer a {op} request within {} (--bridge-timeout); stopped it",
                     self.python,
                     seconds(timeout)
                 );
                 self.failed = Some(why.clone());
-                Err(why)
+                Err(Error::Bridge(why))
             }
         }
     }
@@ -469,7 +478,7 @@ impl Bridge {
         self.frame.extend_from_slice(&[0, 0, 0, 0, op]);
     }
 
-    fn spec(&mut self, gym_id: &str, native_features: Option<Vec<String>>) -> Result<Spec, String> {
+    fn spec(&mut self, gym_id: &str, native_features: Option<Vec<String>>) -> Result<Spec, Error> {
         self.begin(SPEC);
         self.frame.extend_from_slice(gym_id.as_bytes());
         self.call()?;
@@ -513,14 +522,14 @@ impl Bridge {
 
     /// Gives every handle in `which` a lane in its state: found free, or replayed (one message
     /// for all that need it).
-    fn ready(&mut self, hs: &mut [Handle], which: &[usize], act_dim: usize, obs_dim: usize) -> Result<(), String> {
+    fn ready(&mut self, hs: &mut [Handle], which: &[usize], act_dim: usize, obs_dim: usize) -> Result<(), Error> {
         let mut replay = Vec::new();
         for &k in which {
             if hs[k].lane.is_some() {
                 continue;
             }
             if hs[k].ended {
-                return Err("a finished episode was stepped without a reset".into());
+                return Err(Error::Plant("a finished episode was stepped without a reset".into()));
             }
             let (lane, ready) = self.acquire(Some(&hs[k].log));
             hs[k].lane = Some(lane);
@@ -555,11 +564,11 @@ impl Bridge {
         Ok(())
     }
 
-    fn check_len(&self, want: usize) -> Result<(), String> {
+    fn check_len(&self, want: usize) -> Result<(), Error> {
         check_len(&self.reply, want)
     }
 
-    fn reset(&mut self, hs: &mut [Handle], which: &[usize], seeds: &[u64], obs_dim: usize) -> Result<(), String> {
+    fn reset(&mut self, hs: &mut [Handle], which: &[usize], seeds: &[u64], obs_dim: usize) -> Result<(), Error> {
         for &k in which {
             if hs[k].lane.is_none() {
                 hs[k].lane = Some(self.acquire(None).0);
@@ -594,7 +603,7 @@ impl Bridge {
         obs_dim: usize,
         obs: &mut [f32],
         out: &mut [Transition],
-    ) -> Result<(), String> {
+    ) -> Result<(), Error> {
         self.ready(hs, which, act_dim, obs_dim)?;
         self.begin(STEP);
         put_u32(&mut self.frame, which.len() as u32);
@@ -654,8 +663,8 @@ fn lock(bridge: &Mutex<Bridge>) -> MutexGuard<'_, Bridge> {
     bridge.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn fail(why: String) -> ! {
-    crate::sim::failure::fail(why)
+fn fail(why: impl std::fmt::Display) -> ! {
+    crate::sim::failure::fail(why.to_string())
 }
 
 /// A gymnasium environment in the bridge, as a [`Plant`].
@@ -670,13 +679,13 @@ impl GymPlant {
     /// Starts a bridge for `id` (`gym:ID`, or a bare gymnasium id) and reads the environment's
     /// spaces; the plant starts in `reset(seed=0)`. `native_features` are the feature names of
     /// the native port of the same environment, if there is one.
-    pub fn spawn(id: &str, native_features: Option<Vec<String>>) -> Result<Self, String> {
+    pub fn spawn(id: &str, native_features: Option<Vec<String>>) -> Result<Self, Error> {
         Self::spawn_with(id, native_features, &GymOptions::default())
     }
 
     /// [`GymPlant::spawn`] with `options` (the request deadline) instead of the process-wide
     /// defaults.
-    pub fn spawn_with(id: &str, native_features: Option<Vec<String>>, options: &GymOptions) -> Result<Self, String> {
+    pub fn spawn_with(id: &str, native_features: Option<Vec<String>>, options: &GymOptions) -> Result<Self, Error> {
         let gym = gym_id(id).unwrap_or(id);
         let mut bridge = Bridge::spawn(options)?;
         let spec = bridge.spec(gym, native_features)?;
@@ -697,7 +706,7 @@ impl GymPlant {
     }
 
     /// Spawns a bridge for `id`, boxed.
-    pub fn boxed(id: &str, native_features: Option<Vec<String>>) -> Result<Box<dyn Plant>, String> {
+    pub fn boxed(id: &str, native_features: Option<Vec<String>>) -> Result<Box<dyn Plant>, Error> {
         Self::spawn(id, native_features).map(|p| Box::new(p) as Box<dyn Plant>)
     }
 
@@ -706,22 +715,22 @@ impl GymPlant {
         &self.spec.versions
     }
 
-    fn decode(&self, state: &PlantState) -> Result<GymState, String> {
+    fn decode(&self, state: &PlantState) -> Result<GymState, Error> {
         let log: GymState = state.decode()?;
         let dim = self.spec.act_dim();
         let steps = log.actions.len() / dim;
         if !log.actions.len().is_multiple_of(dim) || steps != state.elapsed as usize {
-            return Err(format!(
+            return Err(Error::Plant(format!(
                 "{} action values for {} steps of {dim}-dimensional actions",
                 log.actions.len(),
                 state.elapsed
-            ));
+            )));
         }
         if state.elapsed > self.spec.max_episode_steps {
-            return Err(format!(
+            return Err(Error::Plant(format!(
                 "{} steps into an episode of at most {}",
                 state.elapsed, self.spec.max_episode_steps
-            ));
+            )));
         }
         Ok(log)
     }
@@ -774,7 +783,7 @@ impl Plant for GymPlant {
         PlantState::encode(&self.h.log, (self.h.log.actions.len() / self.spec.act_dim()) as u32)
     }
 
-    fn restore(&mut self, state: &PlantState) -> Result<(), String> {
+    fn restore(&mut self, state: &PlantState) -> Result<(), Error> {
         let log = self.decode(state)?;
         if self.h.lane.is_some() && !self.h.ended && self.h.log == log {
             return Ok(());
@@ -813,14 +822,17 @@ impl Plant for GymPlant {
     }
 
     /// A start state: a reset seed (`7`), or `{"seed": 7, "actions": [...]}`.
-    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String> {
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, Error> {
         let log = match value.as_u64() {
             Some(seed) => GymState {
                 seed,
                 actions: Vec::new(),
             },
-            None => serde_json::from_value(value.clone())
-                .map_err(|e| format!("{e}; a start state is a reset seed, or {{\"seed\": …, \"actions\": […]}}"))?,
+            None => serde_json::from_value(value.clone()).map_err(|e| {
+                Error::Plant(format!(
+                    "{e}; a start state is a reset seed, or {{\"seed\": …, \"actions\": […]}}"
+                ))
+            })?,
         };
         let dim = self.spec.act_dim();
         let state = PlantState::encode(&log, (log.actions.len() / dim) as u32);
@@ -959,7 +971,7 @@ mod tests {
                 "0 lower",
             ),
         ] {
-            let e = parse_spec("CartPole-v1", bad.as_bytes(), None).unwrap_err();
+            let e = parse_spec("CartPole-v1", bad.as_bytes(), None).unwrap_err().to_string();
             assert!(e.contains(why), "{e}");
         }
     }
@@ -993,9 +1005,15 @@ mod tests {
         let mut stream = frame(0, CARTPOLE.as_bytes());
         stream.extend(frame(0, &[0u8; 2 * 16]));
         stream.extend(frame(0, &[0u8; 2 * (16 + 9)]));
-        assert_eq!(read_replies("CartPole-v1", &stream, 2), Ok(3));
+        assert_eq!(read_replies("CartPole-v1", &stream, 2).unwrap(), 3);
         stream.extend(frame(0, &[0u8; 7]));
-        assert!(read_replies("CartPole-v1", &stream, 2).unwrap_err().contains("7 bytes"));
-        assert_eq!(read_replies("CartPole-v1", &frame(1, b"boom"), 2), Err("boom".into()));
+        let e = read_replies("CartPole-v1", &stream, 2).unwrap_err().to_string();
+        assert!(e.contains("gymnasium bridge") && e.contains("7 bytes"), "{e}");
+        assert_eq!(
+            read_replies("CartPole-v1", &frame(1, b"boom"), 2)
+                .unwrap_err()
+                .to_string(),
+            "gymnasium bridge: boom"
+        );
     }
 }

@@ -6,6 +6,7 @@
 //! the Gaussian draw of the same step; the plant's own arithmetic is the monomorphized `Env`
 //! code, so a plant steps bit for bit as it does on its own.
 
+use crate::error::Error;
 use crate::rng::TrainRng;
 use dtpo_core::env::{ActionSpace, Env};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
@@ -30,8 +31,8 @@ impl PlantState {
     }
 
     /// Decodes it as the plant's state type.
-    pub fn decode<S: DeserializeOwned>(&self) -> Result<S, String> {
-        postcard::from_bytes(&self.state).map_err(|e| format!("not a state of this plant ({e})"))
+    pub fn decode<S: DeserializeOwned>(&self) -> Result<S, Error> {
+        postcard::from_bytes(&self.state).map_err(|e| Error::Plant(format!("not a state of this plant ({e})")))
     }
 }
 
@@ -75,7 +76,7 @@ pub trait Plant: std::fmt::Debug + Send {
     /// The whole state, for a checkpoint or a start state.
     fn save(&self) -> PlantState;
     /// Puts back what [`Plant::save`] returned.
-    fn restore(&mut self, state: &PlantState) -> Result<(), String>;
+    fn restore(&mut self, state: &PlantState) -> Result<(), Error>;
     /// Writes the observation of the current state.
     fn observation(&self, obs: &mut [f32]);
     /// Values a device measures per step: the firmware's sensor frame size
@@ -96,7 +97,7 @@ pub trait Plant: std::fmt::Debug + Send {
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Transition;
     /// A start state (elapsed 0) from JSON: the plant's state type as serde reads it, e.g.
     /// `[θ, θ̇]` or `{"theta": …, "theta_dot": …}` for Pendulum.
-    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String>;
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, Error>;
     /// Environments of this plant in `states` that step together, one message for all of them,
     /// when the plant lives in another process (the gymnasium bridge); `None` (the default) for
     /// an in-process plant, which `rollout` steps one environment at a time as it always has.
@@ -217,13 +218,13 @@ where
         PlantState::encode(&self.env.state(), self.env.elapsed_steps())
     }
 
-    fn restore(&mut self, state: &PlantState) -> Result<(), String> {
+    fn restore(&mut self, state: &PlantState) -> Result<(), Error> {
         if state.elapsed > self.env.max_episode_steps() {
-            return Err(format!(
+            return Err(Error::Plant(format!(
                 "{} steps into an episode of at most {}",
                 state.elapsed,
                 self.env.max_episode_steps()
-            ));
+            )));
         }
         self.env.restore(state.decode()?, state.elapsed);
         Ok(())
@@ -254,8 +255,8 @@ where
         }
     }
 
-    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, String> {
-        let state: E::State = serde_json::from_value(value.clone()).map_err(|e| e.to_string())?;
+    fn state_from_json(&self, value: &serde_json::Value) -> Result<PlantState, Error> {
+        let state: E::State = serde_json::from_value(value.clone()).map_err(|e| Error::Plant(e.to_string()))?;
         Ok(PlantState::encode(&state, 0))
     }
 
@@ -303,7 +304,13 @@ mod tests {
         assert_eq!(other.env().state(), plant.env().state());
         let mut too_long = saved.clone();
         too_long.elapsed = 201;
-        assert!(other.restore(&too_long).unwrap_err().contains("at most 200"));
+        assert!(
+            other
+                .restore(&too_long)
+                .unwrap_err()
+                .to_string()
+                .contains("at most 200")
+        );
         let truncated = PlantState {
             state: saved.state[..3].to_vec(),
             elapsed: 0,

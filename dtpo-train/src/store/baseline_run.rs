@@ -128,7 +128,7 @@ fn csv_row_maybe(m: &BaselineIterationMetrics, eval: Option<&Evaluation>) -> Str
 
 /// Starts an RPO/PPO run in `dir` on the registered plant `config.env_id`.
 pub fn start(config: BaselineConfig, dir: &Path) -> Result<Locked<BaselineTrainer>> {
-    let plant = registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
+    let plant = registry::make(&config.env_id)?;
     start_with_plant(config, plant, dir)
 }
 

@@ -238,7 +238,7 @@ fn truncate_metrics(path: &Path, rows: usize) -> Result<()> {
 /// Starts a run in `dir` (which must not hold one already) on the registered plant
 /// `config.env_id`.
 pub fn start(config: TrainConfig, dir: &Path) -> Result<Locked<Trainer>> {
-    let plant = crate::sim::registry::make(&config.env_id).map_err(anyhow::Error::msg)?;
+    let plant = crate::sim::registry::make(&config.env_id)?;
     start_with_plant(config, plant, dir)
 }
 
@@ -350,8 +350,7 @@ fn run_to_end_locked(
             cfg.polish_episodes,
             cfg.polish_rounds,
             episodes,
-        )
-        .map_err(anyhow::Error::msg)?;
+        )?;
         eval = crate::sim::rollout::evaluate(
             trainer.plant(),
             &polished,

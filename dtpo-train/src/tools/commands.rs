@@ -396,7 +396,7 @@ pub fn fly(req: &FlyRequest<'_>) -> Result<()> {
             l.plant.id()
         ),
         (Some(l), _) => l.plant.clone(),
-        (None, env) => crate::sim::registry::make(env.unwrap_or("Pendulum-v1")).map_err(anyhow::Error::msg)?,
+        (None, env) => crate::sim::registry::make(env.unwrap_or("Pendulum-v1"))?,
     };
     let starts = match req.initial_states {
         Some(file) => read_initial_states(file, plant.as_ref())?,
