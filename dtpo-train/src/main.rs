@@ -170,10 +170,8 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
 fn train(args: TrainArgs) -> Result<()> {
     // From here on SIGINT/SIGTERM stop the run after an iteration's checkpoint.
     let stop = dtpo_train::tools::signals::stop_on_signals()?;
-    let resuming_distill = args
-        .resume
-        .as_deref()
-        .is_some_and(dtpo_train::store::distill_run::is_distill_run);
+    let resumed = args.resume.as_deref().and_then(run_kind);
+    let resuming_distill = resumed == Some(RunKind::Distill);
     if resuming_distill || (args.resume.is_none() && args.algo == Some(cli::AlgoArg::Viper)) {
         let dir = args
             .resume
@@ -194,7 +192,7 @@ fn train(args: TrainArgs) -> Result<()> {
             &stop,
         );
     }
-    let resuming_baseline = args.resume.as_deref().and_then(run_kind) == Some(RunKind::Baseline);
+    let resuming_baseline = resumed == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
         return train_baseline(&args, &stop);
     }

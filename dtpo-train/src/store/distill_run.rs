@@ -20,7 +20,8 @@ use crate::sim::failure::catch_plant_failure;
 use crate::sim::registry;
 use crate::sim::rollout::{evaluate, final_start_states};
 use crate::store::artifacts::{document, write_atomic};
-use crate::store::lock::{DirLock, Locked};
+use crate::store::layout::{RunKind, run_kind};
+use crate::store::lock::{DirLock, Locked, claim_new_run_dir};
 use crate::store::run::{CONFIG, METRICS, TREE};
 use crate::store::stop::{StopFlag, Stopped};
 use crate::store::summary::SUMMARY;
@@ -30,7 +31,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The resumable state of a distillation run.
-pub const CHECKPOINT: &str = "distill-checkpoint.bin";
+pub const CHECKPOINT: &str = crate::store::layout::DISTILL_CHECKPOINT;
 /// Where a teacher trained in the same command lives, inside the run directory.
 pub const TEACHER: &str = "teacher";
 /// The columns of `metrics.csv`.
@@ -43,11 +44,6 @@ pub struct DistillRun {
     pub distiller: Distiller,
     /// The teacher's run directory (`None`: `DIR/teacher`, trained first).
     pub teacher: Option<PathBuf>,
-}
-
-/// True when `dir` holds a distillation run.
-pub fn is_distill_run(dir: &Path) -> bool {
-    dir.join(CHECKPOINT).is_file()
 }
 
 /// The trained RPO/PPO teacher in `dir`, checked to be for `env_id`.
@@ -93,24 +89,14 @@ fn save_checkpoint(dir: &Path, cp: &DistillCheckpoint) -> Result<()> {
 /// Starts a distillation in `dir` (which must hold no run) on the registered plant
 /// `config.env_id`; a given teacher is checked before anything is written.
 pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Result<Locked<DistillRun>> {
-    let refuse = || -> Result<()> {
-        if is_distill_run(dir) || crate::store::layout::run_kind(dir).is_some() {
-            bail!(
-                "{}: already holds a run; continue it with --resume {0}, or choose another --out",
-                dir.display()
-            );
+    let (distiller, lock) = claim_new_run_dir(dir, || {
+        if let Some(t) = &teacher {
+            load_teacher(t, &config.env_id)?;
         }
-        Ok(())
-    };
-    refuse()?;
-    if let Some(t) = &teacher {
-        load_teacher(t, &config.env_id)?;
-    }
-    let plant = registry::make(&config.env_id)?;
-    let distiller = Distiller::new(config, plant)?;
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let lock = DirLock::acquire(dir)?;
-    refuse()?;
+        let plant = registry::make(&config.env_id)?;
+        Ok(Distiller::new(config, plant)?)
+    })?
+    .into_parts();
     let teacher = teacher.map(|t| std::path::absolute(&t).unwrap_or(t));
     let cfg = json!({"algo": "viper", "distill": distiller.config(), "teacher": teacher});
     write_atomic(
@@ -126,7 +112,7 @@ pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Res
 /// Reopens the distillation in `dir`; metrics rows after the checkpoint are dropped.
 pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
     let path = dir.join(CHECKPOINT);
-    if !path.is_file() {
+    if run_kind(dir) != Some(RunKind::Distill) {
         bail!("{}: holds no distillation run", dir.display());
     }
     let lock = DirLock::acquire(dir)?;
@@ -169,7 +155,7 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
     if tdir.join(SUMMARY).is_file() {
         return Ok(tdir);
     }
-    let trainer = if crate::store::layout::run_kind(&tdir).is_some() {
+    let trainer = if run_kind(&tdir).is_some() {
         crate::store::baseline_run::resume(&tdir)?
     } else {
         let plant = registry::make(&config.env_id)?;

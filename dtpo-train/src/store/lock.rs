@@ -9,7 +9,7 @@
 //! file after locking, so that a refused process can say who holds it. The file is never removed
 //! (removing a lock file while another process waits on it would let two hold "the" lock).
 //!
-//! Both kinds of run start through [`claim_new_run_dir`]: refuse a directory holding a run, build
+//! Every kind of run starts through [`claim_new_run_dir`]: refuse a directory holding a run, build
 //! the trainer, create, lock, refuse again.
 
 use anyhow::Context as _;
