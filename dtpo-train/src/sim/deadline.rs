@@ -4,7 +4,7 @@
 //!
 //! The bridge's stdout is read frame by frame (`u32` length, status byte, payload), each read
 //! preceded by a `poll(2)` that waits at most until the request's deadline
-//! ([`FrameReader::recv`]); past it the bridge is killed.
+//! (`FrameReader::recv`, internal to the crate); past it the bridge is killed.
 //!
 //! The deadline is [`GymOptions::timeout`]: given to
 //! [`GymPlant::spawn_with`](crate::sim::gym::GymPlant::spawn_with), or else the process-wide
