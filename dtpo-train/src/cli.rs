@@ -365,8 +365,9 @@ pub struct TrainArgs {
     /// RPO: uniform noise ±alpha on the mean during the update.
     #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
     pub rpo_alpha: Option<f64>,
-    /// The teacher's RPO/PPO run directory [default: PPO trained first in DIR/teacher].
-    #[arg(long, value_name = "DIR", help_heading = "Distillation (--algo viper)")]
+    /// The teacher: an RPO/PPO run directory, or a tree (a tree.json, or a run directory holding
+    /// one) of a discrete plant, improved by rollouts [default: PPO trained first in DIR/teacher].
+    #[arg(long, value_name = "DIR|TREE", help_heading = "Distillation (--algo viper)")]
     pub teacher: Option<PathBuf>,
     /// The algorithm of a teacher trained first [default: ppo on discrete actions, rpo (1 M
     /// steps) on a box].

@@ -49,6 +49,14 @@ pub trait Teacher {
     fn weight(&mut self, _obs: &[f32]) -> f64 {
         1.0
     }
+
+    /// The label (into `action`) and the weight of the state `plant` is in, whose observation
+    /// is `obs`. A teacher that looks ahead from the state itself ([`RolloutTeacher`])
+    /// overrides this; the others label from the observation alone.
+    fn label(&mut self, _plant: &dyn Plant, obs: &[f32], action: &mut [f32]) -> f64 {
+        self.action(obs, action);
+        self.weight(obs)
+    }
 }
 
 /// Any closure writing the action is a teacher with unit weights.
@@ -360,8 +368,7 @@ impl Distiller {
         let (mut returns, mut ret) = (Vec::new(), 0.0);
         env.reset(&mut rng, &mut obs);
         for _ in 0..cfg.steps_per_iteration {
-            teacher.action(&obs, &mut label);
-            let w = teacher.weight(&obs);
+            let w = teacher.label(env.as_ref(), &obs, &mut label);
             self.state.obs.extend_from_slice(&obs);
             self.state.labels.extend_from_slice(&label);
             self.state.weights.push(if w.is_finite() { w.max(0.0) } else { 0.0 });
@@ -514,6 +521,8 @@ impl Distiller {
         }
     }
 }
+
+pub mod rollout;
 
 #[cfg(test)]
 mod tests;

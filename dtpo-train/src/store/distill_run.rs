@@ -6,17 +6,23 @@
 //! The teacher is an RPO/PPO run directory ([`crate::store::baseline_run`]): the one given
 //! (`--teacher DIR`), or `DIR/teacher`, trained by [`run_to_end_or_stop`] first with CleanRL's
 //! defaults for the plant (`ppo.py` on discrete actions, RPO for 1 M steps on a box), itself
-//! checkpointed and resumed like any baseline run. A teacher that is missing, was trained on
-//! another plant, or whose checkpoint does not decode is an [`Error`] naming it.
+//! checkpointed and resumed like any baseline run. Or it is a tree (`--teacher TREE.json`, or a
+//! run directory holding a `tree.json` and no neural checkpoint) on a plant with discrete
+//! actions: the tree improved by rollouts ([`RolloutTeacher`]). Its bytes are copied into the run
+//! as [`TEACHER_TREE`] before the first iteration, so a resumed run reads the same teacher
+//! whatever happened to the original file. A teacher that is missing, was trained on another
+//! plant, or whose checkpoint or tree does not read is an [`Error`] naming it.
 //!
 //! Like the other runs: the directory is locked by the value [`start`] and [`resume`] return,
 //! the loop stops after a checkpoint when asked, and a failed plant is an error.
 
 use crate::algo::baselines::{BaselineConfig, BaselineTrainer, Variant};
-use crate::algo::distill::{BaselineTeacher, DistillCheckpoint, DistillConfig, DistillMetrics, Distiller};
+use crate::algo::distill::rollout::RolloutTeacher;
+use crate::algo::distill::{BaselineTeacher, DistillCheckpoint, DistillConfig, DistillMetrics, Distiller, Teacher};
 use crate::algo::refine::{RefineOptions, refine_on};
 use crate::error::Error;
 use crate::sim::failure::catch_plant_failure;
+use crate::sim::plant::Plant;
 use crate::sim::registry;
 use crate::sim::rollout::{evaluate, final_start_states};
 use crate::store::artifacts::{document, write_atomic};
@@ -34,6 +40,8 @@ use std::path::{Path, PathBuf};
 pub const CHECKPOINT: &str = crate::store::layout::DISTILL_CHECKPOINT;
 /// Where a teacher trained in the same command lives, inside the run directory.
 pub const TEACHER: &str = "teacher";
+/// The copy of a tree teacher, inside the run directory.
+pub const TEACHER_TREE: &str = "teacher-tree.json";
 /// The columns of `metrics.csv`.
 pub const HEADER: &str = "iteration,samples,selection_return,agreement,driver_return";
 
@@ -72,6 +80,39 @@ pub fn load_teacher(dir: &Path, env_id: &str) -> Result<BaselineTrainer, Error> 
         .map_err(|e| Error::Checkpoint(format!("teacher {d}: {e}")))
 }
 
+/// The tree file a `--teacher` path names, if it names a tree rather than a neural run: a file,
+/// or a directory with a `tree.json` and no RPO/PPO checkpoint.
+pub fn teacher_tree_file(path: &Path) -> Option<PathBuf> {
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    let neural = path.join(crate::store::layout::BASELINE_CHECKPOINT).exists();
+    (path.is_dir() && !neural && path.join(TREE).is_file()).then(|| path.join(TREE))
+}
+
+/// The tree teacher in the file `path`, checked to be a tree for `plant` with discrete actions.
+pub fn load_tree_teacher(path: &Path, plant: &dyn Plant) -> Result<RolloutTeacher, Error> {
+    let p = path.display();
+    let bytes = std::fs::read(path).map_err(|e| Error::Checkpoint(format!("teacher {p}: {e}")))?;
+    let doc = dtpo_core::format::read_tree_json(&bytes, dtpo_core::format::ReadOptions::default())
+        .map_err(|e| Error::Checkpoint(format!("teacher {p}: {e}")))?;
+    if doc.env != plant.id() {
+        return Err(Error::Plant(format!(
+            "teacher {p}: a tree for {}, not for {}",
+            doc.env,
+            plant.id()
+        )));
+    }
+    let loaded = crate::store::artifacts::read_policy_for(path, doc, plant.clone_box())
+        .map_err(|e| Error::Checkpoint(format!("teacher {e:#}")))?;
+    if loaded.encoding.is_some() {
+        return Err(Error::Plant(format!(
+            "teacher {p}: a tree on fixed-point inputs cannot teach (its rollouts would see other observations than its own)"
+        )));
+    }
+    RolloutTeacher::new(plant, loaded.policy).map_err(|e| Error::Plant(format!("teacher {p}: {e}")))
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |source| Error::Io {
         path: path.to_path_buf(),
@@ -89,16 +130,24 @@ fn save_checkpoint(dir: &Path, cp: &DistillCheckpoint) -> Result<()> {
 /// Starts a distillation in `dir` (which must hold no run) on the registered plant
 /// `config.env_id`; a given teacher is checked before anything is written.
 pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Result<Locked<DistillRun>> {
+    let tree_teacher = teacher.as_deref().and_then(teacher_tree_file);
     let (distiller, lock) = claim_new_run_dir(dir, || {
-        if let Some(t) = &teacher {
-            load_teacher(t, &config.env_id)?;
-        }
         let plant = registry::make(&config.env_id)?;
+        match (&teacher, &tree_teacher) {
+            (_, Some(tree)) => drop(load_tree_teacher(tree, plant.as_ref())?),
+            (Some(t), None) => drop(load_teacher(t, &config.env_id)?),
+            (None, None) => {}
+        }
         Ok(Distiller::new(config, plant)?)
     })?
     .into_parts();
+    if let Some(tree) = &tree_teacher {
+        let bytes = std::fs::read(tree).map_err(io(tree))?;
+        write_atomic(&dir.join(TEACHER_TREE), &bytes).map_err(io(&dir.join(TEACHER_TREE)))?;
+    }
     let teacher = teacher.map(|t| std::path::absolute(&t).unwrap_or(t));
-    let cfg = json!({"algo": "viper", "distill": distiller.config(), "teacher": teacher});
+    let kind = if tree_teacher.is_some() { "rollout" } else { "neural" };
+    let cfg = json!({"algo": "viper", "distill": distiller.config(), "teacher": teacher, "teacher_kind": kind});
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(&cfg)? + "\n").as_bytes(),
@@ -199,17 +248,29 @@ fn run_locked(
     let DistillRun { mut distiller, teacher } = run;
     let clock = std::time::Instant::now();
     let cfg = distiller.config().clone();
-    let teacher_dir = match teacher {
-        Some(t) => t,
-        None => train_teacher(dir, &cfg, stop)?,
+    let tree_file = dir.join(TEACHER_TREE);
+    let (teacher_dir, trainer, mut rollout) = if tree_file.is_file() {
+        let t = load_tree_teacher(&tree_file, distiller.plant())?;
+        (teacher.unwrap_or_else(|| tree_file.clone()), None, Some(t))
+    } else {
+        let teacher_dir = match teacher {
+            Some(t) => t,
+            None => train_teacher(dir, &cfg, stop)?,
+        };
+        let trainer = load_teacher(&teacher_dir, &cfg.env_id)?;
+        (teacher_dir, Some(trainer), None)
     };
-    let trainer = load_teacher(&teacher_dir, &cfg.env_id)?;
-    let mut teacher = BaselineTeacher::new(&trainer);
+    let mut neural = trainer.as_ref().map(BaselineTeacher::new);
+    let teacher: &mut dyn Teacher = match (&mut rollout, &mut neural) {
+        (Some(r), _) => r,
+        (None, Some(n)) => n,
+        (None, None) => unreachable!("a distillation has a tree or a neural teacher"),
+    };
     let mut metrics = std::fs::OpenOptions::new()
         .append(true)
         .open(dir.join(METRICS))
         .map_err(io(&dir.join(METRICS)))?;
-    while let Some(m) = distiller.step(&mut teacher) {
+    while let Some(m) = distiller.step(teacher) {
         writeln!(
             metrics,
             "{},{},{},{},{}",
@@ -249,15 +310,26 @@ fn run_locked(
     };
     let finals = final_start_states(plant, cfg.seed, cfg.evaluation_rollouts);
     let eval = evaluate(plant, &policy, None, &finals, 0.99);
-    let teacher_summary: Option<serde_json::Value> = std::fs::read_to_string(teacher_dir.join(SUMMARY))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok());
-    let teacher_note = json!({
-        "dir": teacher_dir,
-        "algo": teacher_summary.as_ref().and_then(|s| s.get("algo").cloned()),
-        "mean_return": teacher_summary.as_ref().and_then(|s| s.get("mean_return").cloned()),
-        "wall_seconds": teacher_summary.as_ref().and_then(|s| s.get("wall_seconds").cloned()),
-    });
+    let teacher_note = if rollout.is_some() {
+        // The tree's own held-out figure, where its tree.json records one.
+        let tree: Option<serde_json::Value> = std::fs::read_to_string(&tree_file)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        let final_return = tree
+            .as_ref()
+            .and_then(|t| t.pointer("/training/final_evaluation/mean_return").cloned());
+        json!({"dir": teacher_dir, "algo": "rollout", "tree": TEACHER_TREE, "tree_mean_return": final_return})
+    } else {
+        let teacher_summary: Option<serde_json::Value> = std::fs::read_to_string(teacher_dir.join(SUMMARY))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        json!({
+            "dir": teacher_dir,
+            "algo": teacher_summary.as_ref().and_then(|s| s.get("algo").cloned()),
+            "mean_return": teacher_summary.as_ref().and_then(|s| s.get("mean_return").cloned()),
+            "wall_seconds": teacher_summary.as_ref().and_then(|s| s.get("wall_seconds").cloned()),
+        })
+    };
     let seed = cfg.seed;
     let final_evaluation = json!({
         "episodes": cfg.evaluation_rollouts, "mean_return": eval.mean_return(), "sem_return": eval.sem_return(),

@@ -100,3 +100,100 @@ fn a_bad_teacher_is_refused_with_one_line_naming_it() {
         "{e}"
     );
 }
+
+/// MountainCar's "push the way it moves" as a tree.json in `path`.
+fn tree_teacher(path: &Path) {
+    use dtpo_core::tree::{LeafKind, Node, OwnedTree};
+    let plant = registry::make("MountainCar-v0").unwrap();
+    let nodes = vec![
+        Node::split(1, 0.0, 1, 2),
+        Node::Leaf { leaf: 0 },
+        Node::Leaf { leaf: 1 },
+    ];
+    let tree = OwnedTree::new(
+        2,
+        LeafKind::Discrete { n_actions: 3 },
+        nodes,
+        vec![0.8, 0.1, 0.1, 0.1, 0.1, 0.8],
+    )
+    .unwrap();
+    let policy = crate::sim::policy::Policy::Discrete {
+        tree,
+        commands: vec![vec![0.0], vec![1.0], vec![2.0]],
+    };
+    let doc = document(plant.as_ref(), &policy, None, &[], serde_json::Map::new());
+    std::fs::write(path, doc.to_json()).unwrap();
+}
+
+fn mountain_car_config() -> DistillConfig {
+    DistillConfig {
+        env_id: "MountainCar-v0".into(),
+        max_leaf_nodes: 4,
+        ..config()
+    }
+}
+
+#[test]
+fn a_tree_teacher_is_copied_into_the_run_and_resumes_from_the_copy() {
+    let root = tempfile::tempdir().unwrap();
+    let teacher = root.path().join("velocity.json");
+    tree_teacher(&teacher);
+    let whole = root.path().join("whole");
+    let run = start(mountain_car_config(), Some(teacher.clone()), &whole).unwrap();
+    let summary = run_to_end_or_stop(run, &whole, &mut |_| {}, &StopFlag::new()).unwrap();
+    assert_eq!(summary["teacher"]["algo"], "rollout");
+    assert_eq!(
+        std::fs::read(whole.join(TEACHER_TREE)).unwrap(),
+        std::fs::read(&teacher).unwrap()
+    );
+
+    let parts = root.path().join("parts");
+    let run = start(mountain_car_config(), Some(teacher.clone()), &parts).unwrap();
+    let stop = StopFlag::new();
+    stop.stop(15);
+    assert!(run_to_end_or_stop(run, &parts, &mut |_| {}, &stop).is_err());
+    // The original may go away: the run reads its own copy.
+    std::fs::remove_file(&teacher).unwrap();
+    let run = resume(&parts).unwrap();
+    run_to_end_or_stop(run, &parts, &mut |_| {}, &StopFlag::new()).unwrap();
+    assert_eq!(files(&whole), files(&parts));
+}
+
+#[test]
+fn a_tree_teacher_for_another_plant_or_continuous_actions_is_refused() {
+    let root = tempfile::tempdir().unwrap();
+    let teacher = root.path().join("velocity.json");
+    tree_teacher(&teacher);
+    let out = root.path().join("out");
+    // A MountainCar tree cannot teach CartPole.
+    let e = start(config(), Some(teacher.clone()), &out).unwrap_err();
+    let e = format!("{e:#}");
+    assert!(
+        e.contains("a tree for MountainCar-v0, not for CartPole-v1") && !e.contains('\n'),
+        "{e}"
+    );
+    assert!(!out.exists(), "nothing is written for a bad teacher");
+
+    // A tree on a plant with a box of actions has no actions to compare.
+    let plant = registry::make("MountainCarContinuous-v0").unwrap();
+    let policy = crate::sim::policy::Policy::initial_continuous(2, vec![-1.0], vec![1.0]);
+    let doc = document(plant.as_ref(), &policy, None, &[], serde_json::Map::new());
+    let continuous = root.path().join("continuous.json");
+    std::fs::write(&continuous, doc.to_json()).unwrap();
+    let c = DistillConfig {
+        env_id: "MountainCarContinuous-v0".into(),
+        ..config()
+    };
+    let e = format!("{:#}", start(c, Some(continuous), &out).unwrap_err());
+    assert!(e.contains("discrete actions") && !e.contains('\n'), "{e}");
+
+    // A truncated tree.json names the file.
+    let bytes = std::fs::read(&teacher).unwrap();
+    std::fs::write(&teacher, &bytes[..bytes.len() / 2]).unwrap();
+    let e = format!(
+        "{:#}",
+        start(mountain_car_config(), Some(teacher.clone()), &out).unwrap_err()
+    );
+    assert!(e.contains("velocity.json") && !e.contains('\n'), "{e}");
+    assert!(!out.exists());
+}
