@@ -317,3 +317,49 @@ pub fn fly_over(
     link.finish()?;
     Ok(report)
 }
+
+#[cfg(all(test, unix))]
+mod tests {
+    use super::*;
+    use dtpo_core::wire::Commands;
+    use std::os::unix::fs::PermissionsExt;
+
+    /// The microbit's firmware sends one `0x00` at start-up (its UART's second priming write,
+    /// docs/cortex-m.md): an empty COBS frame, which the rig must skip, not take for an answer
+    /// (it would not decode). A stand-in firmware sends that byte, then one answer.
+    #[test]
+    fn a_lone_delimiter_is_no_answer() {
+        let dir = tempfile::tempdir().unwrap();
+        let answer = Commands {
+            seq: 7,
+            commands: &[0.5],
+            status: Status::Ok,
+            errors: 0,
+        };
+        let (mut scratch, mut buf) = ([0u8; 64], [0u8; 64]);
+        let mut bytes = vec![0u8];
+        bytes.extend_from_slice(wire::encode_with(&answer, &mut scratch, &mut buf).unwrap());
+        std::fs::write(dir.path().join("answers.bin"), &bytes).unwrap();
+        let firmware = dir.path().join("firmware.sh");
+        std::fs::write(
+            &firmware,
+            "#!/bin/sh\ncat \"$(dirname \"$0\")/answers.bin\"\nexec cat > /dev/null\n",
+        )
+        .unwrap();
+        std::fs::set_permissions(&firmware, std::fs::Permissions::from_mode(0o755)).unwrap();
+
+        let mut link = Link::spawn(&Transport::Process, &firmware).unwrap();
+        let mut commands = [0.0f32];
+        let got = link.answer(&mut commands).unwrap();
+        assert_eq!(
+            got,
+            Answer {
+                seq: 7,
+                status: Status::Ok,
+                errors: 0
+            }
+        );
+        assert_eq!(commands, [0.5]);
+        link.finish().unwrap();
+    }
+}
