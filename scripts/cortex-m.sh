@@ -8,7 +8,8 @@
 #            (thumbv6m-none-eabi, QEMU microbit) and the Cortex-M4F (thumbv7em-none-eabihf, QEMU
 #            mps2-an386), run on their threshold probes and >= 100 000 random inputs; every output
 #            must equal dtpo-core's interpreter bit for bit (the policy alone, built by rustc 1.63)
-#   fly      the whole firmware (firmware-example/cortex-m: cargo, cortex-m-rt) in QEMU, flown by
+#   fly      the whole firmware (firmware-example/cortex-m: cargo, cortex-m-rt; its profile `fly`, the
+#            release profile without LTO, built beside the check) in QEMU, flown by
 #            `dtpo-train fly --qemu` over the UART, $DTPO_CM_EPISODES (100) episodes per build,
 #            every return bit-equal to dtpo-train eval: Pendulum act and act_fixed on M4F and M0,
 #            the planar arm on the M4F, CartPole on the M0; then 10 % corrupted frames on both
@@ -197,13 +198,12 @@ setup_new_rust() {
   "$NEW_RUST/rustc" --version > /dev/null || die "$NEW_RUST/rustc does not run (apt-get install libllvm22)"
 }
 
-# fw_cargo CORE ARGS...: cargo 1.96 in the firmware's workspace.
+# fw_cargo DIR ARGS...: cargo 1.96 in the firmware's workspace, target directory $OUT/fw/DIR.
 FW=$ROOT/firmware-example/cortex-m
-# One target directory per core, so that the two cores' builds can run side by side.
 fw_cargo() {
-  local core=$1
+  local dir=$1
   shift
-  (cd "$FW" && RUSTC_BOOTSTRAP=1 RUSTC=$NEW_RUST/rustc CARGO_TARGET_DIR=$OUT/fw/$core \
+  (cd "$FW" && RUSTC_BOOTSTRAP=1 RUSTC=$NEW_RUST/rustc CARGO_TARGET_DIR=$OUT/fw/$dir \
     LD_LIBRARY_PATH=$NEW_RUST_LIB "$NEW_RUST/usr/bin/cargo" "$@")
 }
 
@@ -221,70 +221,94 @@ BUILDS=(
 NOISY=(m4f-pendulum-act m4f-pendulum-act_fixed m0-pendulum-act m0-pendulum-act_fixed m0-cartpole)
 declare -A BIN=([m0]=microbit [m4f]=mps2-an386)
 
-# build_fw NAME CORE FEATURES [MORE-FEATURES]: $OUT/bin/NAME.elf
+# build_fw PROFILE NAME CORE FEATURES [MORE-FEATURES]: $OUT/bin/NAME.elf. Profile `release` (what
+# ships, and what `sizes` measures: fat LTO, one codegen unit) builds in one target directory per
+# core; `fly` (the same without LTO, firmware-example/cortex-m/Cargo.toml) in one for both, so
+# that the build scripts' host dependencies (syn, serde_derive, dtpo-codegen...), about half of a
+# cold build, compile once.
 build_fw() {
-  local name=$1 core=$2 features=$3 more=${4:-} feat
+  local profile=$1 name=$2 core=$3 features=$4 more=${5:-} feat dir
   feat=$(echo "${features#-},$more" | sed 's/^,//; s/,$//')
-  fw_cargo "$core" build -q --release --bin "${BIN[$core]}" --target "${TARGET[$core]}" \
-    -Zbuild-std=core -Zbuild-std-features=compiler-builtins-mem ${feat:+--features "$feat"}
+  dir=$core
+  [ "$profile" = release ] || dir=$profile
+  fw_cargo "$dir" build -q --profile "$profile" --bin "${BIN[$core]}" --target "${TARGET[$core]}" \
+    -Zbuild-std=core -Zbuild-std-features=compiler-builtins-mem ${feat:+--features "$feat"} || return 1
   mkdir -p "$OUT/bin"
-  cp "$OUT/fw/$core/${TARGET[$core]}/release/${BIN[$core]}" "$OUT/bin/$name.elf"
+  cp "$OUT/fw/$dir/${TARGET[$core]}/$profile/${BIN[$core]}" "$OUT/bin/$name.elf"
 }
 
-# build_flown: every build of BUILDS, each core's in turn, the two cores side by side (started in
-# the background before the policy check when both run: that check is one process at a time).
+# build_flown: every build of BUILDS in the `fly` profile, one core after the other (one target
+# directory: the second core reuses the first's host artifacts; cargo keeps both host cores busy).
+# Each core's exit status goes to $OUT/fly-build.CORE.rc as soon as its builds are done, so that
+# its flights can start while the other core's firmware still builds.
 build_flown() {
-  local core line name c features pids=() pid failed=0 start=$SECONDS
-  for core in "${CORES[@]}"; do
-    (
-      for line in "${BUILDS[@]}"; do
-        read -r name c features _ <<< "$line"
-        if [ "$c" = "$core" ]; then build_fw "$name" "$c" "$features"; fi
-      done
-    ) &
-    pids+=($!)
+  local core line name c features rc start=$SECONDS
+  rm -f "$OUT"/fly-build.*.rc
+  for core in "${CORES_FLOWN[@]}"; do
+    rc=0
+    for line in "${BUILDS[@]}"; do
+      read -r name c features _ <<< "$line"
+      if [ "$c" = "$core" ]; then build_fw fly "$name" "$c" "$features" || { rc=1; break; }; fi
+    done
+    echo "the $core firmware builds: done at $((SECONDS - start)) s"
+    echo $rc > "$OUT/fly-build.$core.rc"
+    [ $rc = 0 ] || return 1
   done
-  for pid in "${pids[@]}"; do wait "$pid" || failed=1; done
-  [ $failed = 0 ] || die "a firmware build failed"
   echo "the firmware builds: $((SECONDS - start)) s"
 }
+# The M4F's first: its flights sleep in `wfi` between bytes, so they fly beside the M0's builds
+# at little cost; the M0's poll.
+CORES_FLOWN=(m4f m0)
 FLY_BUILD_PID=
 
 DTPO_TRAIN=$ROOT/target/debug/dtpo-train
 PLANAR_ARM=$ROOT/target/debug/planar-arm
 do_fly() {
   step "fly: the whole firmware on the emulated M4F and M0 over the UART, $EPISODES episodes per build"
-  local start=$SECONDS line name core features tree seed
-  if [ -n "$FLY_BUILD_PID" ]; then
-    wait "$FLY_BUILD_PID" || { cat "$OUT/fly-build.log"; die "fly: a firmware build failed"; }
-    cat "$OUT/fly-build.log"
-  else
-    build_flown
-  fi
+  local start=$SECONDS line name core features tree seed c
+  [ -n "$FLY_BUILD_PID" ] || build_flown
   # The flights wait on QEMU's UART more than they compute (the M4F firmware sleeps in `wfi`
   # between bytes; the M0's polls), so they run side by side; each writes its own log. Then each
   # again, shorter, with a tenth of the frames damaged on the way (as the x86 firmware's test
-  # does): every intact frame must still be answered with the policy's command.
+  # does): every intact frame must still be answered with the policy's command. A core's flights
+  # start as soon as its firmware is built.
   local pids=() logs=() names=() noisy=()
-  for line in "${BUILDS[@]}"; do
-    read -r name core features tree seed <<< "$line"
-    names+=("$name") noisy+=(0) logs+=("$OUT/bin/$name.fly.txt")
-    if [ "$features" = arm ]; then
-      # The arm is not a registered plant: its own binary flies it, through the same rig.
-      "$PLANAR_ARM" fly --qemu "${MACHINE[$core]}" --episodes "$EPISODES" "$OUT/bin/$name.elf" "$tree" \
-        > "${logs[-1]}" 2>&1 &
-    else
-      "$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" --tree "$tree" \
-        --episodes "$EPISODES" --seed "$seed" > "${logs[-1]}" 2>&1 &
+  for c in "${CORES_FLOWN[@]}"; do
+    while [ ! -f "$OUT/fly-build.$c.rc" ]; do
+      kill -0 "$FLY_BUILD_PID" 2> /dev/null || break
+      sleep 1
+    done
+    if [ "$(cat "$OUT/fly-build.$c.rc" 2> /dev/null)" != 0 ]; then
+      wait "${pids[@]}" 2> /dev/null || true
+      cat "$OUT/fly-build.log" 2> /dev/null || true
+      die "fly: a firmware build failed"
     fi
-    pids+=($!)
-    if [[ " ${NOISY[*]} " == *" $name "* ]]; then
-      names+=("$name noise") noisy+=(1) logs+=("$OUT/bin/$name.noise.txt")
-      "$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" --tree "$tree" \
-        --episodes 10 --seed "$seed" --noise 0.1 > "${logs[-1]}" 2>&1 &
+    for line in "${BUILDS[@]}"; do
+      read -r name core features tree seed <<< "$line"
+      [ "$core" = "$c" ] || continue
+      names+=("$name") noisy+=(0) logs+=("$OUT/bin/$name.fly.txt")
+      if [ "$features" = arm ]; then
+        # The arm is not a registered plant: its own binary flies it, through the same rig.
+        "$PLANAR_ARM" fly --qemu "${MACHINE[$core]}" --episodes "$EPISODES" "$OUT/bin/$name.elf" "$tree" \
+          > "${logs[-1]}" 2>&1 &
+      else
+        "$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" --tree "$tree" \
+          --episodes "$EPISODES" --seed "$seed" > "${logs[-1]}" 2>&1 &
+      fi
       pids+=($!)
-    fi
+      if [[ " ${NOISY[*]} " == *" $name "* ]]; then
+        names+=("$name noise") noisy+=(1) logs+=("$OUT/bin/$name.noise.txt")
+        "$DTPO_TRAIN" fly --qemu "${MACHINE[$core]}" --firmware "$OUT/bin/$name.elf" --tree "$tree" \
+          --episodes 10 --seed "$seed" --noise 0.1 > "${logs[-1]}" 2>&1 &
+        pids+=($!)
+      fi
+    done
   done
+  if [ -n "$FLY_BUILD_PID" ]; then
+    wait "$FLY_BUILD_PID" || { cat "$OUT/fly-build.log"; die "fly: a firmware build failed"; }
+    cat "$OUT/fly-build.log"
+    FLY_BUILD_PID=
+  fi
   local i failed=0
   for i in "${!pids[@]}"; do
     if ! wait "${pids[$i]}"; then failed=1; fi
@@ -328,9 +352,9 @@ do_sizes() {
       features=-
       [ "$variant" = act_fixed ] && features=fixed-policy
       name=$core-$variant
-      build_fw "$name" "$core" "$features"
-      DTPO_POLICY=$dir/three-split.rs build_fw "$name-base" "$core" "$features"
-      DTPO_FRAMES=$dir/frames.bin build_fw "$name-measure" "$core" "$features" measure
+      build_fw release "$name" "$core" "$features"
+      DTPO_POLICY=$dir/three-split.rs build_fw release "$name-base" "$core" "$features"
+      DTPO_FRAMES=$dir/frames.bin build_fw release "$name-measure" "$core" "$features" measure
       log=$dir/$name-measure.txt
       timeout 300 qemu-system-arm -M "${MACHINE[$core]}" -display none -monitor none -serial null \
         -semihosting-config enable=on,target=native -icount shift=$ICOUNT_SHIFT,sleep=off \
