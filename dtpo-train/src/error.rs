@@ -74,13 +74,6 @@ impl Error {
     }
 }
 
-/// The library's functions that still return `String` errors take a typed one with `?`.
-impl From<Error> for String {
-    fn from(e: Error) -> String {
-        e.to_string()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

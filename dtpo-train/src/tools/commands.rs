@@ -311,48 +311,118 @@ fn path_margin(doc: &TreeDocument, x: &[f32]) -> f64 {
     m
 }
 
-/// `dtpo-train polish`: coordinate search on the leaf means; writes the tree with the final
-/// evaluation on held-out start states recorded beside the search's figures.
-pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize) -> Result<()> {
+/// A tree a tuning command (`polish`, `polish --thresholds`, a route's refinement stage) read,
+/// with the lock of the directory it writes into: the output's directory is locked while it is
+/// a run directory, so that no other process writes it meanwhile.
+pub(crate) struct TuneInput {
+    /// The tree read.
+    pub(crate) loaded: LoadedTree,
+    /// The output directory's lock (`None`: not a run directory).
+    pub(crate) lock: Option<crate::store::lock::DirLock>,
+}
+
+/// The preamble of every tuning command: locks `out`'s directory if it is a run directory, then
+/// reads `tree`.
+pub(crate) fn tune_input(tree: &Path, out: &Path) -> Result<TuneInput> {
     // Into a run directory only while no other process writes it.
     let out_dir = out
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let _lock = crate::store::lock::lock_if_run_dir(out_dir)?;
-    let LoadedTree {
-        policy,
-        encoding,
-        plant,
-        doc,
-    } = read_policy(tree)?;
-    let (polished, report) =
-        crate::algo::polish::polish(plant.as_ref(), &policy, encoding, seed, episodes, rounds, 1000)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
-    let mut training = doc.training.clone();
-    training.insert(
-        "polish".into(),
-        json!({
-            "source": tree.display().to_string(),
-            "search_episodes": episodes, "search_seed": seed, "rounds": rounds,
-            "search_return_before": report.search_before, "search_return_after": report.search_after,
-            "moves": report.moves, "evaluations": report.evaluations,
-        }),
-    );
+    let lock = crate::store::lock::lock_if_run_dir(out_dir)?;
+    Ok(TuneInput {
+        loaded: read_policy(tree)?,
+        lock,
+    })
+}
+
+/// The held-out evaluation of a tuned tree: `episodes` final start states of `seed`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct FinalEvaluation {
+    /// Episodes.
+    pub episodes: usize,
+    /// Seed of their start states.
+    pub seed: u64,
+    /// Mean return.
+    pub mean_return: f64,
+    /// Its standard error.
+    pub sem_return: f64,
+}
+
+/// The postamble of every tuning command: `tuned` written to `out` as a tree.json with the
+/// source's training metadata, the tuning's `note` under `key`, and the held-out evaluation
+/// as its `final_evaluation`.
+pub(crate) fn write_tuned(
+    out: &Path,
+    source: &LoadedTree,
+    tuned: &Policy,
+    samples: &[u64],
+    (key, note): (&str, serde_json::Value),
+    eval: FinalEvaluation,
+) -> Result<()> {
+    let FinalEvaluation {
+        episodes,
+        seed,
+        mean_return,
+        sem_return,
+    } = eval;
+    let mut training = source.doc.training.clone();
+    training.insert(key.into(), note);
     training.insert(
         "final_evaluation".into(),
-        json!({"episodes": 1000, "mean_return": report.final_after, "sem_return": report.final_sem_after, "seed": seed,
-               "initial_states": format!("dtpo-train eval --seed {seed} --episodes 1000")}),
+        json!({"episodes": episodes, "mean_return": mean_return, "sem_return": sem_return, "seed": seed,
+               "initial_states": format!("dtpo-train eval --seed {seed} --episodes {episodes}")}),
     );
-    let samples = doc.samples.clone().unwrap_or_default();
-    let new_doc = crate::store::artifacts::document(plant.as_ref(), &polished, encoding, &samples, training);
-    crate::store::artifacts::write_atomic(out, new_doc.to_json().as_bytes())
-        .with_context(|| format!("{}", out.display()))?;
+    let doc = crate::store::artifacts::document(source.plant.as_ref(), tuned, source.encoding, samples, training);
+    crate::store::artifacts::write_atomic(out, doc.to_json().as_bytes()).with_context(|| format!("{}", out.display()))
+}
+
+/// The line a tuning command prints: where the tree went, the returns before and after on the
+/// held-out and the search start states, and the command's own counts (`extra`, an object).
+pub(crate) fn tuned_line(
+    out: &Path,
+    (final_before, final_after, final_sem_after): (f64, f64, f64),
+    (search_before, search_after): (f64, f64),
+    extra: serde_json::Value,
+) -> serde_json::Value {
+    let mut line = json!({"out": out.display().to_string(), "final_return_before": final_before,
+                          "final_return_after": final_after, "final_sem_after": final_sem_after,
+                          "search_return_before": search_before, "search_return_after": search_after});
+    if let (Some(line), serde_json::Value::Object(extra)) = (line.as_object_mut(), extra) {
+        line.extend(extra);
+    }
+    line
+}
+
+/// `dtpo-train polish`: coordinate search on the leaf means; writes the tree with the final
+/// evaluation on held-out start states recorded beside the search's figures.
+pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize) -> Result<()> {
+    let TuneInput { loaded, lock: _lock } = tune_input(tree, out)?;
+    let (polished, report) =
+        crate::algo::polish::polish(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, seed, episodes, rounds, 1000)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
+    let note = json!({
+        "source": tree.display().to_string(),
+        "search_episodes": episodes, "search_seed": seed, "rounds": rounds,
+        "search_return_before": report.search_before, "search_return_after": report.search_after,
+        "moves": report.moves, "evaluations": report.evaluations,
+    });
+    let samples = loaded.doc.samples.clone().unwrap_or_default();
+    let eval = FinalEvaluation {
+        episodes: 1000,
+        seed,
+        mean_return: report.final_after,
+        sem_return: report.final_sem_after,
+    };
+    write_tuned(out, &loaded, &polished, &samples, ("polish", note), eval)?;
     println!(
         "{}",
-        json!({"out": out.display().to_string(), "final_return_before": report.final_before, "final_return_after": report.final_after,
-               "final_sem_after": report.final_sem_after, "search_return_before": report.search_before,
-               "search_return_after": report.search_after, "moves": report.moves})
+        tuned_line(
+            out,
+            (report.final_before, report.final_after, report.final_sem_after),
+            (report.search_before, report.search_after),
+            json!({"moves": report.moves}),
+        )
     );
     Ok(())
 }

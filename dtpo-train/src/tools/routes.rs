@@ -3,11 +3,11 @@
 //! (distillation of a neural teacher, [`crate::store::distill_run`]).
 
 use crate::algo::distill::DistillConfig;
-use crate::algo::refine::{RefineOptions, refine};
-use crate::store::artifacts::{LoadedTree, read_policy};
+use crate::algo::refine::{RefineOptions, RefineReport, refine};
+use crate::tools::commands::{FinalEvaluation, TuneInput, tune_input, tuned_line, write_tuned};
 use crate::store::distill_run;
 use crate::store::stop::StopFlag;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -15,53 +15,79 @@ use std::path::{Path, PathBuf};
 /// the selection start states of `seed`, at most `budget` trees evaluated; writes the tree with
 /// the held-out evaluation (1000 final start states of `seed`) beside the search's figures.
 pub fn refine_tree(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize, budget: usize) -> Result<()> {
-    let out_dir = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let _lock = crate::store::lock::lock_if_run_dir(out_dir)?;
-    let LoadedTree {
-        policy,
-        encoding,
-        plant,
-        doc,
-    } = read_policy(tree)?;
+    let search = Search {
+        episodes,
+        seed,
+        rounds,
+        budget,
+    };
+    let (r, _) = refine_file(tree, &tree.display().to_string(), out, &search, 1000)?;
+    println!(
+        "{}",
+        tuned_line(
+            out,
+            (r.final_before, r.final_after, r.final_sem_after),
+            (r.search_before, r.search_after),
+            json!({"threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations}),
+        )
+    );
+    Ok(())
+}
+
+/// What a refinement searches: `episodes` selection start states of `seed`, at most `rounds`
+/// rounds and `budget` trees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Search {
+    /// Selection episodes.
+    pub episodes: usize,
+    /// Seed of their start states (and of the held-out ones).
+    pub seed: u64,
+    /// Rounds over every coordinate.
+    pub rounds: usize,
+    /// At most this many trees evaluated.
+    pub budget: usize,
+}
+
+/// Refines the tree in `tree` (recorded as `source`) and writes it to `out` with the held-out
+/// evaluation on `final_episodes` final start states; returns the report and the refined policy.
+pub(crate) fn refine_file(
+    tree: &Path,
+    source: &str,
+    out: &Path,
+    search: &Search,
+    final_episodes: usize,
+) -> Result<(RefineReport, crate::sim::policy::Policy)> {
+    let TuneInput { loaded, lock: _lock } = tune_input(tree, out)?;
+    let &Search {
+        episodes,
+        seed,
+        rounds,
+        budget,
+    } = search;
     let options = RefineOptions {
         episodes,
         budget,
         rounds,
         leaves: true,
-        final_episodes: 1000,
+        final_episodes,
     };
-    let (refined, r) = refine(plant.as_ref(), &policy, encoding, seed, &options)
+    let (refined, r) = refine(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, seed, &options)
         .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
-    let mut training = doc.training.clone();
-    training.insert(
-        "refine".into(),
-        json!({
-            "source": tree.display().to_string(),
-            "search_episodes": episodes, "search_seed": seed, "rounds": rounds, "budget": budget,
-            "search_return_before": r.search_before, "search_return_after": r.search_after,
-            "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
-        }),
-    );
-    training.insert(
-        "final_evaluation".into(),
-        json!({"episodes": 1000, "mean_return": r.final_after, "sem_return": r.final_sem_after, "seed": seed,
-               "initial_states": format!("dtpo-train eval --seed {seed} --episodes 1000")}),
-    );
+    let note = json!({
+        "source": source,
+        "search_episodes": episodes, "search_seed": seed, "rounds": rounds, "budget": budget,
+        "search_return_before": r.search_before, "search_return_after": r.search_after,
+        "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
+    });
+    let eval = FinalEvaluation {
+        episodes: final_episodes,
+        seed,
+        mean_return: r.final_after,
+        sem_return: r.final_sem_after,
+    };
     // The per-node sample counts were of the old thresholds.
-    let new_doc = crate::store::artifacts::document(plant.as_ref(), &refined, encoding, &[], training);
-    crate::store::artifacts::write_atomic(out, new_doc.to_json().as_bytes())
-        .with_context(|| format!("{}", out.display()))?;
-    println!(
-        "{}",
-        json!({"out": out.display().to_string(), "final_return_before": r.final_before, "final_return_after": r.final_after,
-               "final_sem_after": r.final_sem_after, "search_return_before": r.search_before,
-               "search_return_after": r.search_after, "threshold_moves": r.threshold_moves,
-               "leaf_moves": r.leaf_moves, "evaluations": r.evaluations})
-    );
-    Ok(())
+    write_tuned(out, &loaded, &refined, &[], ("refine", note), eval)?;
+    Ok((r, refined))
 }
 
 /// `dtpo-train train --algo viper`: a new distillation in `out` (with `teacher`, or a PPO
