@@ -8,6 +8,7 @@ use dtpo_train::algo::baselines::{BaselineConfig, Variant};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, SigmaMode, TrainConfig};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::{gym, registry};
+use dtpo_train::tools::route::{self, Route, Train};
 use std::path::PathBuf;
 
 /// Train, evaluate and inspect decision-tree policies (DTPO-c and DTPO) on gymnasium-exact plants.
@@ -206,9 +207,15 @@ pub struct TrainArgs {
     /// adds the measured improvements [default: best, tuned for the plant].
     #[arg(long, value_enum, help_heading = "Run")]
     pub preset: Option<Preset>,
-    /// Algorithm [default: dtpo-c for continuous actions, dtpo for discrete ones].
+    /// Exactly this algorithm, no route [default: the route's; DTPO is dtpo-c on continuous
+    /// actions, dtpo on discrete ones].
     #[arg(long, value_enum, help_heading = "Run")]
     pub algo: Option<AlgoArg>,
+    /// Which stages to run: `auto` takes the plant's measured best (docs/guide.md, "Routes";
+    /// with --preset: dtpo), `dtpo` or `viper` trains only, `+refine` then refines the trained
+    /// tree's thresholds and leaves [default: auto].
+    #[arg(long, value_enum, help_heading = "Run")]
+    pub route: Option<RouteArg>,
     /// Environment.
     #[arg(
         long = "env",
@@ -381,9 +388,100 @@ pub struct TrainArgs {
     /// Rows resampled from the aggregated data set for each fit (viper weighting).
     #[arg(long, help_heading = "Distillation (--algo viper)")]
     pub max_samples: Option<usize>,
+    /// The refinement stage of a `+refine` route: at most this many candidate trees evaluated
+    /// [default: 4000].
+    #[arg(long, help_heading = "Refinement (--route dtpo+refine, viper+refine)")]
+    pub budget: Option<usize>,
     /// No progress bar.
     #[arg(long, help_heading = "Run")]
     pub quiet: bool,
+    /// The flags given on the command line, as (clap id, long name): see [`given_flags`].
+    #[arg(skip)]
+    pub given: Vec<(String, String)>,
+}
+
+/// The routes `--route` names ([`dtpo_train::tools::route`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RouteArg {
+    /// The plant's row of the route table, else DTPO then refinement.
+    Auto,
+    /// DTPO with the plant's preset.
+    Dtpo,
+    /// Distillation of a PPO/RPO teacher.
+    Viper,
+    /// DTPO, then refinement of the trained tree.
+    #[value(name = "dtpo+refine")]
+    DtpoRefine,
+    /// Distillation, then refinement.
+    #[value(name = "viper+refine")]
+    ViperRefine,
+}
+
+impl RouteArg {
+    fn route(self) -> Option<Route> {
+        match self {
+            RouteArg::Auto => None,
+            RouteArg::Dtpo => Some(Route::DTPO),
+            RouteArg::Viper => Some(Route::VIPER),
+            RouteArg::DtpoRefine => Some(Route::DTPO_REFINE),
+            RouteArg::ViperRefine => Some(Route::VIPER_REFINE),
+        }
+    }
+}
+
+/// The flags of `train` given on the command line (not defaulted), as (clap id, `--long`
+/// name without the dashes), from the subcommand's matches.
+pub fn given_flags(train: &clap::ArgMatches) -> Vec<(String, String)> {
+    use clap::CommandFactory;
+    let cmd = Cli::command();
+    let Some(sub) = cmd.find_subcommand("train") else {
+        return Vec::new();
+    };
+    sub.get_arguments()
+        .filter(|a| train.try_contains_id(a.get_id().as_str()).unwrap_or(false))
+        .filter(|a| train.value_source(a.get_id().as_str()) == Some(clap::parser::ValueSource::CommandLine))
+        .map(|a| {
+            let id = a.get_id().as_str().to_owned();
+            let long = a.get_long().map_or_else(|| id.replace('_', "-"), str::to_owned);
+            (id, long)
+        })
+        .collect()
+}
+
+/// What a new `train` runs: exactly one algorithm (`--algo`), or a route.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Plan {
+    /// `--algo`: that algorithm, no chain (what `train` did before routes).
+    Algo(AlgoArg),
+    /// A route and its settings.
+    Route(route::Plan),
+}
+
+/// Flags of every route and algorithm (the run's own).
+const RUN_FLAGS: &[&str] = &["out", "resume", "env_id", "seed", "quiet", "route", "algo", "bridge_timeout"];
+/// Flags of the DTPO training stage.
+const DTPO_FLAGS: &[&str] = &[
+    "preset", "num_discrete_actions", "add_zero_action", "max_depth", "max_leaf_nodes", "max_iterations",
+    "simulation_steps", "num_envs", "max_policy_updates", "ppo_epsilon", "learning_rate", "gamma",
+    "gae_lambda", "normalize_advantage", "early_stop_entropy", "evaluation_rollouts", "warmup_iterations",
+    "anneal_lr", "use_linear_value_function", "grad_clip_norm", "obs_encoding", "eval_interval",
+    "eval_episodes", "selection", "value_clip", "reward_scale", "sigma", "min_std", "sigma_decay_start",
+    "bootstrap_truncation", "refine", "value_epochs", "polish_episodes", "value_learning_rate",
+];
+/// Flags of the distillation stage (what [`TrainArgs::distill_config`] reads).
+const VIPER_FLAGS: &[&str] = &[
+    "max_iterations", "simulation_steps", "max_leaf_nodes", "eval_episodes", "evaluation_rollouts",
+    "refine_budget", "max_samples", "teacher", "teacher_algo", "weighting", "total_timesteps",
+];
+/// Flags of the refinement stage.
+const REFINE_FLAGS: &[&str] = &["budget"];
+
+fn route_accepts(r: Route, id: &str) -> bool {
+    let train = match r.train {
+        Train::Dtpo => DTPO_FLAGS,
+        Train::Viper => VIPER_FLAGS,
+    };
+    RUN_FLAGS.contains(&id) || train.contains(&id) || (r.refine && REFINE_FLAGS.contains(&id))
 }
 
 /// `Some(v)` of each listed flag overwrites the config's field of the same name (or, with
@@ -449,6 +547,55 @@ pub fn flagged(e: dtpo_train::Error) -> anyhow::Error {
 }
 
 impl TrainArgs {
+    /// What a new run runs: `--algo` exactly, else `--route` (auto: the plant's row of the
+    /// route table, or with `--preset` plain DTPO). A flag that configures no stage of the route
+    /// is an error naming it and the route.
+    pub fn plan(&self) -> Result<Plan> {
+        if let Some(algo) = self.algo {
+            let algo_name = clap::ValueEnum::to_possible_value(&algo).map_or_else(String::new, |v| v.get_name().to_owned());
+            if let Some(r) = self.route.and_then(RouteArg::route) {
+                bail!(
+                    "--algo {algo_name} conflicts with --route {}: --algo runs exactly that algorithm, --route a chain of stages; give one",
+                    r.name()
+                );
+            }
+            if self.given.iter().any(|(id, _)| REFINE_FLAGS.contains(&id.as_str())) {
+                bail!("--budget configures a route's refinement stage; --algo {algo_name} runs no refinement (use --route dtpo+refine or viper+refine)");
+            }
+            return Ok(Plan::Algo(algo));
+        }
+        let (mut plan, why) = match self.route.and_then(RouteArg::route) {
+            Some(r) => (
+                route::Plan {
+                    route: r,
+                    leaves: None,
+                    budget: route::REFINE_BUDGET,
+                },
+                format!("--route {}", r.name()),
+            ),
+            None if self.preset.is_some() => (
+                route::Plan {
+                    route: Route::DTPO,
+                    leaves: None,
+                    budget: route::REFINE_BUDGET,
+                },
+                "the route --preset implies; --route dtpo+refine adds the refinement".to_owned(),
+            ),
+            None => {
+                let plan = route::auto(&self.env_id);
+                let why = format!("the auto route of {}; --route or --algo picks another", self.env_id);
+                (plan, why)
+            }
+        };
+        if let Some((_, long)) = self.given.iter().find(|(id, _)| !route_accepts(plan.route, id)) {
+            bail!("--{long} configures no stage of route {} ({why})", plan.route.name());
+        }
+        if let Some(b) = self.budget {
+            plan.budget = b;
+        }
+        Ok(Plan::Route(plan))
+    }
+
     /// The algorithm of a new run.
     pub fn is_baseline(&self) -> bool {
         matches!(self.algo, Some(AlgoArg::Rpo | AlgoArg::Ppo))

@@ -4,18 +4,22 @@
 mod cli;
 
 use anyhow::{Context, Result};
-use clap::Parser;
 use cli::{Cli, Command, SweepArgs, TrainArgs};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::plant::PlantFailure;
 use dtpo_train::store::layout::{RunKind, run_kind};
 use dtpo_train::store::stop::{StopFlag, Stopped};
-use dtpo_train::store::{baseline_run, run};
-use dtpo_train::tools::commands;
+use dtpo_train::store::{baseline_run, distill_run, run};
+use dtpo_train::tools::route::Train;
+use dtpo_train::tools::{commands, routes};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = <Cli as clap::CommandFactory>::command().get_matches();
+    let mut cli = <Cli as clap::FromArgMatches>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    if let (Command::Train(args), Some(("train", train))) = (&mut cli.command, matches.subcommand()) {
+        args.given = cli::given_flags(train);
+    }
     if let Some(timeout) = cli.bridge_timeout {
         dtpo_train::sim::deadline::set_default_timeout(timeout);
     }
@@ -63,7 +67,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
         Command::Sweep(a) => run_sweep(&a),
         Command::Polish(a) if a.thresholds => {
-            dtpo_train::tools::routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget)
+            routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget)
         }
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
         Command::Report(a) => match a.table {
@@ -167,9 +171,25 @@ fn train_baseline(args: &TrainArgs, stop: &StopFlag) -> Result<()> {
     Ok(())
 }
 
-fn train(args: TrainArgs) -> Result<()> {
+fn train(mut args: TrainArgs) -> Result<()> {
     // From here on SIGINT/SIGTERM stop the run after an iteration's checkpoint.
     let stop = dtpo_train::tools::signals::stop_on_signals()?;
+    if let Some(dir) = &args.resume
+        && let Some(record) = routes::recorded_route(dir)?
+    {
+        return train_route(&args, dir, &record, true, &stop);
+    }
+    let plan = match args.resume {
+        Some(_) => None,
+        None => Some(args.plan()?),
+    };
+    if let Some(cli::Plan::Route(plan)) = plan {
+        let dir = args.out.clone().context("--out DIR is required")?;
+        // The table's leaf budget is the training stage's `--max-leaf-nodes`, unless given.
+        args.max_leaf_nodes = args.max_leaf_nodes.or(plan.leaves);
+        let record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
+        return train_route(&args, &dir, &record, false, &stop);
+    }
     let resumed = args.resume.as_deref().and_then(run_kind);
     let resuming_distill = resumed == Some(RunKind::Distill);
     if resuming_distill || (args.resume.is_none() && args.algo == Some(cli::AlgoArg::Viper)) {
@@ -183,14 +203,7 @@ fn train(args: TrainArgs) -> Result<()> {
         } else {
             Some(args.distill_config()?)
         };
-        return dtpo_train::tools::routes::distill(
-            config,
-            args.teacher.clone(),
-            &dir,
-            resuming_distill,
-            args.quiet,
-            &stop,
-        );
+        return routes::distill(config, args.teacher.clone(), &dir, resuming_distill, args.quiet, &stop);
     }
     let resuming_baseline = resumed == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
@@ -203,23 +216,80 @@ fn train(args: TrainArgs) -> Result<()> {
             (run::start(args.tree_config()?, &dir)?, dir)
         }
     };
-    let mut progress = commands::ProgressBar::new(&trainer, args.quiet);
-    let summary = run::run_to_end_or_stop(trainer, &dir, &mut progress, &stop);
+    println!("{}", train_tree(trainer, &dir, args.quiet, &stop)?);
+    Ok(())
+}
+
+/// A tree run to its end, and the line `train` prints for it.
+fn train_tree(
+    trainer: dtpo_train::store::lock::Locked<dtpo_train::algo::dtpo::Trainer>,
+    dir: &std::path::Path,
+    quiet: bool,
+    stop: &StopFlag,
+) -> Result<serde_json::Value> {
+    let mut progress = commands::ProgressBar::new(&trainer, quiet);
+    let summary = run::run_to_end_or_stop(trainer, dir, &mut progress, stop);
     progress.finish();
     let summary = summary?;
-    println!(
-        "{}",
-        serde_json::json!({
-            "tree": dir.join(run::TREE),
-            "episodes": summary.episodes,
-            "mean_return": summary.mean_return,
-            "sem_return": summary.sem_return,
-            "iterations": summary.iterations,
-            "timesteps": summary.timesteps,
-            "wall_seconds": summary.wall_seconds,
-            "first_reach_target": summary.first_reach_target,
-            "target_return": summary.target_return,
+    Ok(serde_json::json!({
+        "tree": dir.join(run::TREE),
+        "episodes": summary.episodes,
+        "mean_return": summary.mean_return,
+        "sem_return": summary.sem_return,
+        "iterations": summary.iterations,
+        "timesteps": summary.timesteps,
+        "wall_seconds": summary.wall_seconds,
+        "first_reach_target": summary.first_reach_target,
+        "target_return": summary.target_return,
+    }))
+}
+
+/// A route in `dir` (`tools::route`): its training stage, started (config.json then records
+/// the route) or resumed unless it is over, then its refinement if it has one.
+fn train_route(
+    args: &TrainArgs,
+    dir: &std::path::Path,
+    record: &routes::RouteRecord,
+    resume: bool,
+    stop: &StopFlag,
+) -> Result<()> {
+    let route = record.route()?;
+    let line = if resume && routes::trained(dir) {
+        None
+    } else {
+        Some(match route.train {
+            Train::Dtpo => {
+                let trainer = if resume {
+                    run::resume(dir)?
+                } else {
+                    let trainer = run::start(args.tree_config()?, dir)?;
+                    routes::record_route(dir, record)?;
+                    trainer
+                };
+                train_tree(trainer, dir, args.quiet, stop)?
+            }
+            Train::Viper => {
+                let run = if resume {
+                    distill_run::resume(dir)?
+                } else {
+                    let run = distill_run::start(args.distill_config()?, args.teacher.clone(), dir)?;
+                    routes::record_route(dir, record)?;
+                    run
+                };
+                routes::distill_stage(run, dir, args.quiet, stop)?
+            }
         })
-    );
+    };
+    let line = match (&record.refine, line) {
+        (None, Some(line)) => line,
+        (None, None) => anyhow::bail!("{}: a route without refinement keeps no trained tree", dir.display()),
+        (Some(stage), _) => {
+            if !args.quiet {
+                eprintln!("refining the trained tree (at most {} trees evaluated)", stage.budget);
+            }
+            routes::refine_stage(dir, route, stage)?
+        }
+    };
+    println!("{line}");
     Ok(())
 }

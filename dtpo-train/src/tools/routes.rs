@@ -1,13 +1,29 @@
 //! The commands of the newer training routes: `polish --thresholds` (reward-driven refinement
-//! of a tree's thresholds and leaves, [`crate::algo::refine`]) and `train --algo viper`
-//! (distillation of a neural teacher, [`crate::store::distill_run`]).
+//! of a tree's thresholds and leaves, [`crate::algo::refine`]), `train --algo viper`
+//! (distillation of a neural teacher, [`crate::store::distill_run`]), and a route's refinement
+//! stage ([`refine_stage`]), which `train` runs after the training stage of a route that refines
+//! ([`crate::tools::route`]).
+//!
+//! A refining route lives in one run directory: the training stage writes it as a run of its
+//! kind does; then the trained tree is kept as [`TRAINED_TREE`] (its summary as
+//! [`TRAINED_SUMMARY`]), and the refinement writes the final `tree.json` and `summary.json`.
+//! config.json records the route ([`RouteRecord`]), so that `train --resume` knows it: a run
+//! stopped in training resumes there, one stopped later refines the kept trained tree again
+//! (a pure function of the tree and the seed, so the same final tree).
 
 use crate::algo::distill::DistillConfig;
 use crate::algo::refine::{RefineOptions, RefineReport, refine};
+use crate::sim::policy::Policy;
+use crate::sim::rollout::{evaluate, final_start_states};
+use crate::store::artifacts::{LoadedTree, write_atomic};
+use crate::store::run::{CONFIG, TREE};
+use crate::store::summary::{RunSummary, SUMMARY};
+use crate::tools::route::Route;
 use crate::tools::commands::{FinalEvaluation, TuneInput, tune_input, tuned_line, write_tuned};
 use crate::store::distill_run;
 use crate::store::stop::StopFlag;
-use anyhow::Result;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -21,7 +37,7 @@ pub fn refine_tree(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: 
         rounds,
         budget,
     };
-    let (r, _) = refine_file(tree, &tree.display().to_string(), out, &search, 1000)?;
+    let (r, ..) = refine_file(tree, &tree.display().to_string(), out, &search, 1000)?;
     println!(
         "{}",
         tuned_line(
@@ -56,7 +72,7 @@ pub(crate) fn refine_file(
     out: &Path,
     search: &Search,
     final_episodes: usize,
-) -> Result<(RefineReport, crate::sim::policy::Policy)> {
+) -> Result<(RefineReport, Policy, LoadedTree)> {
     let TuneInput { loaded, lock: _lock } = tune_input(tree, out)?;
     let &Search {
         episodes,
@@ -87,7 +103,7 @@ pub(crate) fn refine_file(
     };
     // The per-node sample counts were of the old thresholds.
     write_tuned(out, &loaded, &refined, &[], ("refine", note), eval)?;
-    Ok((r, refined))
+    Ok((r, refined, loaded))
 }
 
 /// `dtpo-train train --algo viper`: a new distillation in `out` (with `teacher`, or a PPO
@@ -105,6 +121,17 @@ pub fn distill(
         (true, _) | (false, None) => distill_run::resume(out)?,
         (false, Some(c)) => distill_run::start(c, teacher, out)?,
     };
+    println!("{}", distill_stage(run, out, quiet, stop)?);
+    Ok(())
+}
+
+/// A distillation run to its end in `out`; returns the summary line [`distill`] prints.
+pub fn distill_stage(
+    run: crate::store::lock::Locked<distill_run::DistillRun>,
+    out: &Path,
+    quiet: bool,
+    stop: &StopFlag,
+) -> Result<serde_json::Value> {
     let mut summary = distill_run::run_to_end_or_stop(
         run,
         out,
@@ -121,6 +148,140 @@ pub fn distill(
     if let Some(obj) = summary.as_object_mut() {
         obj.remove("returns");
     }
-    println!("{summary}");
-    Ok(())
+    Ok(summary)
+}
+
+/// The trained tree of a refining route, kept beside the final `tree.json`.
+pub const TRAINED_TREE: &str = "tree-trained.json";
+/// The training stage's summary.json, kept beside the final one.
+pub const TRAINED_SUMMARY: &str = "summary-trained.json";
+
+/// A route's refinement stage: the search's settings (its seed is the run's).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RefineStage {
+    /// At most this many trees evaluated.
+    pub budget: usize,
+    /// Selection episodes (of the run's seed; the final evaluation's never are).
+    pub episodes: usize,
+    /// Rounds over every coordinate.
+    pub rounds: usize,
+}
+
+impl RefineStage {
+    /// `polish --thresholds --budget budget`'s search, as docs/results.md measured it.
+    pub fn with_budget(budget: usize) -> Self {
+        RefineStage {
+            budget,
+            episodes: crate::config::POLISH_EPISODES,
+            rounds: crate::config::POLISH_ROUNDS,
+        }
+    }
+}
+
+/// What config.json records of the route a run follows (under `"route"`).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RouteRecord {
+    /// [`Route::name`].
+    pub name: String,
+    /// The refinement stage, if the route refines.
+    pub refine: Option<RefineStage>,
+}
+
+impl RouteRecord {
+    /// The record of `route` with the refinement `refine` (dropped when the route does not refine).
+    pub fn new(route: Route, refine: RefineStage) -> Self {
+        RouteRecord {
+            name: route.name().to_owned(),
+            refine: route.refine.then_some(refine),
+        }
+    }
+
+    /// The route it names.
+    pub fn route(&self) -> Result<Route> {
+        Route::from_name(&self.name).with_context(|| format!("config.json: unknown route {:?}", self.name))
+    }
+}
+
+/// Adds `record` to `dir`'s config.json (written by the training stage's start) as `"route"`.
+pub fn record_route(dir: &Path, record: &RouteRecord) -> Result<()> {
+    let path = dir.join(CONFIG);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+    let mut config: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    let obj = config
+        .as_object_mut()
+        .with_context(|| format!("{}: not a JSON object", path.display()))?;
+    obj.insert("route".into(), serde_json::to_value(record)?);
+    write_atomic(&path, (serde_json::to_string_pretty(&config)? + "\n").as_bytes())
+        .with_context(|| format!("{}", path.display()))
+}
+
+/// The route `dir`'s config.json records (`None`: none, a run started with `--algo` or before
+/// routes existed).
+pub fn recorded_route(dir: &Path) -> Result<Option<RouteRecord>> {
+    let path = dir.join(CONFIG);
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(None);
+    };
+    let config: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    config
+        .get("route")
+        .map(|r| serde_json::from_value(r.clone()).with_context(|| format!("{}: route", path.display())))
+        .transpose()
+}
+
+/// Whether the training stage of the route in `dir` is over (its tree is kept as
+/// [`TRAINED_TREE`]).
+pub fn trained(dir: &Path) -> bool {
+    dir.join(TRAINED_TREE).is_file()
+}
+
+/// The refinement stage of a route in `dir`, once its training stage has written `tree.json`
+/// and `summary.json`: keeps them as [`TRAINED_TREE`] and [`TRAINED_SUMMARY`] (once), refines
+/// the trained tree on the selection episodes of the run's seed, and writes the final tree.json
+/// and summary.json (the refined tree's held-out return on the training stage's final start
+/// states). Returns the line `train` prints.
+pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<serde_json::Value> {
+    let clock = std::time::Instant::now();
+    let (tree, trained_tree) = (dir.join(TREE), dir.join(TRAINED_TREE));
+    if !trained_tree.is_file() {
+        let bytes = std::fs::read(&tree).with_context(|| format!("{}", tree.display()))?;
+        write_atomic(&trained_tree, &bytes).with_context(|| format!("{}", trained_tree.display()))?;
+    }
+    // The final summary.json is written only after the training stage's is kept.
+    let (summary, trained_summary) = (dir.join(SUMMARY), dir.join(TRAINED_SUMMARY));
+    if !trained_summary.is_file() {
+        std::fs::rename(&summary, &trained_summary).with_context(|| format!("{}", summary.display()))?;
+    }
+    let text = std::fs::read_to_string(&trained_summary).with_context(|| format!("{}", trained_summary.display()))?;
+    let trained: RunSummary =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a summary", trained_summary.display()))?;
+    let search = Search {
+        episodes: stage.episodes,
+        seed: trained.seed,
+        rounds: stage.rounds,
+        budget: stage.budget,
+    };
+    let (r, policy, loaded) = refine_file(&trained_tree, TRAINED_TREE, &tree, &search, trained.episodes)?;
+    let (plant, seed) = (loaded.plant.as_ref(), trained.seed);
+    let eval = evaluate(plant, &policy, loaded.encoding, &final_start_states(plant, seed, trained.episodes), 0.99);
+    let summary = RunSummary {
+        mean_return: eval.mean_return(),
+        sem_return: eval.sem_return(),
+        unpolished_mean_return: Some(trained.mean_return),
+        returns: eval.returns.clone(),
+        wall_seconds: trained.wall_seconds + clock.elapsed().as_secs_f64(),
+        leaves: Some(policy.tree().n_leaves()),
+        ..trained.clone()
+    };
+    summary.write(dir)?;
+    Ok(json!({
+        "tree": tree, "route": route.name(), "trained_tree": trained_tree,
+        "episodes": summary.episodes, "mean_return": summary.mean_return, "sem_return": summary.sem_return,
+        "trained_mean_return": trained.mean_return,
+        "selection_return_before": r.search_before, "selection_return_after": r.search_after,
+        "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
+        "wall_seconds": summary.wall_seconds, "target_return": summary.target_return,
+    }))
 }

@@ -1,0 +1,212 @@
+//! Routes: which training stages `dtpo-train train` runs, as data. A route is a training stage
+//! (DTPO with the plant's preset, or distillation of a teacher) optionally followed by a
+//! refinement of the trained tree's thresholds and leaves ([`crate::algo::refine`], what
+//! `polish --thresholds` runs). [`TABLE`] maps every plant measured in docs/results.md
+//! ("Refinement and distillation") to the route and leaf budget that measured best there;
+//! [`auto`] reads it, and a plant not in it gets [`FALLBACK`], the route that wins most often in
+//! the table (a unit test keeps the two in agreement).
+//!
+//! The invariant: the table holds only measured rows (each names its figure), every row's plant
+//! is registered, and the fallback is the table's most frequent route. [`crate::tools::routes`]
+//! runs a route in one run directory.
+
+use crate::sim::registry;
+
+/// A route's training stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Train {
+    /// DTPO-c or DTPO (by the plant's actions) with the plant's preset ([`crate::store::run`]).
+    Dtpo,
+    /// Distillation of a PPO/RPO teacher, VIPER's weighting ([`crate::store::distill_run`]).
+    Viper,
+}
+
+/// A route: a training stage, then a refinement or not.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Route {
+    /// The training stage.
+    pub train: Train,
+    /// Refine the trained tree afterwards.
+    pub refine: bool,
+}
+
+impl Route {
+    /// DTPO alone: what `train` ran before routes existed.
+    pub const DTPO: Route = Route {
+        train: Train::Dtpo,
+        refine: false,
+    };
+    /// Distillation alone.
+    pub const VIPER: Route = Route {
+        train: Train::Viper,
+        refine: false,
+    };
+    /// DTPO, then refinement.
+    pub const DTPO_REFINE: Route = Route {
+        train: Train::Dtpo,
+        refine: true,
+    };
+    /// Distillation, then refinement.
+    pub const VIPER_REFINE: Route = Route {
+        train: Train::Viper,
+        refine: true,
+    };
+    /// Every route, by name.
+    pub const ALL: [Route; 4] = [Route::DTPO, Route::VIPER, Route::DTPO_REFINE, Route::VIPER_REFINE];
+
+    /// The name `--route` and config.json spell it with: `dtpo`, `viper`, `dtpo+refine`,
+    /// `viper+refine`.
+    pub fn name(self) -> &'static str {
+        match (self.train, self.refine) {
+            (Train::Dtpo, false) => "dtpo",
+            (Train::Viper, false) => "viper",
+            (Train::Dtpo, true) => "dtpo+refine",
+            (Train::Viper, true) => "viper+refine",
+        }
+    }
+
+    /// The route named `name` ([`Route::name`]).
+    pub fn from_name(name: &str) -> Option<Route> {
+        Route::ALL.into_iter().find(|r| r.name() == name)
+    }
+}
+
+/// The refinement's budget in every measured row: at most this many trees evaluated (the
+/// 4000 rows of docs/results.md; `polish --thresholds`'s default).
+pub const REFINE_BUDGET: usize = 4000;
+
+/// One measured row: the plant, its best route and the leaf budget it was measured at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Row {
+    /// The registered plant's id.
+    pub env: &'static str,
+    /// The route that measured best.
+    pub route: Route,
+    /// The training stage's leaf budget (issue 19's target size for the plant).
+    pub leaves: usize,
+    /// Its figure in docs/results.md: median held-out return over the seeds.
+    pub measured: &'static str,
+}
+
+/// The best route per plant, from docs/results.md ("Refinement and distillation (issue 19)",
+/// the refinement at [`REFINE_BUDGET`]).
+pub const TABLE: &[Row] = &[
+    Row {
+        env: "CartPole-v1",
+        route: Route::VIPER_REFINE,
+        leaves: 4,
+        measured: "500.0, seeds 1-5",
+    },
+    Row {
+        env: "Acrobot-v1",
+        route: Route::VIPER_REFINE,
+        leaves: 16,
+        measured: "-80.7, seeds 1-3",
+    },
+    Row {
+        env: "MountainCar-v0",
+        route: Route::DTPO_REFINE,
+        leaves: 8,
+        measured: "-115.6, seeds 1-5",
+    },
+    Row {
+        env: "MountainCarContinuous-v0",
+        route: Route::DTPO_REFINE,
+        leaves: 16,
+        measured: "98.8, seeds 1-5",
+    },
+    Row {
+        env: "Pendulum-v1",
+        route: Route::DTPO_REFINE,
+        leaves: 32,
+        measured: "-149.4, seeds 1-5",
+    },
+];
+
+/// The route of a plant [`TABLE`] does not hold: the one that is best on most of its rows
+/// (DTPO then refinement, 3 of 5), at the preset's own leaf budget.
+pub const FALLBACK: Route = Route::DTPO_REFINE;
+
+/// What `--route auto` runs on a plant: the route, the training stage's leaf budget (`None`:
+/// the stage's own default) and the refinement's budget.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Plan {
+    /// The route.
+    pub route: Route,
+    /// Leaf budget of the training stage, unless `--max-leaf-nodes` says otherwise.
+    pub leaves: Option<usize>,
+    /// Trees the refinement may evaluate (when the route refines).
+    pub budget: usize,
+}
+
+/// The table's row for `env_id`: only the registered native ids have one. A bridged id
+/// (`gym:…`) has none, even with a native twin: the routes were measured natively, and the
+/// command line distils only registered plants.
+pub fn row(env_id: &str) -> Option<&'static Row> {
+    registry::lookup(env_id).ok()?;
+    TABLE.iter().find(|r| r.env == env_id)
+}
+
+/// The plan of `--route auto` for `env_id`: its row of [`TABLE`], else [`FALLBACK`].
+pub fn auto(env_id: &str) -> Plan {
+    match row(env_id) {
+        Some(r) => Plan {
+            route: r.route,
+            leaves: Some(r.leaves),
+            budget: REFINE_BUDGET,
+        },
+        None => Plan {
+            route: FALLBACK,
+            leaves: None,
+            budget: REFINE_BUDGET,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_known_plant_gets_its_row_and_an_unknown_one_the_fallback() {
+        let p = auto("CartPole-v1");
+        assert_eq!((p.route, p.leaves), (Route::VIPER_REFINE, Some(4)));
+        let p = auto("Pendulum-v1");
+        assert_eq!((p.route, p.leaves, p.budget), (Route::DTPO_REFINE, Some(32), 4000));
+        assert_eq!(auto("Acrobot-v1").route, Route::VIPER_REFINE);
+        assert_eq!(auto("MountainCar-v0").leaves, Some(8));
+        for unknown in ["gym:LunarLander-v3", "gym:CartPole-v1", "MyPlant-v0"] {
+            assert_eq!(
+                auto(unknown),
+                Plan {
+                    route: FALLBACK,
+                    leaves: None,
+                    budget: REFINE_BUDGET
+                },
+                "{unknown}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_table_holds_registered_plants_once_and_the_fallback_is_its_most_frequent_route() {
+        let mut seen = std::collections::HashSet::new();
+        for r in TABLE {
+            assert!(registry::lookup(r.env).is_ok(), "{} is not registered", r.env);
+            assert!(seen.insert(r.env), "{} twice", r.env);
+            assert!(r.leaves >= 2);
+        }
+        let count = |route: Route| TABLE.iter().filter(|r| r.route == route).count();
+        let most = Route::ALL.into_iter().map(count).max().unwrap();
+        assert_eq!(count(FALLBACK), most);
+        assert_eq!(Route::ALL.into_iter().filter(|&r| count(r) == most).count(), 1, "a tie");
+    }
+
+    #[test]
+    fn route_names_read_back() {
+        for r in Route::ALL {
+            assert_eq!(Route::from_name(r.name()), Some(r));
+        }
+        assert_eq!(Route::from_name("auto"), None);
+    }
+}
