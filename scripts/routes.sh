@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The routes of issue 19 on the native classic-control plants: distillation (`train --algo
 # viper`, a PPO teacher trained first in the same command), the distilled tree refined
-# (`polish --thresholds`), and DTPO's own tree (`train`, the plant's preset) refined the same
-# way. Every figure is the deterministic tree over the 1000 held-out episodes of the seed
+# (`polish --thresholds`), and DTPO's own tree (`train --route dtpo`, the plant's preset) refined
+# the same way (`train --route dtpo+refine` and `viper+refine` chain the same two steps in one
+# command, which `train` with no route flag does on these plants). Every figure is the deterministic tree over the 1000 held-out episodes of the seed
 # (`eval --seed S --episodes 1000`), which no route's selection sees. Not a test. BUDGET
 # (default 4000, polish's) caps the trees a refinement evaluates; ROUTES picks viper and/or dtpo.
 #
@@ -40,7 +41,7 @@ for plant in $plants; do
         if [ "$route" = viper ]; then
           "$bin" train --env "$plant" --algo viper --max-leaf-nodes "$n" --seed "$seed" --out "$dir" --quiet >/dev/null
         else
-          "$bin" train --env "$plant" --max-leaf-nodes "$n" --seed "$seed" --out "$dir" --quiet >/dev/null
+          "$bin" train --env "$plant" --route dtpo --max-leaf-nodes "$n" --seed "$seed" --out "$dir" --quiet >/dev/null
         fi
         secs=$(python3 -c "import time; print(round(time.time() - $t0, 1))")
         record "$plant" "$route" "$seed" "$dir/tree.json" "$secs"

@@ -10,11 +10,14 @@ use dtpo_train::store::checkpoint_file;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-/// A two-iteration run in `dir`, evaluated every iteration so that it has a best tree.
+/// A two-iteration DTPO run in `dir` (`--route dtpo`: no refinement after it), evaluated every
+/// iteration so that it has a best tree.
 fn tiny_run(dir: &Path, extra: &[&str]) {
     let out_dir = dir.to_str().unwrap();
     let mut args = vec![
         "train",
+        "--route",
+        "dtpo",
         "--out",
         out_dir,
         "--max-iterations",

@@ -42,6 +42,8 @@ fn ok(out: &Output) -> String {
 fn cartpole_args<'a>(dir: &'a str, iterations: &'a str) -> Vec<&'a str> {
     vec![
         "train",
+        "--route",
+        "dtpo",
         "--env",
         "gym:CartPole-v1",
         "--out",
@@ -312,6 +314,8 @@ fn ppo_and_polish_run_through_the_bridge() {
     let pend = tmp.path().join("pend");
     ok(&dtpo_train(&[
         "train",
+        "--route",
+        "dtpo",
         "--env",
         "gym:Pendulum-v1",
         "--out",

@@ -11,9 +11,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// A small Pendulum run of `iterations` into `dir` (no polish: its final search is slow).
+/// A small Pendulum DTPO run of `iterations` into `dir` (no polish or refinement: their final
+/// searches are slow).
 fn pendulum_args(dir: &Path, iterations: usize) -> Vec<String> {
-    let mut args: Vec<String> = ["train", "--env", "Pendulum-v1", "--out"].map(String::from).to_vec();
+    let mut args: Vec<String> = ["train", "--route", "dtpo", "--env", "Pendulum-v1", "--out"]
+        .map(String::from)
+        .to_vec();
     args.push(dir.display().to_string());
     for (flag, value) in [
         ("--max-iterations", iterations.to_string()),

@@ -1,0 +1,218 @@
+//! `train`'s routes on the command line (`--route`, the auto route of the table in
+//! `dtpo_train::tools::route`): a chain trains then refines in one run directory, is
+//! deterministic per seed, resumes between its stages to the same final tree, and a flag that
+//! configures no stage of the route is refused naming it. Small plants and budgets: seconds.
+
+mod common;
+
+use common::{dtpo_train, refused, stderr};
+use serde_json::Value;
+use std::path::Path;
+
+fn ok(out: &std::process::Output) -> Value {
+    assert!(out.status.success(), "{}", stderr(out));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// MountainCarContinuous-v0, DTPO for 2 short iterations, then a refinement of 15 trees.
+fn chain(dir: &Path, seed: &str) -> Value {
+    ok(&dtpo_train(&[
+        "train",
+        "--env",
+        "MountainCarContinuous-v0",
+        "--route",
+        "dtpo+refine",
+        "--max-iterations",
+        "2",
+        "--simulation-steps",
+        "2000",
+        "--eval-interval",
+        "1",
+        "--eval-episodes",
+        "3",
+        "--evaluation-rollouts",
+        "20",
+        "--polish-episodes",
+        "0",
+        "--budget",
+        "15",
+        "--seed",
+        seed,
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]))
+}
+
+/// What must not differ between two runs of the same route and seed.
+fn final_tree(dir: &Path) -> (Value, Value, Value, f64) {
+    let t = json(&dir.join("tree.json"));
+    let s = json(&dir.join("summary.json"));
+    (
+        t["nodes"].clone(),
+        t["training"]["final_evaluation"].clone(),
+        t["training"]["refine"].clone(),
+        s["mean_return"].as_f64().unwrap(),
+    )
+}
+
+#[test]
+fn a_chain_keeps_the_trained_tree_and_writes_the_refined_one_with_its_held_out_return() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let line = chain(&dir, "1");
+    assert_eq!(line["route"], "dtpo+refine", "{line}");
+    let config = json(&dir.join("config.json"));
+    assert_eq!(config["route"]["name"], "dtpo+refine");
+    assert_eq!(config["route"]["refine"]["budget"], 15);
+    let (trained, refined) = (json(&dir.join("tree-trained.json")), json(&dir.join("tree.json")));
+    let note = &refined["training"]["refine"];
+    assert_eq!(note["source"], "tree-trained.json");
+    assert_eq!(note["search_episodes"], 200, "the selection episodes of polish --thresholds");
+    let (before, after) = (
+        note["search_return_before"].as_f64().unwrap(),
+        note["search_return_after"].as_f64().unwrap(),
+    );
+    assert!(after >= before, "{note}");
+    assert_eq!(line["selection_return_after"].as_f64(), Some(after));
+    // The trained tree is DTPO's, unchanged, with its own final evaluation.
+    assert!(trained["training"].get("refine").is_none());
+    let trained_summary = json(&dir.join("summary-trained.json"));
+    assert_eq!(
+        trained["training"]["final_evaluation"]["mean_return"],
+        trained_summary["mean_return"]
+    );
+    // summary.json and the printed line report the refined tree on the run's 20 held-out
+    // episodes, as `eval` measures it.
+    let summary = json(&dir.join("summary.json"));
+    assert_eq!(summary["episodes"], 20);
+    assert_eq!(summary["mean_return"], refined["training"]["final_evaluation"]["mean_return"]);
+    assert_eq!(summary["mean_return"], line["mean_return"]);
+    assert_eq!(summary["unpolished_mean_return"], trained_summary["mean_return"]);
+    let tree = dir.join("tree.json");
+    let eval = ok(&dtpo_train(&["eval", tree.to_str().unwrap(), "--episodes", "20", "--seed", "1"]));
+    assert_eq!(eval["mean_return"], summary["mean_return"]);
+}
+
+#[test]
+fn a_chain_is_deterministic_and_resumes_between_its_stages_to_the_same_final_tree() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, c) = (tmp.path().join("a"), tmp.path().join("b"), tmp.path().join("c"));
+    chain(&a, "2");
+    chain(&b, "2");
+    let want = final_tree(&a);
+    assert_eq!(final_tree(&b), want, "same seed, same final tree");
+    let resume = |dir: &Path| ok(&dtpo_train(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]));
+
+    // Stopped right after the training stage: tree.json and summary.json are the trained run's.
+    std::fs::copy(b.join("tree-trained.json"), b.join("tree.json")).unwrap();
+    std::fs::rename(b.join("summary-trained.json"), b.join("summary.json")).unwrap();
+    std::fs::remove_file(b.join("tree-trained.json")).unwrap();
+    let line = resume(&b);
+    assert_eq!(line["route"], "dtpo+refine");
+    assert_eq!(final_tree(&b), want);
+
+    // Stopped in the refinement: the trained tree kept, no final summary yet.
+    chain(&c, "2");
+    std::fs::copy(c.join("tree-trained.json"), c.join("tree.json")).unwrap();
+    std::fs::remove_file(c.join("summary.json")).unwrap();
+    resume(&c);
+    assert_eq!(final_tree(&c), want);
+    // A finished chain resumed refines again, to the same tree.
+    resume(&c);
+    assert_eq!(final_tree(&c), want);
+
+    // Another seed, another tree.
+    let d = tmp.path().join("d");
+    chain(&d, "3");
+    assert_ne!(final_tree(&d).1, want.1);
+}
+
+#[test]
+fn the_auto_route_of_cartpole_distils_four_leaves_then_refines() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("cp");
+    let line = ok(&dtpo_train(&[
+        "train",
+        "--env",
+        "CartPole-v1",
+        "--total-timesteps",
+        "2048",
+        "--max-iterations",
+        "2",
+        "--simulation-steps",
+        "500",
+        "--evaluation-rollouts",
+        "20",
+        "--budget",
+        "20",
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]));
+    assert_eq!(line["route"], "viper+refine", "{line}");
+    assert_eq!(json(&dir.join("config.json"))["route"]["name"], "viper+refine");
+    let trained = json(&dir.join("tree-trained.json"));
+    assert_eq!(trained["training"]["algorithm"], "viper");
+    assert_eq!(trained["training"]["distillation"]["max_leaf_nodes"], 4, "the table's leaves");
+    assert!(json(&dir.join("summary.json"))["leaves"].as_u64().unwrap() <= 4);
+}
+
+#[test]
+fn algo_and_preset_run_one_algorithm_without_a_chain() {
+    let tmp = tempfile::tempdir().unwrap();
+    let small = [
+        "--max-iterations",
+        "1",
+        "--simulation-steps",
+        "500",
+        "--eval-episodes",
+        "2",
+        "--evaluation-rollouts",
+        "5",
+        "--quiet",
+    ];
+    for (name, flags) in [("algo", ["--algo", "dtpo"]), ("preset", ["--preset", "best"])] {
+        let dir = tmp.path().join(name);
+        let mut args = vec!["train", "--env", "CartPole-v1", "--out", dir.to_str().unwrap()];
+        args.extend(flags);
+        args.extend(small);
+        let line = ok(&dtpo_train(&args));
+        assert!(line.get("route").is_none(), "{line}");
+        assert!(!dir.join("tree-trained.json").exists(), "{name}");
+        let route = &json(&dir.join("config.json"))["route"];
+        match name {
+            "algo" => assert!(route.is_null(), "--algo records no route: {route}"),
+            _ => assert_eq!(route["name"], "dtpo"),
+        }
+    }
+}
+
+#[test]
+fn a_flag_no_stage_of_the_route_reads_is_refused_naming_it_and_the_route() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("x");
+    let out = out.to_str().unwrap();
+    let train = |flags: &[&str]| {
+        let mut args = vec!["train", "--out", out];
+        args.extend(flags);
+        dtpo_train(&args)
+    };
+    // CartPole's auto route distils: DTPO's flags configure nothing there.
+    refused(
+        &train(&["--env", "CartPole-v1", "--obs-encoding", "fixed:16"]),
+        &["--obs-encoding", "viper+refine", "CartPole-v1"],
+    );
+    refused(&train(&["--route", "viper", "--budget", "10"]), &["--budget", "route viper"]);
+    refused(&train(&["--route", "dtpo", "--teacher", "t"]), &["--teacher", "route dtpo"]);
+    refused(
+        &train(&["--algo", "dtpo-c", "--route", "dtpo+refine"]),
+        &["--algo dtpo-c", "--route dtpo+refine"],
+    );
+    refused(&train(&["--algo", "dtpo-c", "--budget", "10"]), &["--budget", "--algo dtpo-c"]);
+    assert!(!Path::new(out).exists(), "nothing written");
+}
