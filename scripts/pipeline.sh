@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job, end to end, on the embedded default:
-#   train a 32-leaf DTPO-c tree on fixed-point (Q15.16) observations  →  tree.json
+#   train a 32-leaf DTPO-c tree on fixed-point (Q15.16) observations,
+#   then refine its thresholds and leaves (Pendulum-v1's route)        →  tree.json
 #   compile it to no_std Rust (f32 and integer-only)                    →  policy.rs
 #   build the freestanding firmware with that policy, twice (f32, fixed point)
 #   fly it in the simulated hardware-in-the-loop rig and check every episode's return against
@@ -29,8 +30,8 @@ elif [ -f "$out/checkpoint.bin" ]; then
   echo "==> continuing the run in $out"
   target/release/dtpo-train train --resume "$out"
 else
-  echo "==> training (DTPO-c, best preset, 32 leaves, $obs_encoding observations, seed $seed) into $out"
-  target/release/dtpo-train train --preset best --obs-encoding "$obs_encoding" --seed "$seed" --out "$out"
+  echo "==> training (Pendulum-v1's route: DTPO-c, best preset, 32 leaves, then refinement; $obs_encoding observations, seed $seed) into $out"
+  target/release/dtpo-train train --obs-encoding "$obs_encoding" --seed "$seed" --out "$out"
 fi
 
 echo "==> generating $out/policy.rs"
