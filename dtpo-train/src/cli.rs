@@ -458,20 +458,66 @@ pub enum Plan {
 }
 
 /// Flags of every route and algorithm (the run's own).
-const RUN_FLAGS: &[&str] = &["out", "resume", "env_id", "seed", "quiet", "route", "algo", "bridge_timeout"];
+const RUN_FLAGS: &[&str] = &[
+    "out",
+    "resume",
+    "env_id",
+    "seed",
+    "quiet",
+    "route",
+    "algo",
+    "bridge_timeout",
+];
 /// Flags of the DTPO training stage.
 const DTPO_FLAGS: &[&str] = &[
-    "preset", "num_discrete_actions", "add_zero_action", "max_depth", "max_leaf_nodes", "max_iterations",
-    "simulation_steps", "num_envs", "max_policy_updates", "ppo_epsilon", "learning_rate", "gamma",
-    "gae_lambda", "normalize_advantage", "early_stop_entropy", "evaluation_rollouts", "warmup_iterations",
-    "anneal_lr", "use_linear_value_function", "grad_clip_norm", "obs_encoding", "eval_interval",
-    "eval_episodes", "selection", "value_clip", "reward_scale", "sigma", "min_std", "sigma_decay_start",
-    "bootstrap_truncation", "refine", "value_epochs", "polish_episodes", "value_learning_rate",
+    "preset",
+    "num_discrete_actions",
+    "add_zero_action",
+    "max_depth",
+    "max_leaf_nodes",
+    "max_iterations",
+    "simulation_steps",
+    "num_envs",
+    "max_policy_updates",
+    "ppo_epsilon",
+    "learning_rate",
+    "gamma",
+    "gae_lambda",
+    "normalize_advantage",
+    "early_stop_entropy",
+    "evaluation_rollouts",
+    "warmup_iterations",
+    "anneal_lr",
+    "use_linear_value_function",
+    "grad_clip_norm",
+    "obs_encoding",
+    "eval_interval",
+    "eval_episodes",
+    "selection",
+    "value_clip",
+    "reward_scale",
+    "sigma",
+    "min_std",
+    "sigma_decay_start",
+    "bootstrap_truncation",
+    "refine",
+    "value_epochs",
+    "polish_episodes",
+    "value_learning_rate",
 ];
 /// Flags of the distillation stage (what [`TrainArgs::distill_config`] reads).
 const VIPER_FLAGS: &[&str] = &[
-    "max_iterations", "simulation_steps", "max_leaf_nodes", "eval_episodes", "evaluation_rollouts",
-    "refine_budget", "max_samples", "teacher", "teacher_algo", "weighting", "total_timesteps",
+    "max_iterations",
+    "simulation_steps",
+    "max_leaf_nodes",
+    "eval_episodes",
+    "evaluation_rollouts",
+    "refine_budget",
+    "max_samples",
+    "teacher",
+    "teacher_algo",
+    "weighting",
+    "total_timesteps",
 ];
 /// Flags of the refinement stage.
 const REFINE_FLAGS: &[&str] = &["budget"];
@@ -552,7 +598,8 @@ impl TrainArgs {
     /// is an error naming it and the route.
     pub fn plan(&self) -> Result<Plan> {
         if let Some(algo) = self.algo {
-            let algo_name = clap::ValueEnum::to_possible_value(&algo).map_or_else(String::new, |v| v.get_name().to_owned());
+            let algo_name =
+                clap::ValueEnum::to_possible_value(&algo).map_or_else(String::new, |v| v.get_name().to_owned());
             if let Some(r) = self.route.and_then(RouteArg::route) {
                 bail!(
                     "--algo {algo_name} conflicts with --route {}: --algo runs exactly that algorithm, --route a chain of stages; give one",
@@ -560,7 +607,9 @@ impl TrainArgs {
                 );
             }
             if self.given.iter().any(|(id, _)| REFINE_FLAGS.contains(&id.as_str())) {
-                bail!("--budget configures a route's refinement stage; --algo {algo_name} runs no refinement (use --route dtpo+refine or viper+refine)");
+                bail!(
+                    "--budget configures a route's refinement stage; --algo {algo_name} runs no refinement (use --route dtpo+refine or viper+refine)"
+                );
             }
             return Ok(Plan::Algo(algo));
         }
@@ -740,4 +789,41 @@ pub struct CheckArgs {
     /// Seed of their start states.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The flags only `--algo rpo|ppo` reads: no route has a stage for them.
+    const BASELINE_ONLY: &[&str] = &[
+        "num_steps",
+        "num_minibatches",
+        "update_epochs",
+        "clip_vloss",
+        "ent_coef",
+        "vf_coef",
+        "target_kl",
+        "rpo_alpha",
+    ];
+
+    #[test]
+    fn every_train_flag_belongs_to_a_stage_or_to_the_baselines() {
+        use clap::CommandFactory;
+        let cmd = Cli::command();
+        let train = cmd.find_subcommand("train").unwrap();
+        let lists = [RUN_FLAGS, DTPO_FLAGS, VIPER_FLAGS, REFINE_FLAGS, BASELINE_ONLY];
+        for arg in train.get_arguments() {
+            let id = arg.get_id().as_str();
+            if id == "help" || id == "given" {
+                continue;
+            }
+            assert!(lists.iter().any(|l| l.contains(&id)), "--{id}: add it to the list of its stage");
+        }
+        for id in lists.concat() {
+            if id != "bridge_timeout" {
+                assert!(train.get_arguments().any(|a| a.get_id() == id), "{id}: no such flag");
+            }
+        }
+    }
 }

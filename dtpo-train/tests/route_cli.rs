@@ -72,7 +72,10 @@ fn a_chain_keeps_the_trained_tree_and_writes_the_refined_one_with_its_held_out_r
     let (trained, refined) = (json(&dir.join("tree-trained.json")), json(&dir.join("tree.json")));
     let note = &refined["training"]["refine"];
     assert_eq!(note["source"], "tree-trained.json");
-    assert_eq!(note["search_episodes"], 200, "the selection episodes of polish --thresholds");
+    assert_eq!(
+        note["search_episodes"], 200,
+        "the selection episodes of polish --thresholds"
+    );
     let (before, after) = (
         note["search_return_before"].as_f64().unwrap(),
         note["search_return_after"].as_f64().unwrap(),
@@ -90,11 +93,21 @@ fn a_chain_keeps_the_trained_tree_and_writes_the_refined_one_with_its_held_out_r
     // episodes, as `eval` measures it.
     let summary = json(&dir.join("summary.json"));
     assert_eq!(summary["episodes"], 20);
-    assert_eq!(summary["mean_return"], refined["training"]["final_evaluation"]["mean_return"]);
+    assert_eq!(
+        summary["mean_return"],
+        refined["training"]["final_evaluation"]["mean_return"]
+    );
     assert_eq!(summary["mean_return"], line["mean_return"]);
     assert_eq!(summary["unpolished_mean_return"], trained_summary["mean_return"]);
     let tree = dir.join("tree.json");
-    let eval = ok(&dtpo_train(&["eval", tree.to_str().unwrap(), "--episodes", "20", "--seed", "1"]));
+    let eval = ok(&dtpo_train(&[
+        "eval",
+        tree.to_str().unwrap(),
+        "--episodes",
+        "20",
+        "--seed",
+        "1",
+    ]));
     assert_eq!(eval["mean_return"], summary["mean_return"]);
 }
 
@@ -158,7 +171,10 @@ fn the_auto_route_of_cartpole_distils_four_leaves_then_refines() {
     assert_eq!(json(&dir.join("config.json"))["route"]["name"], "viper+refine");
     let trained = json(&dir.join("tree-trained.json"));
     assert_eq!(trained["training"]["algorithm"], "viper");
-    assert_eq!(trained["training"]["distillation"]["max_leaf_nodes"], 4, "the table's leaves");
+    assert_eq!(
+        trained["training"]["distillation"]["max_leaf_nodes"], 4,
+        "the table's leaves"
+    );
     assert!(json(&dir.join("summary.json"))["leaves"].as_u64().unwrap() <= 4);
 }
 
@@ -207,12 +223,21 @@ fn a_flag_no_stage_of_the_route_reads_is_refused_naming_it_and_the_route() {
         &train(&["--env", "CartPole-v1", "--obs-encoding", "fixed:16"]),
         &["--obs-encoding", "viper+refine", "CartPole-v1"],
     );
-    refused(&train(&["--route", "viper", "--budget", "10"]), &["--budget", "route viper"]);
-    refused(&train(&["--route", "dtpo", "--teacher", "t"]), &["--teacher", "route dtpo"]);
+    refused(
+        &train(&["--route", "viper", "--budget", "10"]),
+        &["--budget", "route viper"],
+    );
+    refused(
+        &train(&["--route", "dtpo", "--teacher", "t"]),
+        &["--teacher", "route dtpo"],
+    );
     refused(
         &train(&["--algo", "dtpo-c", "--route", "dtpo+refine"]),
         &["--algo dtpo-c", "--route dtpo+refine"],
     );
-    refused(&train(&["--algo", "dtpo-c", "--budget", "10"]), &["--budget", "--algo dtpo-c"]);
+    refused(
+        &train(&["--algo", "dtpo-c", "--budget", "10"]),
+        &["--budget", "--algo dtpo-c"],
+    );
     assert!(!Path::new(out).exists(), "nothing written");
 }

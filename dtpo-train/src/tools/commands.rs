@@ -398,9 +398,16 @@ pub(crate) fn tuned_line(
 /// evaluation on held-out start states recorded beside the search's figures.
 pub fn polish(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize) -> Result<()> {
     let TuneInput { loaded, lock: _lock } = tune_input(tree, out)?;
-    let (polished, report) =
-        crate::algo::polish::polish(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, seed, episodes, rounds, 1000)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
+    let (polished, report) = crate::algo::polish::polish(
+        loaded.plant.as_ref(),
+        &loaded.policy,
+        loaded.encoding,
+        seed,
+        episodes,
+        rounds,
+        1000,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
     let note = json!({
         "source": tree.display().to_string(),
         "search_episodes": episodes, "search_seed": seed, "rounds": rounds,

@@ -16,12 +16,12 @@ use crate::algo::refine::{RefineOptions, RefineReport, refine};
 use crate::sim::policy::Policy;
 use crate::sim::rollout::{evaluate, final_start_states};
 use crate::store::artifacts::{LoadedTree, write_atomic};
-use crate::store::run::{CONFIG, TREE};
-use crate::store::summary::{RunSummary, SUMMARY};
-use crate::tools::route::Route;
-use crate::tools::commands::{FinalEvaluation, TuneInput, tune_input, tuned_line, write_tuned};
 use crate::store::distill_run;
+use crate::store::run::{CONFIG, TREE};
 use crate::store::stop::StopFlag;
+use crate::store::summary::{RunSummary, SUMMARY};
+use crate::tools::commands::{FinalEvaluation, TuneInput, tune_input, tuned_line, write_tuned};
+use crate::tools::route::Route;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -265,7 +265,13 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<ser
     };
     let (r, policy, loaded) = refine_file(&trained_tree, TRAINED_TREE, &tree, &search, trained.episodes)?;
     let (plant, seed) = (loaded.plant.as_ref(), trained.seed);
-    let eval = evaluate(plant, &policy, loaded.encoding, &final_start_states(plant, seed, trained.episodes), 0.99);
+    let eval = evaluate(
+        plant,
+        &policy,
+        loaded.encoding,
+        &final_start_states(plant, seed, trained.episodes),
+        0.99,
+    );
     let summary = RunSummary {
         mean_return: eval.mean_return(),
         sem_return: eval.sem_return(),
