@@ -818,7 +818,10 @@ mod tests {
             if id == "help" || id == "given" {
                 continue;
             }
-            assert!(lists.iter().any(|l| l.contains(&id)), "--{id}: add it to the list of its stage");
+            assert!(
+                lists.iter().any(|l| l.contains(&id)),
+                "--{id}: add it to the list of its stage"
+            );
         }
         for id in lists.concat() {
             if id != "bridge_timeout" {

@@ -149,7 +149,8 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
         }
         Study::ClassicControl => {
             for plant in crate::sim::registry::registered() {
-                let mut args = strings(&["--env", plant.id]);
+                // DTPO alone, the study's tree: not the plant's route (`tools::route`).
+                let mut args = strings(&["--env", plant.id, "--route", "dtpo"]);
                 args.extend(tree_budget.iter().cloned());
                 settings.push((plant.id.to_owned(), args));
                 if plant.id == "Pendulum-v1" {
@@ -185,7 +186,8 @@ pub fn jobs(study: Study, seeds: &[u64], budget: &Budget) -> Vec<Job> {
                 ("CartPole-v1/native", "CartPole-v1"),
                 ("CartPole-v1/bridge", "gym:CartPole-v1"),
             ] {
-                settings.push((setting.to_owned(), with_budget(strings(&["--env", env]), &tree_budget)));
+                let args = strings(&["--env", env, "--route", "dtpo"]);
+                settings.push((setting.to_owned(), with_budget(args, &tree_budget)));
             }
             // ppo.py's defaults (500 k steps) on the discrete lander; 1 M steps of the
             // continuous scripts (RPO's own 8 M would take hours through the bridge).
@@ -343,6 +345,19 @@ mod tests {
                 .filter(|j| j.setting == "dtpo-c")
                 .all(|j| j.args.windows(2).any(|w| w == ["--max-iterations", "50"]))
         );
+        // Every run says what it trains: the studies' trees are DTPO alone, not a plant's route.
+        for study in [
+            Study::Discretization,
+            Study::Comparison,
+            Study::ClassicControl,
+            Study::Ablation,
+            Study::GymBridge,
+        ] {
+            for j in jobs(study, &[1], &Budget::default()) {
+                let named = |flag: &str| j.args.iter().any(|a| a == flag);
+                assert!(named("--algo") || named("--route") || named("--preset"), "{:?}", j.args);
+            }
+        }
         let cc = jobs(Study::ClassicControl, &[1], &Budget::default());
         // Five tree settings, PPO on the four others, RPO on MountainCarContinuous.
         assert_eq!(cc.len(), 5 + 4 + 1);
