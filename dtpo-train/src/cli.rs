@@ -393,6 +393,13 @@ pub struct TrainArgs {
     /// [default: 4000].
     #[arg(long, help_heading = "Refinement (--route dtpo+refine, viper+refine)")]
     pub budget: Option<usize>,
+    /// The rollout stage of `--route dtpo+refine+rollout`: DAgger iterations [default: 15].
+    #[arg(long, help_heading = "Rollout stage (--route dtpo+refine+rollout)")]
+    pub rollout_iterations: Option<usize>,
+    /// The rollout stage: steps rolled out (each one labelled by rollouts) per iteration
+    /// [default: 10000].
+    #[arg(long, help_heading = "Rollout stage (--route dtpo+refine+rollout)")]
+    pub rollout_steps: Option<usize>,
     /// No progress bar.
     #[arg(long, help_heading = "Run")]
     pub quiet: bool,
@@ -416,6 +423,10 @@ pub enum RouteArg {
     /// Distillation, then refinement.
     #[value(name = "viper+refine")]
     ViperRefine,
+    /// DTPO, refinement, then the refined tree's rollout policy distilled and refined (a
+    /// plant with discrete actions).
+    #[value(name = "dtpo+refine+rollout")]
+    DtpoRefineRollout,
 }
 
 impl RouteArg {
@@ -426,6 +437,7 @@ impl RouteArg {
             RouteArg::Viper => Some(Route::VIPER),
             RouteArg::DtpoRefine => Some(Route::DTPO_REFINE),
             RouteArg::ViperRefine => Some(Route::VIPER_REFINE),
+            RouteArg::DtpoRefineRollout => Some(Route::DTPO_REFINE_ROLLOUT),
         }
     }
 }
@@ -522,13 +534,18 @@ const VIPER_FLAGS: &[&str] = &[
 ];
 /// Flags of the refinement stage.
 const REFINE_FLAGS: &[&str] = &["budget"];
+/// Flags of the rollout stage.
+const ROLLOUT_FLAGS: &[&str] = &["rollout_iterations", "rollout_steps"];
 
 fn route_accepts(r: Route, id: &str) -> bool {
     let train = match r.train {
         Train::Dtpo => DTPO_FLAGS,
         Train::Viper => VIPER_FLAGS,
     };
-    RUN_FLAGS.contains(&id) || train.contains(&id) || (r.refine && REFINE_FLAGS.contains(&id))
+    RUN_FLAGS.contains(&id)
+        || train.contains(&id)
+        || (r.refine && REFINE_FLAGS.contains(&id))
+        || (r.rollout && ROLLOUT_FLAGS.contains(&id))
 }
 
 /// `Some(v)` of each listed flag overwrites the config's field of the same name (or, with
@@ -607,7 +624,11 @@ impl TrainArgs {
                     r.name()
                 );
             }
-            if self.given.iter().any(|(id, _)| REFINE_FLAGS.contains(&id.as_str())) {
+            if self
+                .given
+                .iter()
+                .any(|(id, _)| REFINE_FLAGS.contains(&id.as_str()) || ROLLOUT_FLAGS.contains(&id.as_str()))
+            {
                 bail!(
                     "--budget configures a route's refinement stage; --algo {algo_name} runs no refinement (use --route dtpo+refine or viper+refine)"
                 );
@@ -619,6 +640,7 @@ impl TrainArgs {
                 route::Plan {
                     route: r,
                     leaves: None,
+                    iterations: None,
                     budget: route::REFINE_BUDGET,
                 },
                 format!("--route {}", r.name()),
@@ -627,6 +649,7 @@ impl TrainArgs {
                 route::Plan {
                     route: Route::DTPO,
                     leaves: None,
+                    iterations: None,
                     budget: route::REFINE_BUDGET,
                 },
                 "the route --preset implies; --route dtpo+refine adds the refinement".to_owned(),
@@ -813,7 +836,14 @@ mod tests {
         use clap::CommandFactory;
         let cmd = Cli::command();
         let train = cmd.find_subcommand("train").unwrap();
-        let lists = [RUN_FLAGS, DTPO_FLAGS, VIPER_FLAGS, REFINE_FLAGS, BASELINE_ONLY];
+        let lists = [
+            RUN_FLAGS,
+            DTPO_FLAGS,
+            VIPER_FLAGS,
+            REFINE_FLAGS,
+            ROLLOUT_FLAGS,
+            BASELINE_ONLY,
+        ];
         for arg in train.get_arguments() {
             let id = arg.get_id().as_str();
             if id == "help" || id == "given" {

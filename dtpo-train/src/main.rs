@@ -187,7 +187,15 @@ fn train(mut args: TrainArgs) -> Result<()> {
         let dir = args.out.clone().context("--out DIR is required")?;
         // The table's leaf budget is the training stage's `--max-leaf-nodes`, unless given.
         args.max_leaf_nodes = args.max_leaf_nodes.or(plan.leaves);
-        let record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
+        args.max_iterations = args.max_iterations.or(plan.iterations);
+        let mut record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
+        if let Some(r) = &mut record.rollout {
+            r.iterations = args.rollout_iterations.unwrap_or(r.iterations);
+            r.steps_per_iteration = args.rollout_steps.unwrap_or(r.steps_per_iteration);
+            if r.iterations == 0 || r.steps_per_iteration == 0 {
+                anyhow::bail!("--rollout-iterations and --rollout-steps must be at least 1");
+            }
+        }
         return train_route(&args, &dir, &record, false, &stop);
     }
     let resumed = args.resume.as_deref().and_then(run_kind);
@@ -254,6 +262,16 @@ fn train_route(
     stop: &StopFlag,
 ) -> Result<()> {
     let route = record.route()?;
+    if route.rollout && !resume {
+        let plant = dtpo_train::sim::registry::make(&args.env_id)?;
+        if plant.action_space().n().is_none() {
+            anyhow::bail!(
+                "--route {} distils by rollouts over discrete actions; {} has a box of actions",
+                route.name(),
+                args.env_id
+            );
+        }
+    }
     let line = if resume && routes::trained(dir) {
         None
     } else {
@@ -287,7 +305,16 @@ fn train_route(
             if !args.quiet {
                 eprintln!("refining the trained tree (at most {} trees evaluated)", stage.budget);
             }
-            routes::refine_stage(dir, route, stage)?
+            let line = routes::refine_stage(dir, route, stage)?;
+            if route.rollout {
+                if !args.quiet {
+                    eprintln!("distilling the refined tree's rollout policy");
+                }
+                let rollout = record.rollout.unwrap_or_default();
+                routes::rollout_stage(dir, route, stage, &rollout, stop)?
+            } else {
+                line
+            }
         }
     };
     println!("{line}");

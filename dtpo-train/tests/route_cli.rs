@@ -241,3 +241,126 @@ fn a_flag_no_stage_of_the_route_reads_is_refused_naming_it_and_the_route() {
     );
     assert!(!Path::new(out).exists(), "nothing written");
 }
+
+/// MountainCar-v0's route at toy sizes: DTPO for 2 iterations, a refinement of 10 trees, then
+/// 2 DAgger iterations of 300 steps labelled by rollouts of the refined tree.
+fn rollout_chain(dir: &Path) -> Value {
+    ok(&dtpo_train(&[
+        "train",
+        "--env",
+        "MountainCar-v0",
+        "--route",
+        "dtpo+refine+rollout",
+        "--max-leaf-nodes",
+        "4",
+        "--max-iterations",
+        "2",
+        "--simulation-steps",
+        "2000",
+        "--eval-interval",
+        "1",
+        "--eval-episodes",
+        "3",
+        "--evaluation-rollouts",
+        "20",
+        "--polish-episodes",
+        "0",
+        "--budget",
+        "10",
+        "--rollout-iterations",
+        "2",
+        "--rollout-steps",
+        "300",
+        "--seed",
+        "4",
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]))
+}
+
+#[test]
+fn a_rollout_route_distils_the_refined_tree_and_resumes_to_the_same_final_tree() {
+    let root = tempfile::tempdir().unwrap();
+    let whole = root.path().join("whole");
+    let line = rollout_chain(&whole);
+    assert_eq!(line["route"], "dtpo+refine+rollout");
+    for kept in [
+        "tree-trained.json",
+        "tree-refined.json",
+        "summary-refined.json",
+        "rollout/teacher-tree.json",
+    ] {
+        assert!(whole.join(kept).is_file(), "{kept}");
+    }
+    // The student is the final tree, its held-out return the run's; the teacher the refined tree.
+    assert_eq!(
+        std::fs::read(whole.join("tree.json")).unwrap(),
+        std::fs::read(whole.join("rollout/tree.json")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(whole.join("tree-refined.json")).unwrap(),
+        std::fs::read(whole.join("rollout/teacher-tree.json")).unwrap()
+    );
+    let (s, student) = (
+        json(&whole.join("summary.json")),
+        json(&whole.join("rollout/summary.json")),
+    );
+    assert_eq!(s["mean_return"], student["mean_return"]);
+    assert_eq!(s["mean_return"].as_f64(), line["mean_return"].as_f64());
+    assert_eq!(
+        json(&whole.join("config.json"))["route"]["rollout"],
+        serde_json::json!({"iterations": 2, "steps_per_iteration": 300})
+    );
+    let student_config = json(&whole.join("rollout/config.json"));
+    assert_eq!(student_config["distill"]["max_leaf_nodes"], 4);
+    assert_eq!(student_config["distill"]["seed"], 4);
+
+    // Killed in the rollout stage after its last checkpoint: the resume finishes it.
+    let parts = root.path().join("parts");
+    rollout_chain(&parts);
+    for f in ["tree.json", "summary.json", "rollout/tree.json", "rollout/summary.json"] {
+        std::fs::remove_file(parts.join(f)).unwrap();
+    }
+    ok(&dtpo_train(&["train", "--resume", parts.to_str().unwrap(), "--quiet"]));
+    assert_eq!(final_tree(&whole), final_tree(&parts));
+    // Killed before the rollout stage began: it starts on resume, to the same tree.
+    std::fs::remove_dir_all(parts.join("rollout")).unwrap();
+    ok(&dtpo_train(&["train", "--resume", parts.to_str().unwrap(), "--quiet"]));
+    assert_eq!(final_tree(&whole), final_tree(&parts));
+}
+
+#[test]
+fn a_rollout_route_on_a_box_plant_or_its_flags_on_another_route_are_refused() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("out");
+    let o = out.to_str().unwrap();
+    refused(
+        &dtpo_train(&[
+            "train",
+            "--env",
+            "MountainCarContinuous-v0",
+            "--route",
+            "dtpo+refine+rollout",
+            "--out",
+            o,
+        ]),
+        &["dtpo+refine+rollout", "MountainCarContinuous-v0", "box of actions"],
+    );
+    assert!(!out.exists(), "nothing is written for a refused route");
+    refused(
+        &dtpo_train(&[
+            "train",
+            "--env",
+            "MountainCar-v0",
+            "--route",
+            "dtpo+refine",
+            "--rollout-steps",
+            "5",
+            "--out",
+            o,
+        ]),
+        &["--rollout-steps", "dtpo+refine"],
+    );
+    assert!(!out.exists());
+}

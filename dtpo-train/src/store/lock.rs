@@ -104,14 +104,15 @@ impl DirLock {
     }
 }
 
-/// Locks `dir` if it is a run directory (it holds a tree run's or an RPO/PPO run's checkpoint,
-/// or a lock file): what `polish --out` writes into. `None` for any other directory, which is
+/// Locks `dir` if it is a run directory (it holds a tree run's, an RPO/PPO run's or a
+/// distillation's checkpoint, or a lock file): what `polish --out` writes into. `None` for any other directory, which is
 /// left as it is.
 pub fn lock_if_run_dir(dir: &Path) -> Result<Option<DirLock>, LockError> {
     let names = [
         LOCK,
         crate::store::layout::TREE_CHECKPOINT,
         crate::store::layout::BASELINE_CHECKPOINT,
+        crate::store::layout::DISTILL_CHECKPOINT,
     ];
     if names.iter().any(|n| dir.join(n).exists()) {
         DirLock::acquire(dir).map(Some)

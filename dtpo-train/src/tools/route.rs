@@ -21,13 +21,17 @@ pub enum Train {
     Viper,
 }
 
-/// A route: a training stage, then a refinement or not.
+/// A route: a training stage, then a refinement or not, then (on a discrete plant) a
+/// distillation of the refined tree improved by rollouts or not.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Route {
     /// The training stage.
     pub train: Train,
     /// Refine the trained tree afterwards.
     pub refine: bool,
+    /// Then distil the refined tree's rollout policy into a tree of the same leaf budget,
+    /// itself refined ([`crate::algo::distill::rollout`]; only after a refinement).
+    pub rollout: bool,
 }
 
 impl Route {
@@ -35,33 +39,51 @@ impl Route {
     pub const DTPO: Route = Route {
         train: Train::Dtpo,
         refine: false,
+        rollout: false,
     };
     /// Distillation alone.
     pub const VIPER: Route = Route {
         train: Train::Viper,
         refine: false,
+        rollout: false,
     };
     /// DTPO, then refinement.
     pub const DTPO_REFINE: Route = Route {
         train: Train::Dtpo,
         refine: true,
+        rollout: false,
     };
     /// Distillation, then refinement.
     pub const VIPER_REFINE: Route = Route {
         train: Train::Viper,
         refine: true,
+        rollout: false,
+    };
+    /// DTPO, refinement, then the refined tree's rollout policy distilled and refined.
+    pub const DTPO_REFINE_ROLLOUT: Route = Route {
+        train: Train::Dtpo,
+        refine: true,
+        rollout: true,
     };
     /// Every route, by name.
-    pub const ALL: [Route; 4] = [Route::DTPO, Route::VIPER, Route::DTPO_REFINE, Route::VIPER_REFINE];
+    pub const ALL: [Route; 5] = [
+        Route::DTPO,
+        Route::VIPER,
+        Route::DTPO_REFINE,
+        Route::VIPER_REFINE,
+        Route::DTPO_REFINE_ROLLOUT,
+    ];
 
     /// The name `--route` and config.json spell it with: `dtpo`, `viper`, `dtpo+refine`,
-    /// `viper+refine`.
+    /// `viper+refine`, `dtpo+refine+rollout`.
     pub fn name(self) -> &'static str {
-        match (self.train, self.refine) {
-            (Train::Dtpo, false) => "dtpo",
-            (Train::Viper, false) => "viper",
-            (Train::Dtpo, true) => "dtpo+refine",
-            (Train::Viper, true) => "viper+refine",
+        match (self.train, self.refine, self.rollout) {
+            (Train::Dtpo, false, _) => "dtpo",
+            (Train::Viper, false, _) => "viper",
+            (Train::Dtpo, true, false) => "dtpo+refine",
+            (Train::Viper, true, false) => "viper+refine",
+            (Train::Dtpo, true, true) => "dtpo+refine+rollout",
+            (Train::Viper, true, true) => "viper+refine+rollout",
         }
     }
 
@@ -84,6 +106,8 @@ pub struct Row {
     pub route: Route,
     /// The training stage's leaf budget (issue 19's target size for the plant).
     pub leaves: usize,
+    /// DTPO's iterations, where the route needs fewer than the preset's (`None`: the preset's).
+    pub iterations: Option<usize>,
     /// Its figure in docs/results.md: median held-out return over the seeds.
     pub measured: &'static str,
 }
@@ -95,30 +119,37 @@ pub const TABLE: &[Row] = &[
         env: "CartPole-v1",
         route: Route::VIPER_REFINE,
         leaves: 4,
+        iterations: None,
         measured: "500.0, seeds 1-5",
     },
     Row {
         env: "Acrobot-v1",
         route: Route::VIPER_REFINE,
         leaves: 16,
+        iterations: None,
         measured: "-80.7, seeds 1-3",
     },
     Row {
         env: "MountainCar-v0",
-        route: Route::DTPO_REFINE,
+        // 200 of the preset's 600 iterations: every seed's tree reaches the flag by then
+        // (iterations 40-100), and the rollout stage needs no better base than that.
+        route: Route::DTPO_REFINE_ROLLOUT,
         leaves: 8,
-        measured: "-115.6, seeds 1-5",
+        iterations: Some(200),
+        measured: "-99.4, seeds 1-5",
     },
     Row {
         env: "MountainCarContinuous-v0",
         route: Route::DTPO_REFINE,
         leaves: 16,
+        iterations: None,
         measured: "98.8, seeds 1-5",
     },
     Row {
         env: "Pendulum-v1",
         route: Route::DTPO_REFINE,
         leaves: 32,
+        iterations: None,
         measured: "-149.4, seeds 1-5",
     },
 ];
@@ -135,6 +166,8 @@ pub struct Plan {
     pub route: Route,
     /// Leaf budget of the training stage, unless `--max-leaf-nodes` says otherwise.
     pub leaves: Option<usize>,
+    /// DTPO's iterations, unless `--max-iterations` says otherwise (`None`: the preset's).
+    pub iterations: Option<usize>,
     /// Trees the refinement may evaluate (when the route refines).
     pub budget: usize,
 }
@@ -153,11 +186,13 @@ pub fn auto(env_id: &str) -> Plan {
         Some(r) => Plan {
             route: r.route,
             leaves: Some(r.leaves),
+            iterations: r.iterations,
             budget: REFINE_BUDGET,
         },
         None => Plan {
             route: FALLBACK,
             leaves: None,
+            iterations: None,
             budget: REFINE_BUDGET,
         },
     }
@@ -174,13 +209,18 @@ mod tests {
         let p = auto("Pendulum-v1");
         assert_eq!((p.route, p.leaves, p.budget), (Route::DTPO_REFINE, Some(32), 4000));
         assert_eq!(auto("Acrobot-v1").route, Route::VIPER_REFINE);
-        assert_eq!(auto("MountainCar-v0").leaves, Some(8));
+        let p = auto("MountainCar-v0");
+        assert_eq!(
+            (p.route, p.leaves, p.iterations),
+            (Route::DTPO_REFINE_ROLLOUT, Some(8), Some(200))
+        );
         for unknown in ["gym:LunarLander-v3", "gym:CartPole-v1", "MyPlant-v0"] {
             assert_eq!(
                 auto(unknown),
                 Plan {
                     route: FALLBACK,
                     leaves: None,
+                    iterations: None,
                     budget: REFINE_BUDGET
                 },
                 "{unknown}"

@@ -10,6 +10,13 @@
 //! config.json records the route ([`RouteRecord`]), so that `train --resume` knows it: a run
 //! stopped in training resumes there, one stopped later refines the kept trained tree again
 //! (a pure function of the tree and the seed, so the same final tree).
+//!
+//! A route with a rollout stage ([`rollout_stage`], `dtpo+refine+rollout`) goes on: the refined
+//! tree is kept as [`REFINED_TREE`] (and [`REFINED_SUMMARY`]), a distillation in
+//! `DIR/`[`ROLLOUT_DIR`] imitates that tree's rollout policy
+//! ([`crate::algo::distill::rollout`]) at the training stage's leaf budget and refines its
+//! student, and its tree and held-out return become the final `tree.json` and `summary.json`.
+//! A run stopped there resumes the distillation from its own checkpoint.
 
 use crate::algo::distill::DistillConfig;
 use crate::algo::refine::{RefineOptions, RefineReport, refine};
@@ -151,6 +158,87 @@ pub fn distill_stage(
     Ok(summary)
 }
 
+/// The refined tree of a route with a rollout stage, kept beside the final `tree.json`.
+pub const REFINED_TREE: &str = "tree-refined.json";
+/// Its summary.json.
+pub const REFINED_SUMMARY: &str = "summary-refined.json";
+/// Where a route's rollout stage runs its distillation, inside the run directory.
+pub const ROLLOUT_DIR: &str = "rollout";
+
+/// The rollout stage of a route in `dir`, once its refinement has written `tree.json` and
+/// `summary.json`: keeps them as [`REFINED_TREE`] and [`REFINED_SUMMARY`], distils the refined
+/// tree's rollout policy in `dir/`[`ROLLOUT_DIR`] (started, resumed or already finished), with the
+/// training stage's leaf budget, the run's seed and final evaluation, and the student refined
+/// with `stage`'s budget; then writes its tree and held-out return as the final `tree.json` and
+/// `summary.json`. Returns the line `train` prints.
+pub fn rollout_stage(
+    dir: &Path,
+    route: Route,
+    stage: &RefineStage,
+    rollout: &RolloutStage,
+    stop: &StopFlag,
+) -> Result<serde_json::Value> {
+    let _lock = crate::store::lock::lock_if_run_dir(dir)?;
+    let clock = std::time::Instant::now();
+    let copy = |from: &str, to: &str| -> Result<()> {
+        let (from, to) = (dir.join(from), dir.join(to));
+        let bytes = std::fs::read(&from).with_context(|| format!("{}", from.display()))?;
+        write_atomic(&to, &bytes).with_context(|| format!("{}", to.display()))
+    };
+    copy(TREE, REFINED_TREE)?;
+    copy(SUMMARY, REFINED_SUMMARY)?;
+    let read_summary = |path: &Path| -> Result<RunSummary> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not a summary", path.display()))
+    };
+    let refined = read_summary(&dir.join(REFINED_SUMMARY))?;
+    let trained = read_summary(&dir.join(TRAINED_SUMMARY))?;
+    let sub = dir.join(ROLLOUT_DIR);
+    if !sub.join(SUMMARY).is_file() {
+        let run = if crate::store::layout::run_kind(&sub) == Some(crate::store::layout::RunKind::Distill) {
+            distill_run::resume(&sub)?
+        } else {
+            let plant = crate::sim::registry::make(&refined.env)?;
+            let mut c = DistillConfig::for_actions(&refined.env, &plant.action_space());
+            c.seed = refined.seed;
+            c.max_leaf_nodes = training_leaf_budget(dir).unwrap_or(refined.leaves.unwrap_or(c.max_leaf_nodes));
+            c.refine_budget = stage.budget;
+            c.evaluation_rollouts = refined.episodes;
+            c.iterations = rollout.iterations;
+            c.steps_per_iteration = rollout.steps_per_iteration;
+            distill_run::start(c, Some(dir.join(REFINED_TREE)), &sub)?
+        };
+        distill_stage(run, &sub, true, stop)?;
+    }
+    let student = read_summary(&sub.join(SUMMARY))?;
+    let (from, to) = (sub.join(TREE), dir.join(TREE));
+    let bytes = std::fs::read(&from).with_context(|| format!("{}", from.display()))?;
+    write_atomic(&to, &bytes).with_context(|| format!("{}", to.display()))?;
+    let summary = RunSummary {
+        mean_return: student.mean_return,
+        sem_return: student.sem_return,
+        unpolished_mean_return: Some(trained.mean_return),
+        returns: student.returns.clone(),
+        wall_seconds: refined.wall_seconds + clock.elapsed().as_secs_f64(),
+        leaves: student.leaves,
+        ..refined.clone()
+    };
+    summary.write(dir)?;
+    Ok(json!({
+        "tree": to, "route": route.name(), "trained_tree": dir.join(TRAINED_TREE), "refined_tree": dir.join(REFINED_TREE),
+        "episodes": summary.episodes, "mean_return": summary.mean_return, "sem_return": summary.sem_return,
+        "trained_mean_return": trained.mean_return, "refined_mean_return": refined.mean_return,
+        "wall_seconds": summary.wall_seconds, "target_return": summary.target_return,
+    }))
+}
+
+/// The training stage's `max_leaf_nodes`, from `dir`'s config.json.
+fn training_leaf_budget(dir: &Path) -> Option<usize> {
+    let text = std::fs::read_to_string(dir.join(CONFIG)).ok()?;
+    let config: serde_json::Value = serde_json::from_str(&text).ok()?;
+    config.get("max_leaf_nodes")?.as_u64().map(|n| n as usize)
+}
+
 /// The trained tree of a refining route, kept beside the final `tree.json`.
 pub const TRAINED_TREE: &str = "tree-trained.json";
 /// The training stage's summary.json, kept beside the final one.
@@ -178,6 +266,26 @@ impl RefineStage {
     }
 }
 
+/// A route's rollout stage: the distillation's length (its other settings are
+/// [`DistillConfig::for_actions`]'s).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RolloutStage {
+    /// DAgger iterations.
+    pub iterations: usize,
+    /// Steps rolled out, each labelled by rollouts, per iteration.
+    pub steps_per_iteration: usize,
+}
+
+impl Default for RolloutStage {
+    fn default() -> Self {
+        let d = DistillConfig::new("");
+        RolloutStage {
+            iterations: d.iterations,
+            steps_per_iteration: d.steps_per_iteration,
+        }
+    }
+}
+
 /// What config.json records of the route a run follows (under `"route"`).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RouteRecord {
@@ -185,6 +293,9 @@ pub struct RouteRecord {
     pub name: String,
     /// The refinement stage, if the route refines.
     pub refine: Option<RefineStage>,
+    /// The rollout stage, if the route has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollout: Option<RolloutStage>,
 }
 
 impl RouteRecord {
@@ -193,6 +304,7 @@ impl RouteRecord {
         RouteRecord {
             name: route.name().to_owned(),
             refine: route.refine.then_some(refine),
+            rollout: route.rollout.then(RolloutStage::default),
         }
     }
 
