@@ -16,7 +16,7 @@
 //! values differ.
 
 mod data;
-mod plots;
+pub(crate) mod plots;
 mod stats;
 mod tree;
 

@@ -588,3 +588,160 @@ impl Figure for BoxChart {
         Ok(())
     }
 }
+
+/// One leaf budget of a size chart: its seeds' returns.
+#[derive(Clone, Debug)]
+pub(crate) struct SizePoint {
+    /// The leaf budget (`--max-leaf-nodes`).
+    pub leaves: usize,
+    /// One return per seed.
+    pub returns: Vec<f64>,
+}
+
+/// Return against the leaf budget on a log2 axis: a dot per seed, a line through the medians
+/// and a dotted target line (the size study, `report --table sizes --figures`).
+#[derive(Clone, Debug)]
+pub(crate) struct SizeChart {
+    pub title: String,
+    pub y_desc: String,
+    /// By leaf budget, ascending.
+    pub points: Vec<SizePoint>,
+    /// A dotted horizontal line at a target return and its legend label.
+    pub target: Option<(f64, String)>,
+    pub notes: Vec<String>,
+}
+
+impl SizeChart {
+    fn legend_entries(&self) -> Vec<(Swatch, String)> {
+        let mut e = vec![
+            (Swatch::Dot(dot_color(BLUE)), "one seed's held-out return".to_owned()),
+            (
+                Swatch::Line {
+                    color: BLUE,
+                    dashed: false,
+                    band: false,
+                },
+                "median over seeds".to_owned(),
+            ),
+        ];
+        e.extend(self.target.as_ref().map(|(_, t)| (Swatch::Reference, t.clone())));
+        e
+    }
+}
+
+/// The median (the mean of the middle two for an even count); NaN for none.
+fn median_of(x: &[f64]) -> f64 {
+    let mut v: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
+impl Figure for SizeChart {
+    fn size(&self) -> (u32, u32) {
+        let entries = self.legend_entries();
+        let legend = Legend::new(&entries, WIDTH);
+        (WIDTH, 600 + legend.height() + notes_height(&self.notes))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let entries = self.legend_entries();
+        let legend = Legend::new(&entries, WIDTH);
+        let (upper, legend_area) = layout(root, &legend, &self.notes)?;
+        legend.draw(&legend_area)?;
+        let log2 = |l: usize| (l.max(1) as f64).log2();
+        let (lo, hi) = self
+            .points
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(log2(p.leaves)), b.max(log2(p.leaves)))
+            });
+        let (lo, hi) = if lo.is_finite() {
+            (lo.floor(), hi.ceil())
+        } else {
+            (1.0, 5.0)
+        };
+        let values = self.points.iter().flat_map(|p| p.returns.iter().copied());
+        let (y0, y1) = y_range(values.chain(self.target.as_ref().map(|t| t.0)));
+        let mut chart = ChartBuilder::on(&upper)
+            .caption(&self.title, (SANS, 24))
+            .margin(18)
+            .x_label_area_size(58)
+            .y_label_area_size(86)
+            .build_cartesian_2d(lo - 0.5..hi + 0.5, y0..y1)
+            .map_err(err)?;
+        // Ticks at the powers of two only, labelled with the leaf count.
+        let fmt = |v: &f64| {
+            let k = v.round();
+            if (v - k).abs() < 1e-6 && k >= 0.0 {
+                format!("{}", 1u64 << (k as u32).min(63))
+            } else {
+                String::new()
+            }
+        };
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels((hi - lo) as usize + 2)
+            .x_desc("leaf budget (--max-leaf-nodes, log2 scale)")
+            .y_desc(&self.y_desc)
+            .x_label_formatter(&fmt)
+            .y_label_formatter(&|v| tick(*v))
+            .label_style((SANS, 15))
+            .axis_desc_style((SANS, 17))
+            .light_line_style(WHITE.mix(0.0))
+            .bold_line_style(BLACK.mix(0.08))
+            .draw()
+            .map_err(err)?;
+        let medians: Vec<(f64, f64)> = self
+            .points
+            .iter()
+            .map(|p| (log2(p.leaves), median_of(&p.returns)))
+            .filter(|(_, y)| y.is_finite())
+            .collect();
+        chart
+            .draw_series(LineSeries::new(medians.clone(), BLUE.stroke_width(2)))
+            .map_err(err)?;
+        chart
+            .draw_series(medians.iter().map(|p| Circle::new(*p, 3, BLUE.filled())))
+            .map_err(err)?;
+        let dots: Vec<(f64, f64)> = self
+            .points
+            .iter()
+            .flat_map(|p| {
+                let m = p.returns.len();
+                let x = log2(p.leaves);
+                p.returns.iter().enumerate().map(move |(j, y)| {
+                    let jitter = if m > 1 {
+                        -0.08 + 0.16 * j as f64 / (m - 1) as f64
+                    } else {
+                        0.0
+                    };
+                    (x + jitter, *y)
+                })
+            })
+            .filter(|(_, y)| y.is_finite())
+            .collect();
+        let dc = dot_color(BLUE);
+        chart
+            .draw_series(dots.iter().map(|p| Circle::new(*p, 5, dc.filled())))
+            .map_err(err)?;
+        if let Some((y, _)) = &self.target {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(lo - 0.5, *y), (hi + 0.5, *y)],
+                    2,
+                    4,
+                    BLACK.mix(0.6).stroke_width(1),
+                ))
+                .map_err(err)?;
+        }
+        Ok(())
+    }
+}
