@@ -1,8 +1,11 @@
 //! The markdown tables of the scripts' studies (`dtpo-train report DIR --table NAME`), made from
 //! the runs' summary.json ([`RunSummary`]): the ablation of `--preset best`
 //! ([`Study::Ablation`](crate::paper::sweep::Study::Ablation)), the per-plant results
-//! (`ClassicControl`) and the gymnasium bridge's runs (`GymBridge`). A run without a readable
+//! (`ClassicControl`), the gymnasium bridge's runs (`GymBridge`) and the size study
+//! (`Sizes`, [`sizes`], with a figure per plant: [`figures`]). A run without a readable
 //! summary.json is left out, as it is not finished.
+
+pub mod sizes;
 
 use crate::paper::sweep::ABLATION;
 use crate::store::summary::{RunSummary, SUMMARY};
@@ -21,6 +24,10 @@ pub enum Table {
     ClassicControl,
     /// One row per run of the bridge study: its final return and wall time.
     Bridge,
+    /// One table per plant of `DIR/<plant>/leaves<L>/seed<S>/`, one row per leaf budget: the
+    /// median return over seeds, per seed, the worst seed, the median seconds per run and the
+    /// leaves the trees have.
+    Sizes,
 }
 
 /// A finished run: its setting (the path from the sweep directory to its `seed<N>` folder, `/`
@@ -102,12 +109,22 @@ fn joined(x: &[f64]) -> String {
 
 /// The table `table` of the sweep directory `dir`, in markdown.
 pub fn table(table: Table, dir: &Path) -> Result<String> {
-    let runs = finished_runs(dir)?;
     Ok(match table {
-        Table::Ablation => ablation(&runs),
-        Table::ClassicControl => classic_control(&runs),
-        Table::Bridge => bridge(&runs),
+        Table::Ablation => ablation(&finished_runs(dir)?),
+        Table::ClassicControl => classic_control(&finished_runs(dir)?),
+        Table::Bridge => bridge(&finished_runs(dir)?),
+        Table::Sizes => sizes::table(dir)?,
     })
+}
+
+/// Writes the figures of `table` for the sweep directory `dir` into `out` (created if needed)
+/// and returns the PNGs' paths (an SVG is written beside each). Only [`Table::Sizes`] has
+/// figures: `out/sizes-<plant>.png`.
+pub fn figures(table: Table, dir: &Path, out: &Path) -> Result<Vec<std::path::PathBuf>> {
+    match table {
+        Table::Sizes => sizes::figures(dir, out),
+        other => bail!("the {other:?} table has no figures (only sizes has)"),
+    }
 }
 
 fn ablation(runs: &[Finished]) -> String {
