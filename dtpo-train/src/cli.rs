@@ -154,6 +154,9 @@ pub struct ReportArgs {
     /// Print this study's markdown table to stdout instead of writing DIR/report.md.
     #[arg(long, value_enum)]
     pub table: Option<dtpo_train::paper::tables::Table>,
+    /// With --table sizes: also write a figure per plant into this directory (PNG and SVG).
+    #[arg(long, value_name = "OUTDIR", requires = "table")]
+    pub figures: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

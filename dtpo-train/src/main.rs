@@ -67,7 +67,16 @@ fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
         Command::Report(a) => match a.table {
-            Some(table) => dtpo_train::paper::tables::table(table, &a.dir).map(|md| print!("{md}")),
+            Some(table) => {
+                let md = dtpo_train::paper::tables::table(table, &a.dir)?;
+                let figures = match &a.figures {
+                    Some(out) => dtpo_train::paper::tables::figures(table, &a.dir, out)?,
+                    None => Vec::new(),
+                };
+                print!("{md}");
+                figures.iter().for_each(|png| eprintln!("{}", png.display()));
+                Ok(())
+            }
             None => dtpo_train::paper::report::write_report(&a.dir).map(|p| println!("{}", p.display())),
         },
         Command::Envs(a) => {
