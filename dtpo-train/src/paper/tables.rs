@@ -123,7 +123,7 @@ pub fn table(table: Table, dir: &Path) -> Result<String> {
 pub fn figures(table: Table, dir: &Path, out: &Path) -> Result<Vec<std::path::PathBuf>> {
     match table {
         Table::Sizes => sizes::figures(dir, out),
-        other => bail!("the {other:?} table has no figures (only sizes has)"),
+        Table::Ablation | Table::ClassicControl | Table::Bridge => bail!("only the sizes table has figures"),
     }
 }
 
