@@ -484,7 +484,9 @@ impl TrainArgs {
     /// `--total-timesteps` of a teacher trained first.
     pub fn distill_config(&self) -> Result<dtpo_train::algo::distill::DistillConfig> {
         use dtpo_train::algo::distill::{DistillConfig, Weighting};
-        registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
+        if gym::gym_id(&self.env_id).is_none() {
+            registry::lookup(&self.env_id).map_err(|e| anyhow::anyhow!("--env {}: {e}", self.env_id))?;
+        }
         let plant = registry::make(&self.env_id)?;
         let mut c = DistillConfig::for_actions(&self.env_id, &plant.action_space());
         match self.teacher_algo.as_deref() {

@@ -135,17 +135,30 @@ impl BaselineConfig {
     /// [`BaselineConfig::ppo`] on a box, [`BaselineConfig::ppo_discrete`] on `Discrete(n)`), for that
     /// plant. RPO on a discrete plant is refused: its noise perturbs a Gaussian mean, which a
     /// categorical head does not have.
+    ///
+    /// A plant with a tuned preset ([`plant_tune`]: the SB3 zoo's PPO on `gym:LunarLander-v3`)
+    /// gets it on top of the script's defaults, so `--algo ppo` there and the teacher a
+    /// distillation trains first both run it.
     pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, Error> {
-        let base = match (variant, plant.action_space()) {
+        Self::for_id(variant, &plant.id(), &plant.action_space())
+    }
+
+    /// [`BaselineConfig::for_plant`] for a plant known by its id and its action space.
+    pub fn for_id(variant: Variant, env_id: &str, actions: &ActionSpace<Vec<f32>>) -> Result<Self, Error> {
+        let base = match (variant, actions) {
             (Variant::Rpo, ActionSpace::Box { .. }) => Self::rpo(),
             (Variant::Ppo, ActionSpace::Box { .. }) => Self::ppo(),
             (Variant::Ppo, ActionSpace::Discrete(_)) => Self::ppo_discrete(),
-            (Variant::Rpo, ActionSpace::Discrete(n)) => return Err(Error::Plant(rpo_on_discrete(&plant.id(), n))),
+            (Variant::Rpo, ActionSpace::Discrete(n)) => return Err(Error::Plant(rpo_on_discrete(env_id, *n))),
         };
-        Ok(BaselineConfig {
-            env_id: plant.id(),
+        let mut c = BaselineConfig {
+            env_id: env_id.to_owned(),
             ..base
-        })
+        };
+        if let Some(tune) = plant_tune(env_id, variant) {
+            tune(&mut c);
+        }
+        Ok(c)
     }
 
     /// `num_envs · num_steps`.
@@ -282,10 +295,104 @@ impl BaselineConfig {
     }
 }
 
+/// A baseline's (and a distillation teacher's) adjustments to its CleanRL script's defaults
+/// for the plant `id` and `variant` ([`BaselineConfig::for_plant`] applies them), or `None`
+/// where the script's defaults stand: only `gym:LunarLander-v3` with PPO
+/// ([`lunar_lander_ppo_tune`]), where `ppo.py`'s defaults hover (−67.2 after 500 k steps, seed
+/// 1; docs/results.md, "CleanRL through the bridge").
+pub fn plant_tune(id: &str, variant: Variant) -> Option<fn(&mut BaselineConfig)> {
+    match (crate::sim::gym::gym_id(id)?, variant) {
+        ("LunarLander-v3", Variant::Ppo) => Some(lunar_lander_ppo_tune),
+        _ => None,
+    }
+}
+
+/// The SB3 zoo's PPO hyperparameters for LunarLander (`hyperparams/ppo.yml`, LunarLander-v2,
+/// where the zoo's agent reaches ≈ 242): 16 environments of 1024 steps, minibatches of 64
+/// (256 per epoch), 4 epochs, γ 0.999, GAE λ 0.98, entropy coefficient 0.01, 1 M steps; and
+/// SB3's defaults where they differ from `ppo.py`'s: learning rate 3e-4, not annealed, no
+/// clipped value loss. (SB3 runs 62 iterations of 16 384 steps; `num_iterations` rounds down
+/// to 61, 999 424 steps.)
+fn lunar_lander_ppo_tune(c: &mut BaselineConfig) {
+    c.num_envs = 16;
+    c.num_steps = 1024;
+    c.num_minibatches = 16 * 1024 / 64;
+    c.update_epochs = 4;
+    c.gamma = 0.999;
+    c.gae_lambda = 0.98;
+    c.ent_coef = 0.01;
+    c.total_timesteps = 1_000_000;
+    c.learning_rate = 3e-4;
+    c.anneal_lr = false;
+    c.clip_vloss = false;
+}
+
 /// Why `--algo rpo` cannot run on a discrete plant.
 fn rpo_on_discrete(env_id: &str, n: u32) -> String {
     format!(
         "{env_id} has a Discrete({n}) action space: RPO perturbs a Gaussian action mean, so it needs \
          a box; use --algo ppo (CleanRL's ppo.py, a categorical head) for a discrete plant"
     )
+}
+
+#[cfg(test)]
+mod plant_tune_tests {
+    use super::*;
+
+    #[test]
+    fn the_discrete_lander_gets_the_zoo_ppo_preset_and_nothing_else_changes() {
+        let discrete = ActionSpace::Discrete(4);
+        let c = BaselineConfig::for_id(Variant::Ppo, "gym:LunarLander-v3", &discrete).unwrap();
+        let zoo = (16, 1024, 64, 4, 0.999, 0.98, 0.01, 1_000_000, 3e-4, false, false);
+        assert_eq!(
+            (
+                c.num_envs,
+                c.num_steps,
+                c.minibatch_size(),
+                c.update_epochs,
+                c.gamma,
+                c.gae_lambda,
+                c.ent_coef,
+                c.total_timesteps,
+                c.learning_rate,
+                c.anneal_lr,
+                c.clip_vloss
+            ),
+            zoo
+        );
+        assert_eq!(c.env_id, "gym:LunarLander-v3");
+        assert_eq!(
+            (c.clip_coef, c.vf_coef, c.max_grad_norm, c.norm_adv),
+            (0.2, 0.5, 0.5, true)
+        );
+        c.validate_for(&c.env_id, &discrete).unwrap();
+        // Every other plant keeps its script's defaults: native and bridged discrete plants, the
+        // lander's gymnasium id without the bridge prefix, and the continuous lander.
+        for id in ["CartPole-v1", "gym:CartPole-v1", "gym:Acrobot-v1", "LunarLander-v3"] {
+            let c = BaselineConfig::for_id(Variant::Ppo, id, &discrete).unwrap();
+            let want = BaselineConfig {
+                env_id: id.into(),
+                ..BaselineConfig::ppo_discrete()
+            };
+            assert_eq!(c, want);
+        }
+        let bx = ActionSpace::Box {
+            low: vec![-1.0; 2],
+            high: vec![1.0; 2],
+        };
+        for (v, base) in [
+            (Variant::Ppo, BaselineConfig::ppo()),
+            (Variant::Rpo, BaselineConfig::rpo()),
+        ] {
+            let id = "gym:LunarLanderContinuous-v3";
+            let c = BaselineConfig::for_id(v, id, &bx).unwrap();
+            assert_eq!(
+                c,
+                BaselineConfig {
+                    env_id: id.into(),
+                    ..base
+                }
+            );
+        }
+    }
 }
