@@ -149,7 +149,9 @@ pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
     Ok(Locked::new(DistillRun { distiller, teacher }, lock))
 }
 
-/// Trains (or finishes) the teacher in `dir/teacher` with its script's defaults for the plant.
+/// Trains (or finishes) the teacher in `dir/teacher` with its script's defaults for the plant
+/// ([`BaselineConfig::for_plant`], so a plant's tuned preset), and evaluates it on the same
+/// held-out episodes as the tree.
 fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<PathBuf> {
     let tdir = dir.join(TEACHER);
     if tdir.join(SUMMARY).is_file() {
@@ -169,8 +171,17 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
         }
         crate::store::baseline_run::start(c, &tdir)?
     };
+    // The teacher's final evaluation is the tree's protocol (the seed's held-out start states,
+    // `evaluation_rollouts` of them), so the two figures compare; in-training ones every 10.
     let every = 10;
-    crate::store::baseline_run::run_to_end_every_or_stop(trainer, &tdir, 100, every, &mut |_, _| {}, stop)?;
+    crate::store::baseline_run::run_to_end_every_or_stop(
+        trainer,
+        &tdir,
+        config.evaluation_rollouts,
+        every,
+        &mut |_, _| {},
+        stop,
+    )?;
     Ok(tdir)
 }
 

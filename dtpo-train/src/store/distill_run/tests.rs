@@ -64,6 +64,26 @@ fn a_stopped_distillation_resumes_to_the_same_tree() {
 }
 
 #[test]
+fn a_teacher_trained_first_is_evaluated_like_the_tree() {
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("run");
+    let c = DistillConfig {
+        iterations: 1,
+        refine_budget: 0,
+        teacher_timesteps: Some(1024),
+        ..config()
+    };
+    let run = start(c, None, &dir).unwrap();
+    let summary = run_to_end_or_stop(run, &dir, &mut |_| {}, &StopFlag::new()).unwrap();
+    let read = |p: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
+    let teacher = read(&dir.join(TEACHER).join(SUMMARY));
+    let tree = read(&dir.join(SUMMARY));
+    assert_eq!(teacher["episodes"], 5);
+    assert_eq!(teacher["episodes"], tree["episodes"]);
+    assert_eq!(summary["teacher"]["mean_return"], teacher["mean_return"]);
+}
+
+#[test]
 fn a_bad_teacher_is_refused_with_one_line_naming_it() {
     let root = tempfile::tempdir().unwrap();
     let missing = root.path().join("nowhere");
