@@ -4,7 +4,8 @@
 //! `polish --thresholds` runs). [`TABLE`] maps every plant measured in docs/results.md
 //! ("Refinement and distillation") to the route and leaf budget that measured best there;
 //! [`auto`] reads it, and a plant not in it gets [`FALLBACK`], the route that wins most often in
-//! the table (a unit test keeps the two in agreement).
+//! the table (a unit test keeps the two in agreement), or through the bridge
+//! [`BRIDGE_FALLBACK`], the route measured best there.
 //!
 //! The invariant: the table holds only measured rows (each names its figure), every row's plant
 //! is registered, and the fallback is the table's most frequent route. [`crate::tools::routes`]
@@ -154,9 +155,18 @@ pub const TABLE: &[Row] = &[
     },
 ];
 
-/// The route of a plant [`TABLE`] does not hold: the one that is best on most of its rows
-/// (DTPO then refinement, 3 of 5), at the preset's own leaf budget.
+/// The route of a native plant [`TABLE`] does not hold: the one that is best on most of its
+/// rows, at the preset's own leaf budget. DTPO then refinement and distillation then
+/// refinement are best on two rows each; the tie goes to DTPO then refinement, which needs no
+/// teacher and is best on both box plants (a user's plant is more often a box than a choice).
 pub const FALLBACK: Route = Route::DTPO_REFINE;
+
+/// The route of a bridged plant (`gym:…`): distillation alone, the route best through the
+/// bridge (docs/results.md, "LunarLander by distillation": 155.0 and 204.5 with 32 leaves
+/// against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and gym:LunarLanderContinuous-v3). No
+/// refinement: through the bridge each of its evaluations is hundreds of episodes stepped in
+/// Python, 100 trees took 10–17 minutes, and at that budget it did not help on every plant.
+pub const BRIDGE_FALLBACK: Route = Route::VIPER;
 
 /// What `--route auto` runs on a plant: the route, the training stage's leaf budget (`None`:
 /// the stage's own default) and the refinement's budget.
@@ -180,7 +190,8 @@ pub fn row(env_id: &str) -> Option<&'static Row> {
     TABLE.iter().find(|r| r.env == env_id)
 }
 
-/// The plan of `--route auto` for `env_id`: its row of [`TABLE`], else [`FALLBACK`].
+/// The plan of `--route auto` for `env_id`: its row of [`TABLE`], else [`BRIDGE_FALLBACK`] for
+/// a bridged id, else [`FALLBACK`].
 pub fn auto(env_id: &str) -> Plan {
     match row(env_id) {
         Some(r) => Plan {
@@ -190,7 +201,11 @@ pub fn auto(env_id: &str) -> Plan {
             budget: REFINE_BUDGET,
         },
         None => Plan {
-            route: FALLBACK,
+            route: if crate::sim::gym::gym_id(env_id).is_some() {
+                BRIDGE_FALLBACK
+            } else {
+                FALLBACK
+            },
             leaves: None,
             iterations: None,
             budget: REFINE_BUDGET,
@@ -214,7 +229,11 @@ mod tests {
             (p.route, p.leaves, p.iterations),
             (Route::DTPO_REFINE_ROLLOUT, Some(8), Some(200))
         );
-        for unknown in ["gym:LunarLander-v3", "gym:CartPole-v1", "MyPlant-v0"] {
+        for bridged in ["gym:LunarLander-v3", "gym:CartPole-v1"] {
+            assert_eq!(auto(bridged).route, BRIDGE_FALLBACK, "{bridged}");
+            assert_eq!(auto(bridged).leaves, None);
+        }
+        for unknown in ["MyPlant-v0"] {
             assert_eq!(
                 auto(unknown),
                 Plan {
@@ -239,7 +258,16 @@ mod tests {
         let count = |route: Route| TABLE.iter().filter(|r| r.route == route).count();
         let most = Route::ALL.into_iter().map(count).max().unwrap();
         assert_eq!(count(FALLBACK), most);
-        assert_eq!(Route::ALL.into_iter().filter(|&r| count(r) == most).count(), 1, "a tie");
+        // Of the routes tied for most rows, the fallback is the one best on the box plants.
+        let boxed = |route: Route| {
+            TABLE
+                .iter()
+                .filter(|r| r.route == route && registry::make(r.env).unwrap().action_space().n().is_none())
+                .count()
+        };
+        for r in Route::ALL.into_iter().filter(|&r| count(r) == most) {
+            assert!(boxed(FALLBACK) >= boxed(r), "{} is best on more box plants", r.name());
+        }
     }
 
     #[test]
