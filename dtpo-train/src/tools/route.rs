@@ -233,18 +233,16 @@ mod tests {
             assert_eq!(auto(bridged).route, BRIDGE_FALLBACK, "{bridged}");
             assert_eq!(auto(bridged).leaves, None);
         }
-        for unknown in ["MyPlant-v0"] {
-            assert_eq!(
-                auto(unknown),
-                Plan {
-                    route: FALLBACK,
-                    leaves: None,
-                    iterations: None,
-                    budget: REFINE_BUDGET
-                },
-                "{unknown}"
-            );
-        }
+        // A native id without a row (none is registered today; the name stands for one).
+        assert_eq!(
+            auto("MyPlant-v0"),
+            Plan {
+                route: FALLBACK,
+                leaves: None,
+                iterations: None,
+                budget: REFINE_BUDGET
+            }
+        );
     }
 
     #[test]
