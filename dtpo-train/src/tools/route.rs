@@ -162,7 +162,7 @@ pub const TABLE: &[Row] = &[
 pub const FALLBACK: Route = Route::DTPO_REFINE;
 
 /// The route of a bridged plant (`gym:…`): distillation alone, the route best through the
-/// bridge (docs/results.md, "LunarLander by distillation": 155.0 and 204.5 with 32 leaves
+/// bridge (docs/results.md, "LunarLander by distillation": medians 155.0 and 170.9 with 32 leaves
 /// against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and gym:LunarLanderContinuous-v3). No
 /// refinement: through the bridge each of its evaluations is hundreds of episodes stepped in
 /// Python, 100 trees took 10–17 minutes, and at that budget it did not help on every plant.
@@ -190,6 +190,15 @@ pub fn row(env_id: &str) -> Option<&'static Row> {
     TABLE.iter().find(|r| r.env == env_id)
 }
 
+/// The leaf budget the bridged preset of `env_id` gives its DTPO trees (the landers': 32), so
+/// that its distilled tree has the size its DTPO tree would have had.
+fn bridged_leaves(env_id: &str) -> Option<usize> {
+    let tune = registry::bridged_tune(env_id)?;
+    let mut c = crate::config::TrainConfig::preset(crate::config::Preset::Best, crate::config::Algo::Dtpo);
+    tune(&mut c, crate::config::Preset::Best);
+    Some(c.max_leaf_nodes)
+}
+
 /// The plan of `--route auto` for `env_id`: its row of [`TABLE`], else [`BRIDGE_FALLBACK`] for
 /// a bridged id, else [`FALLBACK`].
 pub fn auto(env_id: &str) -> Plan {
@@ -206,7 +215,7 @@ pub fn auto(env_id: &str) -> Plan {
             } else {
                 FALLBACK
             },
-            leaves: None,
+            leaves: bridged_leaves(env_id),
             iterations: None,
             budget: REFINE_BUDGET,
         },
@@ -231,8 +240,10 @@ mod tests {
         );
         for bridged in ["gym:LunarLander-v3", "gym:CartPole-v1"] {
             assert_eq!(auto(bridged).route, BRIDGE_FALLBACK, "{bridged}");
-            assert_eq!(auto(bridged).leaves, None);
         }
+        // The landers' distilled trees have the 32 leaves their DTPO trees had (as measured).
+        assert_eq!(auto("gym:LunarLanderContinuous-v3").leaves, Some(32));
+        assert_eq!(auto("gym:CartPole-v1").leaves, None);
         // A native id without a row (none is registered today; the name stands for one).
         assert_eq!(
             auto("MyPlant-v0"),
