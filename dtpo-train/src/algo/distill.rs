@@ -51,7 +51,7 @@ pub trait Teacher {
     }
 
     /// The label (into `action`) and the weight of the state `plant` is in, whose observation
-    /// is `obs`. A teacher that looks ahead from the state itself ([`RolloutTeacher`])
+    /// is `obs`. A teacher that looks ahead from the state itself ([`rollout::RolloutTeacher`])
     /// overrides this; the others label from the observation alone.
     fn label(&mut self, _plant: &dyn Plant, obs: &[f32], action: &mut [f32]) -> f64 {
         self.action(obs, action);

@@ -17,7 +17,7 @@
 
 mod data;
 pub(crate) mod plots;
-mod stats;
+pub(crate) mod stats;
 mod tree;
 
 #[cfg(test)]

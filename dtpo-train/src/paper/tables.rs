@@ -7,6 +7,7 @@
 
 pub mod sizes;
 
+use crate::paper::report::stats::median;
 use crate::paper::sweep::ABLATION;
 use crate::store::summary::{RunSummary, SUMMARY};
 use anyhow::{Result, bail};
@@ -89,18 +90,6 @@ fn sem(x: &[f64]) -> f64 {
     let m = mean(x);
     let var = x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (x.len() - 1) as f64;
     (var / x.len() as f64).sqrt()
-}
-
-/// The median (the mean of the middle two for an even count).
-fn median(x: &[f64]) -> f64 {
-    let mut v = x.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
 }
 
 fn joined(x: &[f64]) -> String {

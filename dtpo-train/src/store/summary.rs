@@ -106,9 +106,13 @@ impl RunSummary {
 
     /// Reads `dir/summary.json`.
     pub fn read(dir: &Path) -> Result<RunSummary> {
-        let path = dir.join(SUMMARY);
-        let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
-        Self::parse(&text).with_context(|| path.display().to_string())
+        Self::read_file(&dir.join(SUMMARY))
+    }
+
+    /// Reads the summary in the file `path` (e.g. a route's kept `summary-trained.json`).
+    pub fn read_file(path: &Path) -> Result<RunSummary> {
+        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+        Self::parse(&text).with_context(|| format!("{}: not a summary", path.display()))
     }
 }
 

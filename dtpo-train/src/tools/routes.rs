@@ -180,19 +180,10 @@ pub fn rollout_stage(
 ) -> Result<serde_json::Value> {
     let _lock = crate::store::lock::lock_if_run_dir(dir)?;
     let clock = std::time::Instant::now();
-    let copy = |from: &str, to: &str| -> Result<()> {
-        let (from, to) = (dir.join(from), dir.join(to));
-        let bytes = std::fs::read(&from).with_context(|| format!("{}", from.display()))?;
-        write_atomic(&to, &bytes).with_context(|| format!("{}", to.display()))
-    };
-    copy(TREE, REFINED_TREE)?;
-    copy(SUMMARY, REFINED_SUMMARY)?;
-    let read_summary = |path: &Path| -> Result<RunSummary> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("{}: not a summary", path.display()))
-    };
-    let refined = read_summary(&dir.join(REFINED_SUMMARY))?;
-    let trained = read_summary(&dir.join(TRAINED_SUMMARY))?;
+    copy_atomic(&dir.join(TREE), &dir.join(REFINED_TREE))?;
+    copy_atomic(&dir.join(SUMMARY), &dir.join(REFINED_SUMMARY))?;
+    let refined = RunSummary::read_file(&dir.join(REFINED_SUMMARY))?;
+    let trained = RunSummary::read_file(&dir.join(TRAINED_SUMMARY))?;
     let sub = dir.join(ROLLOUT_DIR);
     if !sub.join(SUMMARY).is_file() {
         let run = if crate::store::layout::run_kind(&sub) == Some(crate::store::layout::RunKind::Distill) {
@@ -210,10 +201,9 @@ pub fn rollout_stage(
         };
         distill_stage(run, &sub, true, stop)?;
     }
-    let student = read_summary(&sub.join(SUMMARY))?;
-    let (from, to) = (sub.join(TREE), dir.join(TREE));
-    let bytes = std::fs::read(&from).with_context(|| format!("{}", from.display()))?;
-    write_atomic(&to, &bytes).with_context(|| format!("{}", to.display()))?;
+    let student = RunSummary::read(&sub)?;
+    let to = dir.join(TREE);
+    copy_atomic(&sub.join(TREE), &to)?;
     let summary = RunSummary {
         mean_return: student.mean_return,
         sem_return: student.sem_return,
@@ -230,6 +220,12 @@ pub fn rollout_stage(
         "trained_mean_return": trained.mean_return, "refined_mean_return": refined.mean_return,
         "wall_seconds": summary.wall_seconds, "target_return": summary.target_return,
     }))
+}
+
+/// Copies the file `from` to `to` atomically (a kill leaves `to` as it was or whole).
+fn copy_atomic(from: &Path, to: &Path) -> Result<()> {
+    let bytes = std::fs::read(from).with_context(|| format!("{}", from.display()))?;
+    write_atomic(to, &bytes).with_context(|| format!("{}", to.display()))
 }
 
 /// The training stage's `max_leaf_nodes`, from `dir`'s config.json.
@@ -358,17 +354,14 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<ser
     let clock = std::time::Instant::now();
     let (tree, trained_tree) = (dir.join(TREE), dir.join(TRAINED_TREE));
     if !trained_tree.is_file() {
-        let bytes = std::fs::read(&tree).with_context(|| format!("{}", tree.display()))?;
-        write_atomic(&trained_tree, &bytes).with_context(|| format!("{}", trained_tree.display()))?;
+        copy_atomic(&tree, &trained_tree)?;
     }
     // The final summary.json is written only after the training stage's is kept.
     let (summary, trained_summary) = (dir.join(SUMMARY), dir.join(TRAINED_SUMMARY));
     if !trained_summary.is_file() {
         std::fs::rename(&summary, &trained_summary).with_context(|| format!("{}", summary.display()))?;
     }
-    let text = std::fs::read_to_string(&trained_summary).with_context(|| format!("{}", trained_summary.display()))?;
-    let trained: RunSummary =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a summary", trained_summary.display()))?;
+    let trained = RunSummary::read_file(&trained_summary)?;
     let search = Search {
         episodes: stage.episodes,
         seed: trained.seed,

@@ -298,7 +298,7 @@ impl BaselineConfig {
 /// A baseline's (and a distillation teacher's) adjustments to its CleanRL script's defaults
 /// for the plant `id` and `variant` ([`BaselineConfig::for_plant`] applies them), or `None`
 /// where the script's defaults stand: only `gym:LunarLander-v3` with PPO
-/// ([`lunar_lander_ppo_tune`]), where `ppo.py`'s defaults hover (−67.2 after 500 k steps, seed
+/// (`lunar_lander_ppo_tune`), where `ppo.py`'s defaults hover (−67.2 after 500 k steps, seed
 /// 1; docs/results.md, "CleanRL through the bridge").
 pub fn plant_tune(id: &str, variant: Variant) -> Option<fn(&mut BaselineConfig)> {
     match (crate::sim::gym::gym_id(id)?, variant) {

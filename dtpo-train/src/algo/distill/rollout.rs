@@ -93,4 +93,4 @@ impl Teacher for RolloutTeacher {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

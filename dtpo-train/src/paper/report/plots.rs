@@ -629,15 +629,10 @@ impl SizeChart {
     }
 }
 
-/// The median (the mean of the middle two for an even count); NaN for none.
+/// The median of the finite values of `x`; NaN for none.
 fn median_of(x: &[f64]) -> f64 {
-    let mut v: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
+    let finite: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
+    super::stats::median(&finite)
 }
 
 impl Figure for SizeChart {

@@ -17,6 +17,17 @@ pub(crate) fn sem(xs: &[f64]) -> Option<f64> {
     Some((var / n as f64).sqrt())
 }
 
+/// The median (the mean of the middle two for an even count); NaN for none.
+pub(crate) fn median(x: &[f64]) -> f64 {
+    let mut v = x.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
 /// The `q`-quantile of sorted values, linearly interpolated (NumPy's default).
 pub(crate) fn quantile(sorted: &[f64], q: f64) -> f64 {
     match sorted.len() {

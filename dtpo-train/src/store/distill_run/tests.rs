@@ -123,24 +123,8 @@ fn a_bad_teacher_is_refused_with_one_line_naming_it() {
 
 /// MountainCar's "push the way it moves" as a tree.json in `path`.
 fn tree_teacher(path: &Path) {
-    use dtpo_core::tree::{LeafKind, Node, OwnedTree};
     let plant = registry::make("MountainCar-v0").unwrap();
-    let nodes = vec![
-        Node::split(1, 0.0, 1, 2),
-        Node::Leaf { leaf: 0 },
-        Node::Leaf { leaf: 1 },
-    ];
-    let tree = OwnedTree::new(
-        2,
-        LeafKind::Discrete { n_actions: 3 },
-        nodes,
-        vec![0.8, 0.1, 0.1, 0.1, 0.1, 0.8],
-    )
-    .unwrap();
-    let policy = crate::sim::policy::Policy::Discrete {
-        tree,
-        commands: vec![vec![0.0], vec![1.0], vec![2.0]],
-    };
+    let policy = crate::algo::distill::rollout::tests::follow_velocity();
     let doc = document(plant.as_ref(), &policy, None, &[], serde_json::Map::new());
     std::fs::write(path, doc.to_json()).unwrap();
 }

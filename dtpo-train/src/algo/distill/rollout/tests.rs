@@ -25,7 +25,7 @@ fn push_right() -> Policy {
 
 /// MountainCar's "push the way it moves" (left when the velocity is ≤ 0), two leaves: it
 /// reaches the flag, but pushes left first from every start, where right is sometimes sooner.
-fn follow_velocity() -> Policy {
+pub(crate) fn follow_velocity() -> Policy {
     let nodes = vec![
         Node::Split {
             feature: 1,
