@@ -314,7 +314,7 @@ fn train_route(
             if !args.quiet {
                 eprintln!("refining the trained tree (at most {} trees evaluated)", stage.budget);
             }
-            let line = routes::refine_stage(dir, route, stage)?;
+            let line = routes::refine_stage(dir, route, stage, stop)?;
             if route.rollout {
                 if !args.quiet {
                     eprintln!("distilling the refined tree's rollout policy");

@@ -242,6 +242,96 @@ fn a_flag_no_stage_of_the_route_reads_is_refused_naming_it_and_the_route() {
     assert!(!Path::new(out).exists(), "nothing written");
 }
 
+/// MountainCarContinuous-v0 with a 2-leaf tree and a refinement of at most 400 trees: several
+/// rounds of ≈ 50 evaluations each (4 on seed 2), so a signal can land between two of them.
+fn small_refining_chain(dir: &Path) -> Vec<String> {
+    [
+        "train",
+        "--env",
+        "MountainCarContinuous-v0",
+        "--route",
+        "dtpo+refine",
+        "--max-leaf-nodes",
+        "2",
+        "--max-iterations",
+        "2",
+        "--simulation-steps",
+        "2000",
+        "--eval-interval",
+        "1",
+        "--eval-episodes",
+        "3",
+        "--evaluation-rollouts",
+        "20",
+        "--polish-episodes",
+        "0",
+        "--budget",
+        "400",
+        "--seed",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]
+    .map(str::to_owned)
+    .to_vec()
+}
+
+#[test]
+fn sigint_in_the_refinement_stops_after_a_round_and_the_run_resumes_to_the_same_tree() {
+    let root = tempfile::tempdir().unwrap();
+    let (whole, stopped) = (root.path().join("whole"), root.path().join("stopped"));
+    let args = small_refining_chain(&whole);
+    let line = ok(&dtpo_train(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+    assert!(
+        line["rounds_run"].as_u64().unwrap() >= 3,
+        "too few rounds to stop between: {line}"
+    );
+    assert!(whole.join("refine-checkpoint.bin").is_file());
+
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+        .args(small_refining_chain(&stopped))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // SIGINT once the first round's checkpoint is on disk: the search is in a later round.
+    let checkpoint = stopped.join("refine-checkpoint.bin");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !checkpoint.is_file() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let message = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{message}");
+    assert!(
+        message.contains("stopped by SIGINT in the refinement stage after round")
+            && message.contains(&format!("dtpo-train train --resume {}", stopped.display())),
+        "{message}"
+    );
+    assert_eq!(message.lines().count(), 1, "{message}");
+    assert!(
+        !stopped.join("summary.json").exists(),
+        "no final summary before the search ends"
+    );
+    assert!(stopped.join("tree-trained.json").is_file());
+
+    let resumed = ok(&dtpo_train(&[
+        "train",
+        "--resume",
+        stopped.to_str().unwrap(),
+        "--quiet",
+    ]));
+    assert_eq!(final_tree(&stopped), final_tree(&whole));
+    assert_eq!(resumed["evaluations"], line["evaluations"]);
+    assert_eq!(resumed["rounds_run"], line["rounds_run"]);
+}
+
 /// MountainCar-v0's route at toy sizes: DTPO for 2 iterations, a refinement of 10 trees, then
 /// 2 DAgger iterations of 300 steps labelled by rollouts of the refined tree.
 fn rollout_chain(dir: &Path) -> Value {

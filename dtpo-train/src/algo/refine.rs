@@ -14,6 +14,11 @@
 //! so it needs no scale per feature). The candidates are recomputed after every round, since a
 //! new tree visits other states. Everything runs on one thread in a fixed order: a pure function
 //! of the tree, the plant, the seed and the options.
+//!
+//! A search can stop and go on ([`refine_from`]): between two rounds its whole state is a
+//! [`SearchState`] (the tree reached, the best score, the counts; the candidates are recomputed
+//! from the tree), so a search resumed from the state of its last finished round ends in the tree
+//! it would have ended in without stopping. A stop asked for mid-round loses that round only.
 
 use crate::error::Error;
 use crate::rng::Stream;
@@ -22,6 +27,7 @@ use crate::sim::policy::{Policy, tree_input};
 use crate::sim::rollout::{evaluate, evaluate_with, final_start_states, start_states};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{LeafKind, Node, OwnedTree, argmax};
+use serde::{Deserialize, Serialize};
 
 /// What to search and for how long.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,6 +92,8 @@ pub struct Refined {
     pub leaf_moves: usize,
     /// Trees evaluated.
     pub evaluations: usize,
+    /// Rounds run (the last one cut short by the budget included).
+    pub rounds: usize,
 }
 
 /// Refines `policy` on the selection start states of `seed` and reports the held-out return on
@@ -121,7 +129,8 @@ pub fn refine(
 /// The leaf-mean steps of [`crate::algo::polish`], as fractions of a quarter of the box.
 const MEAN_STEPS: [f32; 5] = [0.5, 0.25, 0.1, 0.05, 0.02];
 
-/// The search itself on the caller's start states (no held-out evaluation).
+/// The search itself on the caller's start states (no held-out evaluation), from the start to
+/// its end.
 pub fn refine_on(
     plant: &dyn Plant,
     policy: &Policy,
@@ -129,28 +138,130 @@ pub fn refine_on(
     search: &[PlantState],
     options: &RefineOptions,
 ) -> Result<Refined, Error> {
+    let hooks = SearchHooks {
+        after_round: &mut |_| Ok(()),
+        stop: &|| false,
+    };
+    match refine_from(plant, policy, encoding, search, options, None, hooks)? {
+        SearchEnd::Finished(r) => Ok(r),
+        SearchEnd::Stopped(_) => Err(Error::Policy("refinement stopped without being asked to".into())),
+    }
+}
+
+/// Where a search stands between two rounds: everything the next round needs, so that
+/// [`refine_from`] resumed from it ends in the same tree as a search that never stopped.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SearchState {
+    /// The current tree's nodes (the given tree's shape, thresholds moved).
+    pub nodes: Vec<Node>,
+    /// Its leaf parameters.
+    pub params: Vec<f32>,
+    /// The given tree's mean return on the search start states.
+    pub before: f64,
+    /// The current tree's (the best so far).
+    pub best: f64,
+    /// Rounds finished.
+    pub rounds_done: usize,
+    /// Thresholds moved so far.
+    pub threshold_moves: usize,
+    /// Leaves changed so far.
+    pub leaf_moves: usize,
+    /// Trees evaluated so far (the given one included).
+    pub evaluations: usize,
+    /// The search is over: a round without an improvement, or the rounds or the budget spent.
+    pub finished: bool,
+}
+
+/// How [`refine_from`] ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SearchEnd {
+    /// The search is over.
+    Finished(Refined),
+    /// Stopped at the caller's request; the state of the last finished round (the one given
+    /// to the last `after_round`, or the starting state), from which it can go on.
+    Stopped(SearchState),
+}
+
+/// What a resumable search reports to its caller, and asks it.
+pub struct SearchHooks<'a> {
+    /// Called with the state after every round (the last one `finished`): where a caller
+    /// writes its checkpoint. An error ends the search with it.
+    pub after_round: &'a mut dyn FnMut(&SearchState) -> Result<(), Error>,
+    /// Asked before every evaluation: `true` stops the search (the round in flight is lost).
+    pub stop: &'a dyn Fn() -> bool,
+}
+
+impl std::fmt::Debug for SearchHooks<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SearchHooks").finish_non_exhaustive()
+    }
+}
+
+/// [`refine_on`], starting from `from` (a [`SearchState`] of an earlier search of the same tree,
+/// plant, start states and options) or from the given tree, with `hooks` to checkpoint and stop.
+pub fn refine_from(
+    plant: &dyn Plant,
+    policy: &Policy,
+    encoding: Option<FixedPoint>,
+    search: &[PlantState],
+    options: &RefineOptions,
+    from: Option<SearchState>,
+    hooks: SearchHooks<'_>,
+) -> Result<SearchEnd, Error> {
     let tree = policy.tree();
     let (obs_dim, kind) = (tree.obs_dim(), tree.kind());
-    let mut nodes = tree.nodes().to_vec();
-    let mut params = tree.params().to_vec();
     let build = |nodes: &[Node], params: &[f32]| -> Result<Policy, Error> {
         let t = OwnedTree::new(obs_dim, kind, nodes.to_vec(), params.to_vec())
             .map_err(|e| Error::Plant(format!("refinement built an invalid tree: {e}")))?;
         Ok(policy.with_tree(t))
     };
     let score = |p: &Policy| evaluate(plant, p, encoding, search, 0.99).mean_return();
-    let before = score(policy);
-    let mut best = before;
-    let (mut threshold_moves, mut leaf_moves, mut evaluations) = (0, 0, 1);
-    let mut current = policy.clone();
+    let start = match from {
+        Some(state) => {
+            if state.nodes.len() != tree.nodes().len() || state.params.len() != tree.params().len() {
+                return Err(Error::Checkpoint(format!(
+                    "a refinement state of {} nodes and {} leaf parameters does not fit a tree of {} and {}",
+                    state.nodes.len(),
+                    state.params.len(),
+                    tree.nodes().len(),
+                    tree.params().len()
+                )));
+            }
+            state
+        }
+        None => {
+            let before = score(policy);
+            SearchState {
+                nodes: tree.nodes().to_vec(),
+                params: tree.params().to_vec(),
+                before,
+                best: before,
+                rounds_done: 0,
+                threshold_moves: 0,
+                leaf_moves: 0,
+                evaluations: 1,
+                finished: false,
+            }
+        }
+    };
+    let (before, mut best) = (start.before, start.best);
+    let (mut threshold_moves, mut leaf_moves, mut evaluations) =
+        (start.threshold_moves, start.leaf_moves, start.evaluations);
+    let mut nodes = start.nodes.clone();
+    let mut params = start.params.clone();
+    let mut current = build(&nodes, &params)?;
     let splits: Vec<usize> = (0..nodes.len())
         .filter(|&i| matches!(nodes[i], Node::Split { .. }))
         .collect();
+    let mut round_start = start;
     // Try one candidate: keep it on a strict improvement.
     macro_rules! attempt {
         ($out:lifetime, $cand_nodes:expr, $cand_params:expr) => {{
             if evaluations >= options.budget {
                 break $out;
+            }
+            if (hooks.stop)() {
+                return Ok(SearchEnd::Stopped(round_start));
             }
             let candidate = build(&$cand_nodes, &$cand_params)?;
             let s = score(&candidate);
@@ -164,7 +275,17 @@ pub fn refine_on(
             }
         }};
     }
-    'search: for _ in 0..options.rounds {
+    // Rounds begun: a round the budget cuts short counts as run.
+    let first = round_start.rounds_done;
+    let mut begun = first;
+    'search: for round in first..options.rounds {
+        if round_start.finished {
+            break;
+        }
+        if (hooks.stop)() {
+            return Ok(SearchEnd::Stopped(round_start));
+        }
+        begun = round + 1;
         let mut improved = false;
         let visited = visited_values(plant, &current, encoding, search);
         for &i in &splits {
@@ -183,80 +304,105 @@ pub fn refine_on(
                 }
             }
         }
-        if !options.leaves {
-            if !improved {
-                break;
+        'leaves: {
+            if !options.leaves {
+                break 'leaves;
             }
-            continue;
-        }
-        match (&current, kind) {
-            (Policy::Continuous { low, high, .. }, LeafKind::Continuous { dim }) => {
-                let (low, high) = (low.clone(), high.clone());
-                let dim = dim as usize;
-                for leaf in 0..tree.n_leaves() {
-                    for j in 0..dim {
-                        let at = 2 * dim * leaf + j;
-                        let scale = (high[j] - low[j]) / 4.0;
-                        for step in MEAN_STEPS {
-                            for sign in [1.0f32, -1.0] {
-                                let old = params[at];
-                                let mut new = (old + sign * step * scale).clamp(low[j], high[j]);
-                                if let Some(fp) = encoding {
-                                    new = fp.dequantize(fp.quantize(new)).clamp(low[j], high[j]);
-                                }
-                                if new == old {
-                                    continue;
-                                }
-                                let mut cand = params.clone();
-                                cand[at] = new;
-                                if attempt!('search, nodes, cand) {
-                                    params = cand;
-                                    leaf_moves += 1;
-                                    improved = true;
+            match (&current, kind) {
+                (Policy::Continuous { low, high, .. }, LeafKind::Continuous { dim }) => {
+                    let (low, high) = (low.clone(), high.clone());
+                    let dim = dim as usize;
+                    for leaf in 0..tree.n_leaves() {
+                        for j in 0..dim {
+                            let at = 2 * dim * leaf + j;
+                            let scale = (high[j] - low[j]) / 4.0;
+                            for step in MEAN_STEPS {
+                                for sign in [1.0f32, -1.0] {
+                                    let old = params[at];
+                                    let mut new = (old + sign * step * scale).clamp(low[j], high[j]);
+                                    if let Some(fp) = encoding {
+                                        new = fp.dequantize(fp.quantize(new)).clamp(low[j], high[j]);
+                                    }
+                                    if new == old {
+                                        continue;
+                                    }
+                                    let mut cand = params.clone();
+                                    cand[at] = new;
+                                    if attempt!('search, nodes, cand) {
+                                        params = cand;
+                                        leaf_moves += 1;
+                                        improved = true;
+                                    }
                                 }
                             }
                         }
                     }
                 }
-            }
-            (Policy::Discrete { .. }, LeafKind::Discrete { n_actions }) => {
-                let k = n_actions as usize;
-                for leaf in 0..tree.n_leaves() {
-                    for a in 0..k {
-                        let probs = &params[k * leaf..k * (leaf + 1)];
-                        let top = argmax(probs);
-                        if a == top {
-                            continue;
-                        }
-                        // The argmax becomes `a` by swapping the two probabilities (the leaf's
-                        // distribution keeps its values, so it stays readable).
-                        let mut cand = params.clone();
-                        cand.swap(k * leaf + a, k * leaf + top);
-                        if argmax(&cand[k * leaf..k * (leaf + 1)]) != a {
-                            continue;
-                        }
-                        if attempt!('search, nodes, cand) {
-                            params = cand;
-                            leaf_moves += 1;
-                            improved = true;
+                (Policy::Discrete { .. }, LeafKind::Discrete { n_actions }) => {
+                    let k = n_actions as usize;
+                    for leaf in 0..tree.n_leaves() {
+                        for a in 0..k {
+                            let probs = &params[k * leaf..k * (leaf + 1)];
+                            let top = argmax(probs);
+                            if a == top {
+                                continue;
+                            }
+                            // The argmax becomes `a` by swapping the two probabilities (the leaf's
+                            // distribution keeps its values, so it stays readable).
+                            let mut cand = params.clone();
+                            cand.swap(k * leaf + a, k * leaf + top);
+                            if argmax(&cand[k * leaf..k * (leaf + 1)]) != a {
+                                continue;
+                            }
+                            if attempt!('search, nodes, cand) {
+                                params = cand;
+                                leaf_moves += 1;
+                                improved = true;
+                            }
                         }
                     }
                 }
+                _ => {}
             }
-            _ => {}
         }
-        if !improved {
-            break;
-        }
+        let finished = !improved || round + 1 == options.rounds;
+        round_start = SearchState {
+            nodes: nodes.clone(),
+            params: params.clone(),
+            before,
+            best,
+            rounds_done: round + 1,
+            threshold_moves,
+            leaf_moves,
+            evaluations,
+            finished,
+        };
+        (hooks.after_round)(&round_start)?;
     }
-    Ok(Refined {
+    if !round_start.finished {
+        // The budget ended the search mid-round (or there were no rounds to run).
+        round_start = SearchState {
+            nodes,
+            params,
+            before,
+            best,
+            rounds_done: begun,
+            threshold_moves,
+            leaf_moves,
+            evaluations,
+            finished: true,
+        };
+        (hooks.after_round)(&round_start)?;
+    }
+    Ok(SearchEnd::Finished(Refined {
         policy: current,
         before,
         after: best,
         threshold_moves,
         leaf_moves,
         evaluations,
-    })
+        rounds: round_start.rounds_done,
+    }))
 }
 
 /// Per feature, the sorted distinct values (what the tree sees) on the states `policy` visits

@@ -19,7 +19,7 @@
 use crate::algo::baselines::{BaselineConfig, BaselineTrainer, Variant};
 use crate::algo::distill::rollout::RolloutTeacher;
 use crate::algo::distill::{BaselineTeacher, DistillCheckpoint, DistillConfig, DistillMetrics, Distiller, Teacher};
-use crate::algo::refine::{RefineOptions, refine_on};
+use crate::algo::refine::{RefineOptions, SearchEnd, SearchHooks, refine_from};
 use crate::error::Error;
 use crate::sim::failure::catch_plant_failure;
 use crate::sim::plant::Plant;
@@ -311,7 +311,23 @@ fn run_locked(
             budget: cfg.refine_budget,
             ..RefineOptions::default()
         };
-        let r = refine_on(plant, &best, None, distiller.selection(), &options)?;
+        // A signal mid-search stops the run at its last iteration's checkpoint: the refinement
+        // (a pure function of the selected tree) runs again on resume.
+        let hooks = SearchHooks {
+            after_round: &mut |_| Ok(()),
+            stop: &|| stop.reason().is_some(),
+        };
+        let r = match refine_from(plant, &best, None, distiller.selection(), &options, None, hooks)? {
+            SearchEnd::Finished(r) => r,
+            SearchEnd::Stopped(_) => {
+                return Err(Stopped {
+                    dir: dir.to_path_buf(),
+                    iteration: distiller.iteration(),
+                    signal: stop.reason().unwrap_or(1),
+                }
+                .into());
+            }
+        };
         let note = json!({"budget": cfg.refine_budget, "selection_return_before": r.before,
                           "selection_return_after": r.after, "threshold_moves": r.threshold_moves,
                           "leaf_moves": r.leaf_moves, "evaluations": r.evaluations});

@@ -19,9 +19,10 @@
 //! A run stopped there resumes the distillation from its own checkpoint.
 
 use crate::algo::distill::DistillConfig;
-use crate::algo::refine::{RefineOptions, RefineReport, refine};
+use crate::algo::refine::{RefineOptions, RefineReport, SearchEnd, SearchHooks, SearchState, refine, refine_from};
+use crate::rng::Stream;
 use crate::sim::policy::Policy;
-use crate::sim::rollout::{evaluate, final_start_states};
+use crate::sim::rollout::{evaluate, final_start_states, start_states};
 use crate::store::artifacts::{LoadedTree, write_atomic};
 use crate::store::distill_run;
 use crate::store::run::{CONFIG, TREE};
@@ -59,7 +60,7 @@ pub fn refine_tree(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: 
 
 /// What a refinement searches: `episodes` selection start states of `seed`, at most `rounds`
 /// rounds and `budget` trees.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) struct Search {
     /// Selection episodes.
     pub episodes: usize,
@@ -156,6 +157,21 @@ pub fn distill_stage(
         obj.remove("returns");
     }
     Ok(summary)
+}
+
+/// The line `train` prints when a signal stops a route in its refinement stage.
+fn stopped_in_refinement(stopped: &crate::store::stop::Stopped, rounds: usize) -> String {
+    let by = match stopped.exit_code() {
+        130 => " by SIGINT",
+        143 => " by SIGTERM",
+        _ => "",
+    };
+    format!(
+        "stopped{by} in the refinement stage after round {} of at most {rounds}, its checkpoint saved; \
+         continue with: dtpo-train train --resume {}",
+        stopped.iteration,
+        stopped.dir.display()
+    )
 }
 
 /// The refined tree of a route with a rollout stage, kept beside the final `tree.json`.
@@ -345,12 +361,32 @@ pub fn trained(dir: &Path) -> bool {
     dir.join(TRAINED_TREE).is_file()
 }
 
+/// The refinement stage's checkpoint in a route's directory: the search's state after its last
+/// finished round (written after every round, the last one marked finished).
+pub const REFINE_CHECKPOINT: &str = "refine-checkpoint.bin";
+
+/// What [`REFINE_CHECKPOINT`] holds: the search's settings and the tree it started from (a
+/// checkpoint of another search is refused, not resumed), and where it stands.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct RefineCheckpoint {
+    search: Search,
+    source_nodes: Vec<dtpo_core::tree::Node>,
+    source_params: Vec<f32>,
+    state: SearchState,
+}
+
 /// The refinement stage of a route in `dir`, once its training stage has written `tree.json`
 /// and `summary.json`: keeps them as [`TRAINED_TREE`] and [`TRAINED_SUMMARY`] (once), refines
 /// the trained tree on the selection episodes of the run's seed, and writes the final tree.json
 /// and summary.json (the refined tree's held-out return on the training stage's final start
 /// states). Returns the line `train` prints.
-pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<serde_json::Value> {
+///
+/// The search writes [`REFINE_CHECKPOINT`] after every round and reads `stop` before every
+/// evaluation: a stopped stage ends with [`Stopped`](crate::store::stop::Stopped), losing at most
+/// the round in flight, and the next call goes on from the checkpoint to the tree an unstopped
+/// search ends in. A finished checkpoint is not searched again (a route resumed in a later stage
+/// refines nothing twice).
+pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFlag) -> Result<serde_json::Value> {
     let clock = std::time::Instant::now();
     let (tree, trained_tree) = (dir.join(TREE), dir.join(TRAINED_TREE));
     if !trained_tree.is_file() {
@@ -368,15 +404,93 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<ser
         rounds: stage.rounds,
         budget: stage.budget,
     };
-    let (r, policy, loaded) = refine_file(&trained_tree, TRAINED_TREE, &tree, &search, trained.episodes)?;
-    let (plant, seed) = (loaded.plant.as_ref(), trained.seed);
-    let eval = evaluate(
-        plant,
-        &policy,
-        loaded.encoding,
-        &final_start_states(plant, seed, trained.episodes),
-        0.99,
-    );
+    let TuneInput { loaded, lock: _lock } = tune_input(&trained_tree, &tree)?;
+    let (plant, seed, encoding) = (loaded.plant.as_ref(), trained.seed, loaded.encoding);
+    let source = loaded.policy.tree();
+    let checkpoint_path = dir.join(REFINE_CHECKPOINT);
+    let from = match std::fs::read(&checkpoint_path) {
+        Ok(bytes) => {
+            let c: RefineCheckpoint = crate::store::checkpoint_file::decode(&bytes, &checkpoint_path)?;
+            if c.search != search || c.source_nodes != source.nodes() || c.source_params != source.params() {
+                anyhow::bail!(
+                    "{}: the checkpoint of another refinement (its settings or its trained tree differ from \
+                     {TRAINED_TREE} and config.json); delete it to refine from the start",
+                    checkpoint_path.display()
+                );
+            }
+            Some(c.state)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e).with_context(|| format!("{}", checkpoint_path.display())),
+    };
+    let options = RefineOptions {
+        episodes: search.episodes,
+        budget: search.budget,
+        rounds: search.rounds,
+        leaves: true,
+        final_episodes: trained.episodes,
+    };
+    let mut write_error = None;
+    let mut after_round = |state: &SearchState| {
+        let c = RefineCheckpoint {
+            search,
+            source_nodes: source.nodes().to_vec(),
+            source_params: source.params().to_vec(),
+            state: state.clone(),
+        };
+        let written = crate::store::checkpoint_file::encode(&c).and_then(|bytes| {
+            write_atomic(&checkpoint_path, &bytes).with_context(|| format!("{}", checkpoint_path.display()))
+        });
+        written.map_err(|e| {
+            let message = format!("{e:#}");
+            write_error = Some(e);
+            crate::error::Error::Checkpoint(message)
+        })
+    };
+    let hooks = SearchHooks {
+        after_round: &mut after_round,
+        stop: &|| stop.reason().is_some(),
+    };
+    let starts = start_states(plant, seed, Stream::Selection, search.episodes);
+    let end = crate::sim::failure::catch_plant_failure(|| {
+        refine_from(plant, &loaded.policy, encoding, &starts, &options, from, hooks)
+    })
+    .map_err(anyhow::Error::new)?;
+    if let Some(e) = write_error {
+        return Err(e);
+    }
+    let r = match end.map_err(|e| anyhow::anyhow!("{}: {e}", trained_tree.display()))? {
+        SearchEnd::Finished(r) => r,
+        SearchEnd::Stopped(state) => {
+            let stopped = crate::store::stop::Stopped {
+                dir: dir.to_path_buf(),
+                iteration: state.rounds_done,
+                signal: stop.reason().unwrap_or(1),
+            };
+            let line = stopped_in_refinement(&stopped, stage.rounds);
+            return Err(anyhow::Error::new(stopped).context(line));
+        }
+    };
+    let finals = final_start_states(plant, seed, trained.episodes);
+    let eval = crate::sim::failure::catch_plant_failure(|| evaluate(plant, &r.policy, encoding, &finals, 0.99))
+        .map_err(anyhow::Error::new)?;
+    let note = json!({
+        "source": TRAINED_TREE,
+        "search_episodes": search.episodes, "search_seed": seed, "rounds": search.rounds, "budget": search.budget,
+        "search_return_before": r.before, "search_return_after": r.after,
+        "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
+        "rounds_run": r.rounds,
+    });
+    let rounds_run = r.rounds;
+    let final_eval = FinalEvaluation {
+        episodes: trained.episodes,
+        seed,
+        mean_return: eval.mean_return(),
+        sem_return: eval.sem_return(),
+    };
+    // The per-node sample counts were of the old thresholds.
+    write_tuned(&tree, &loaded, &r.policy, &[], ("refine", note), final_eval)?;
+    let policy = &r.policy;
     let summary = RunSummary {
         mean_return: eval.mean_return(),
         sem_return: eval.sem_return(),
@@ -386,6 +500,16 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<ser
         leaves: Some(policy.tree().n_leaves()),
         ..trained.clone()
     };
+    let r = RefineReport {
+        search_before: r.before,
+        search_after: r.after,
+        final_before: trained.mean_return,
+        final_after: eval.mean_return(),
+        final_sem_after: eval.sem_return(),
+        threshold_moves: r.threshold_moves,
+        leaf_moves: r.leaf_moves,
+        evaluations: r.evaluations,
+    };
     summary.write(dir)?;
     Ok(json!({
         "tree": tree, "route": route.name(), "trained_tree": trained_tree,
@@ -393,6 +517,7 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage) -> Result<ser
         "trained_mean_return": trained.mean_return,
         "selection_return_before": r.search_before, "selection_return_after": r.search_after,
         "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
+        "rounds_run": rounds_run,
         "wall_seconds": summary.wall_seconds, "target_return": summary.target_return,
     }))
 }

@@ -132,3 +132,136 @@ fn candidates_cut_the_visited_values_differently_nearest_first() {
     assert_eq!(c, vec![3.5, 1.5, 4.5, 0.5]);
     assert!(threshold_candidates(&[1.0], 0.0).is_empty());
 }
+
+/// The CartPole tree of the test above, and its plant.
+fn leaning_cartpole() -> (EnvPlant<CartPole, 4, 1>, Policy) {
+    let tree = small_tree(
+        4,
+        LeafKind::Discrete { n_actions: 2 },
+        true,
+        &[2, 3, 3],
+        &[0.3, 0.5, -0.5],
+        &|i| {
+            if i % 2 == 0 { vec![0.6, 0.4] } else { vec![0.3, 0.7] }
+        },
+    );
+    let policy = Policy::Discrete {
+        tree,
+        commands: vec![vec![0.0], vec![1.0]],
+    };
+    (EnvPlant::new(CartPole::default()), policy)
+}
+
+/// `refine_from` with a stop after `stop_after` stop checks; returns how it ended and every
+/// state `after_round` saw.
+fn stopped_search(
+    plant: &dyn Plant,
+    policy: &Policy,
+    search: &[PlantState],
+    opts: &RefineOptions,
+    from: Option<SearchState>,
+    stop_after: usize,
+) -> (SearchEnd, Vec<SearchState>) {
+    let asked = std::cell::Cell::new(0usize);
+    let mut seen = Vec::new();
+    let end = refine_from(
+        plant,
+        policy,
+        None,
+        search,
+        opts,
+        from,
+        SearchHooks {
+            after_round: &mut |s| {
+                seen.push(s.clone());
+                Ok(())
+            },
+            stop: &|| {
+                asked.set(asked.get() + 1);
+                asked.get() > stop_after
+            },
+        },
+    )
+    .unwrap();
+    (end, seen)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, .. ProptestConfig::default() })]
+
+    /// A search stopped anywhere and resumed from the state of its last finished round ends in
+    /// the tree, score and counts of a search that never stopped.
+    #[test]
+    fn a_stopped_refinement_resumes_to_the_tree_of_an_unstopped_one(stop_after in 0usize..160, budget in 20usize..120) {
+        let (plant, policy) = leaning_cartpole();
+        let opts = RefineOptions { episodes: 4, budget, rounds: 4, leaves: true, final_episodes: 1 };
+        let search = start_states(&plant, 5, Stream::Selection, 4);
+        let whole = refine_on(&plant, &policy, None, &search, &opts).unwrap();
+        let (end, seen) = stopped_search(&plant, &policy, &search, &opts, None, stop_after);
+        let resumed = match end {
+            SearchEnd::Finished(r) => {
+                // Not stopped: the last state is the finished search.
+                let last = seen.last().expect("a finished search reports its last round");
+                prop_assert!(last.finished);
+                prop_assert_eq!(last.evaluations, r.evaluations);
+                r
+            }
+            SearchEnd::Stopped(state) => {
+                // The state handed back is the last one checkpointed (or the start).
+                match seen.last() {
+                    Some(last) => prop_assert_eq!(last, &state),
+                    None => prop_assert_eq!(state.rounds_done, 0),
+                }
+                prop_assert!(!state.finished);
+                let (end, _) = stopped_search(&plant, &policy, &search, &opts, Some(state), usize::MAX);
+                match end {
+                    SearchEnd::Finished(r) => r,
+                    SearchEnd::Stopped(_) => panic!("a search never asked to stop stopped"),
+                }
+            }
+        };
+        prop_assert_eq!(resumed, whole);
+    }
+}
+
+#[test]
+fn a_finished_state_is_not_searched_again_and_a_foreign_one_is_refused() {
+    let (plant, policy) = leaning_cartpole();
+    let opts = RefineOptions {
+        episodes: 4,
+        budget: 200,
+        rounds: 4,
+        leaves: true,
+        final_episodes: 1,
+    };
+    let search = start_states(&plant, 5, Stream::Selection, 4);
+    let (end, seen) = stopped_search(&plant, &policy, &search, &opts, None, usize::MAX);
+    let SearchEnd::Finished(whole) = end else {
+        panic!("not asked to stop")
+    };
+    assert!(whole.threshold_moves > 0, "{whole:?}");
+    let last = seen.last().unwrap().clone();
+    // Resumed from its finished state, nothing is evaluated and nothing reported again.
+    let (end, again) = stopped_search(&plant, &policy, &search, &opts, Some(last.clone()), 0);
+    assert_eq!(end, SearchEnd::Finished(whole));
+    assert!(again.is_empty());
+    let foreign = SearchState {
+        params: vec![0.5; 2],
+        ..last
+    };
+    let e = refine_from(
+        &plant,
+        &policy,
+        None,
+        &search,
+        &opts,
+        Some(foreign),
+        SearchHooks {
+            after_round: &mut |_| Ok(()),
+            stop: &|| false,
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("does not fit a tree"), "{e}");
+}
