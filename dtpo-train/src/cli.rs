@@ -21,6 +21,11 @@ pub struct Cli {
     /// run exits with 2, its last checkpoint kept) [default: $DTPO_BRIDGE_TIMEOUT, else 60].
     #[arg(long, global = true, value_name = "SECS", value_parser = dtpo_train::sim::deadline::parse_seconds)]
     pub bridge_timeout: Option<std::time::Duration>,
+    /// Python worker processes of the gymnasium bridge: a message's environments are split over
+    /// them, so that several cores step the plant; results are the same for any number
+    /// [default: $DTPO_BRIDGE_WORKERS, else min(2, cores)].
+    #[arg(long, global = true, value_name = "W", value_parser = dtpo_train::sim::deadline::parse_workers)]
+    pub bridge_workers: Option<usize>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -62,6 +67,10 @@ pub struct BenchBridgeArgs {
     /// Timings of each, in turns; the best of each is reported.
     #[arg(long, default_value_t = 5)]
     pub repeat: usize,
+    /// The bridge's worker processes, one timing each, side by side (e.g. 1,2); the first is
+    /// also compared with the vector env.
+    #[arg(long, value_delimiter = ',', default_value = "1,2", value_parser = dtpo_train::sim::deadline::parse_workers)]
+    pub workers: Vec<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -483,6 +492,7 @@ const RUN_FLAGS: &[&str] = &[
     "route",
     "algo",
     "bridge_timeout",
+    "bridge_workers",
 ];
 /// Flags of the DTPO training stage.
 const DTPO_FLAGS: &[&str] = &[
@@ -860,7 +870,7 @@ mod tests {
             );
         }
         for id in lists.concat() {
-            if id != "bridge_timeout" {
+            if id != "bridge_timeout" && id != "bridge_workers" {
                 assert!(train.get_arguments().any(|a| a.get_id() == id), "{id}: no such flag");
             }
         }

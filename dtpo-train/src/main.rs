@@ -23,6 +23,9 @@ fn main() -> ExitCode {
     if let Some(timeout) = cli.bridge_timeout {
         dtpo_train::sim::deadline::set_default_timeout(timeout);
     }
+    if let Some(workers) = cli.bridge_workers {
+        dtpo_train::sim::deadline::set_default_workers(workers);
+    }
     // A plant in another process (the gymnasium bridge) that dies or times out mid-run fails
     // with a `PlantFailure`: returned as an error by the library's run entry points, unwound
     // (without the panic hook) out of the others. Either way it is reported like any other
@@ -100,7 +103,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             per_episode: a.per_episode,
             record: a.record.as_deref(),
         }),
-        Command::BenchBridge(a) => commands::bench_bridge(&a.env_id, a.envs, a.steps, a.repeat),
+        Command::BenchBridge(a) => commands::bench_bridge(&a.env_id, a.envs, a.steps, a.repeat, &a.workers),
     }
 }
 

@@ -1,7 +1,9 @@
 //! The gymnasium bridge (`--env gym:ID`) end to end: training, `eval`, `show`, codegen and
 //! `polish` on bridged trees, PPO through the bridge, lockstep evaluation against one episode at a
-//! time, the one-line errors (no Python, no gymnasium, unknown id, unsupported space), and a
-//! bridge killed mid-run, resumed to the same tree as an uninterrupted run.
+//! time, the one-line errors (no Python, no gymnasium, unknown id, unsupported space), a
+//! bridge killed mid-run, resumed to the same tree as an uninterrupted run, and the bridge's
+//! worker processes: the same results for any number of them, and a worker that dies or answers
+//! nonsense reported by name, every worker reaped.
 //!
 //! These need a Python with gymnasium (`$DTPO_PYTHON`, else `python3`). Without one each test
 //! says so and passes, unless `DTPO_REQUIRE_GYM=1` (as `.ci/run` sets), which makes it fail:
@@ -245,8 +247,12 @@ fn a_run_whose_bridge_is_killed_resumes_to_the_same_tree() {
         assert!(Instant::now() < deadline, "the run made no progress");
         std::thread::sleep(Duration::from_millis(10));
     }
+    // The bridge's first worker, and a second one if an evaluation has started it.
     let bridges = children(child.id());
-    assert_eq!(bridges.len(), 1, "one bridge process: {bridges:?}");
+    assert!(
+        (1..=2).contains(&bridges.len()),
+        "one or two bridge workers: {bridges:?}"
+    );
     let killed = Command::new("kill")
         .args(["-9", &bridges[0].to_string()])
         .status()
@@ -397,4 +403,241 @@ fn a_bridge_that_hangs_in_step_is_killed_at_the_deadline_and_the_run_resumes_to_
     let (a, b) = (tree_of(&whole), tree_of(&part));
     assert_eq!(a["tree"], b["tree"]);
     assert_eq!(a["training"]["final_evaluation"], b["training"]["final_evaluation"]);
+}
+
+/// The same CartPole run with `--bridge-workers W`, its tree and its metrics without the wall
+/// seconds.
+fn cartpole_with_workers(dir: &Path, workers: &str) -> (serde_json::Value, Vec<String>) {
+    let mut args = cartpole_args(dir.to_str().unwrap(), "4");
+    // 4 environments per rollout: the rollouts step in lockstep groups too.
+    args.extend(["--num-envs", "4", "--bridge-workers", workers]);
+    ok(&dtpo_train(&args));
+    let rows = std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut cells: Vec<&str> = l.split(',').collect();
+            cells.remove(2); // wall seconds
+            cells.join(",")
+        })
+        .collect();
+    (tree_of(dir), rows)
+}
+
+#[test]
+fn results_are_the_same_whatever_the_number_of_bridge_workers() {
+    if !gym_available() {
+        return;
+    }
+    use dtpo_train::sim::gym::{GymOptions, GymPlant};
+    let with = |id: &str, workers: usize| {
+        let options = GymOptions {
+            workers,
+            ..GymOptions::default()
+        };
+        GymPlant::spawn_with(id, None, &options).unwrap()
+    };
+    // Evaluations: more episodes than one lockstep group, an odd number so that the workers'
+    // shares differ.
+    let n = rollout::LOCKSTEP_EPISODES + 7;
+    let cartpole = |obs: &[f32], action: &mut [f32]| {
+        action[0] = if obs[2] + 0.3 * obs[3] + 0.01 * obs[1] > 0.0 {
+            1.0
+        } else {
+            0.0
+        };
+    };
+    let one = with("gym:CartPole-v1", 1);
+    let starts = rollout::final_start_states(&one, 3, n);
+    let base = rollout::evaluate_with(&one, &starts, 0.99, cartpole);
+    assert_eq!(one.worker_pids().len(), 1);
+    for workers in [2, 3] {
+        let plant = with("gym:CartPole-v1", workers);
+        let got = rollout::evaluate_with(&plant, &starts, 0.99, cartpole);
+        assert_eq!(got.returns, base.returns, "{workers} workers");
+        assert_eq!(got.discounted, base.discounted, "{workers} workers");
+        assert_eq!(plant.worker_pids().len(), workers);
+    }
+    // LunarLander (Box2D), when it is installed: a heavier step, episodes of many lengths.
+    let python = dtpo_train::sim::gym::python();
+    if Command::new(&python)
+        .args(["-c", "import Box2D"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+    {
+        let lander = |obs: &[f32], action: &mut [f32]| {
+            // Fire the main engine when falling fast, turn against the tilt.
+            action[0] = if obs[3] < -0.3 {
+                2.0
+            } else if obs[4] > 0.1 {
+                3.0
+            } else if obs[4] < -0.1 {
+                1.0
+            } else {
+                0.0
+            };
+        };
+        let one = with("gym:LunarLander-v3", 1);
+        let starts = rollout::final_start_states(&one, 5, 20);
+        let base = rollout::evaluate_with(&one, &starts, 0.99, lander);
+        let two = with("gym:LunarLander-v3", 2);
+        let got = rollout::evaluate_with(&two, &starts, 0.99, lander);
+        assert_eq!(got.returns, base.returns);
+        assert_eq!(got.discounted, base.discounted);
+    } else {
+        eprintln!("LunarLander skipped: {python} cannot import Box2D");
+    }
+
+    // Training: rollouts of 4 environments, evaluations, the final report.
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut a, ra) = cartpole_with_workers(&tmp.path().join("w1"), "1");
+    let (mut b, rb) = cartpole_with_workers(&tmp.path().join("w2"), "2");
+    for t in [&mut a, &mut b] {
+        t["training"]["wall_seconds"] = serde_json::Value::Null;
+    }
+    assert_eq!(a["tree"], b["tree"]);
+    assert_eq!(a["training"], b["training"]);
+    assert_eq!(ra, rb);
+    // `eval` through the command line.
+    let tree = tmp.path().join("w1/tree.json");
+    let eval = |workers: &str| {
+        ok(&dtpo_train(&[
+            "eval",
+            tree.to_str().unwrap(),
+            "--episodes",
+            "70",
+            "--bridge-workers",
+            workers,
+        ]))
+    };
+    assert_eq!(eval("1"), eval("2"));
+}
+
+/// `sitecustomize.py` for the bridge's Python: the worker numbered `$DTPO_TEST_BAD_WORKER`
+/// (the bridge sets `$DTPO_BRIDGE_WORKER` in each) misbehaves in CartPole's `step` from its
+/// `$DTPO_TEST_BAD_AFTER`-th call on: `exit` ends the process with code 3, `garble` returns an
+/// observation of five values.
+const BAD_WORKER: &str = r#"
+import os
+_bad = os.environ.get("DTPO_TEST_BAD_WORKER")
+if _bad and _bad == os.environ.get("DTPO_BRIDGE_WORKER"):
+    import numpy as np
+    from gymnasium.envs.classic_control import cartpole
+    _step = cartpole.CartPoleEnv.step
+    _calls = [0]
+    _after = int(os.environ.get("DTPO_TEST_BAD_AFTER", "0"))
+    _how = os.environ.get("DTPO_TEST_BAD_HOW", "exit")
+    def _bad_step(self, action):
+        _calls[0] += 1
+        o, r, te, tr, info = _step(self, action)
+        if _calls[0] > _after:
+            if _how == "exit":
+                os._exit(3)
+            o = np.append(o, np.float32(0))
+        return o, r, te, tr, info
+    cartpole.CartPoleEnv.step = _bad_step
+"#;
+
+#[test]
+fn a_worker_that_dies_or_answers_nonsense_is_one_error_naming_it() {
+    if !gym_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let site = tmp.path().join("site");
+    std::fs::create_dir(&site).unwrap();
+    std::fs::write(site.join("sitecustomize.py"), BAD_WORKER).unwrap();
+    for (how, said) in [("exit", "exited with code 3"), ("garble", "bytes where")] {
+        let dir = tmp.path().join(how);
+        let mut args = cartpole_args(dir.to_str().unwrap(), "4");
+        args.extend(["--num-envs", "4", "--bridge-workers", "2"]);
+        let started = Instant::now();
+        let out = Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
+            .args(&args)
+            .env("PYTHONPATH", &site)
+            .env("DTPO_TEST_BAD_WORKER", "2")
+            .env("DTPO_TEST_BAD_AFTER", "300")
+            .env("DTPO_TEST_BAD_HOW", how)
+            .output()
+            .unwrap();
+        let line = refused(
+            &out,
+            &["gymnasium bridge", "gym:CartPole-v1 worker 2/2", said, "--resume"],
+        );
+        assert!(!line.contains("worker 1/2"), "{line}");
+        eprintln!("{how}: {line}");
+        assert!(started.elapsed() < Duration::from_secs(50), "{:?}", started.elapsed());
+    }
+}
+
+/// True while process `pid` exists, zombie or not (Linux).
+fn exists(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+#[test]
+#[cfg(target_os = "linux")]
+fn a_killed_worker_fails_the_plant_at_once_and_every_worker_is_reaped() {
+    if !gym_available() {
+        return;
+    }
+    use dtpo_train::sim::gym::{GymOptions, GymPlant};
+    use dtpo_train::sim::plant::{Plant as _, Transition};
+    let options = GymOptions {
+        workers: 2,
+        ..GymOptions::default()
+    };
+    let plant = GymPlant::spawn_with("gym:CartPole-v1", None, &options).unwrap();
+    let starts = rollout::final_start_states(&plant, 1, 8);
+    let mut envs = plant.lockstep(&starts).unwrap();
+    let pids = plant.worker_pids();
+    assert_eq!(pids.len(), 2, "a group of 8 starts the second worker");
+    let which: Vec<usize> = (0..8).collect();
+    let mut obs = vec![0.0f32; 8 * 4];
+    let blank = Transition {
+        reward: 0.0,
+        terminated: false,
+        truncated: false,
+    };
+    let mut out = vec![blank; 8];
+    envs.step(&which, &[0.0; 8], &mut obs, &mut out);
+    let killed = Command::new("kill")
+        .args(["-9", &pids[1].to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let started = Instant::now();
+    let failure = dtpo_train::sim::failure::catch_plant_failure(|| {
+        envs.step(&which, &[1.0; 8], &mut obs, &mut out);
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(started.elapsed() < Duration::from_secs(10), "{:?}", started.elapsed());
+    assert!(
+        failure.contains("gym:CartPole-v1 worker 2/2") && failure.contains("killed by signal 9"),
+        "{failure}"
+    );
+    // Both workers are gone and reaped (no zombie), before the plant is dropped.
+    for pid in &pids {
+        assert!(!exists(*pid), "worker {pid} is still there");
+    }
+    // Later requests fail the same way at once.
+    let again = dtpo_train::sim::failure::catch_plant_failure(|| {
+        envs.step(&which, &[1.0; 8], &mut obs, &mut out);
+    })
+    .unwrap_err()
+    .to_string();
+    assert_eq!(again, failure);
+    drop(envs);
+    drop(plant);
+
+    // A plant dropped whole reaps its workers too.
+    let plant = GymPlant::spawn_with("gym:CartPole-v1", None, &options).unwrap();
+    drop(plant.lockstep(&starts));
+    let pids = plant.worker_pids();
+    assert_eq!(pids.len(), 2);
+    drop(plant);
+    for pid in &pids {
+        assert!(!exists(*pid), "worker {pid} is still there");
+    }
 }

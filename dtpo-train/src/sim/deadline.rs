@@ -11,11 +11,15 @@
 //! default ([`default_timeout`]), 60 s unless `$DTPO_BRIDGE_TIMEOUT` (seconds) or
 //! [`set_default_timeout`] (`dtpo-train --bridge-timeout`) says otherwise: plants made by name
 //! deep inside a resume or an `eval` get it too.
+//!
+//! [`GymOptions::workers`] (the bridge's worker processes) has a process-wide default the same
+//! way: [`set_default_workers`] (`dtpo-train --bridge-workers`), else `$DTPO_BRIDGE_WORKERS`,
+//! else [`default_workers`]'s min(2, cores).
 
 use rustix::event::{PollFd, PollFlags, Timespec, poll};
 use std::io::{BufReader, Read};
 use std::os::fd::AsFd;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 /// The default deadline of a bridge request.
@@ -62,18 +66,59 @@ pub fn parse_seconds(text: &str) -> Result<Duration, String> {
     }
 }
 
+/// The environment variable giving the default number of bridge workers.
+pub const WORKERS_VAR: &str = "DTPO_BRIDGE_WORKERS";
+
+/// 0: not set by [`set_default_workers`].
+static DEFAULT_WORKERS: AtomicUsize = AtomicUsize::new(0);
+
+/// Sets the worker processes of the bridges this process starts from now on without
+/// [`GymOptions`] (at least 1).
+pub fn set_default_workers(workers: usize) {
+    DEFAULT_WORKERS.store(workers.max(1), Ordering::SeqCst);
+}
+
+/// The worker processes of a bridge started without [`GymOptions`]: [`set_default_workers`]'s,
+/// else `$DTPO_BRIDGE_WORKERS`, else min(2, cores) (two measured best on a 2-core machine:
+/// docs/measurements/2026-12-21-2core-x86-64/bridge-workers.md).
+pub fn default_workers() -> usize {
+    match DEFAULT_WORKERS.load(Ordering::SeqCst) {
+        0 => std::env::var(WORKERS_VAR)
+            .ok()
+            .and_then(|s| parse_workers(&s).ok())
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get().min(2))),
+        n => n,
+    }
+}
+
+/// A number of bridge workers: a whole number from 1 to 64.
+pub fn parse_workers(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(n) if (1..=64).contains(&n) => Ok(n),
+        _ => Err(format!("{text:?}: expected a number of worker processes from 1 to 64")),
+    }
+}
+
 /// How a gymnasium bridge is run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GymOptions {
     /// How long one request may take before the bridge is killed and the plant fails.
     pub timeout: Duration,
+    /// Python processes stepping the environments (at least 1): a [`Lockstep`] group's
+    /// environments are split over them, so that several cores step the plant. Results do not
+    /// depend on it. Workers beyond the first start when a group of two environments or more
+    /// first needs them.
+    ///
+    /// [`Lockstep`]: crate::sim::plant::Lockstep
+    pub workers: usize,
 }
 
 impl Default for GymOptions {
-    /// The process-wide [`default_timeout`].
+    /// The process-wide [`default_timeout`] and [`default_workers`].
     fn default() -> Self {
         GymOptions {
             timeout: default_timeout(),
+            workers: default_workers(),
         }
     }
 }
@@ -104,8 +149,14 @@ impl<R: Read + AsFd> FrameReader<R> {
     }
 
     /// The next reply (status byte and payload) into `reply`, waiting at most `timeout` in all.
+    #[cfg(test)]
     pub(crate) fn recv(&mut self, timeout: Duration, reply: &mut Vec<u8>) -> Result<u8, RecvError> {
-        let deadline = Instant::now() + timeout;
+        self.recv_by(Instant::now() + timeout, reply)
+    }
+
+    /// The next reply (status byte and payload) into `reply`, waiting at most until `deadline`
+    /// (what has already arrived by then is read, even when the deadline has passed).
+    pub(crate) fn recv_by(&mut self, deadline: Instant, reply: &mut Vec<u8>) -> Result<u8, RecvError> {
         let mut head = [0u8; 5];
         self.read_exact(&mut head, deadline)?;
         let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
@@ -147,13 +198,13 @@ impl<R: Read + AsFd> FrameReader<R> {
     fn wait(&self, deadline: Instant) -> Result<(), RecvError> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(RecvError::Timeout);
-            }
-            let left = Timespec::try_from(left.min(Duration::from_secs(86_400)))
+            let wait = Timespec::try_from(left.min(Duration::from_secs(86_400)))
                 .map_err(|_| RecvError::Io(std::io::ErrorKind::InvalidInput.into()))?;
             let mut fds = [PollFd::new(self.pipe.get_ref(), PollFlags::IN)];
-            match poll(&mut fds, Some(&left)) {
+            // Past the deadline the poll does not wait: a reply that came while another worker
+            // was being read is still taken.
+            match poll(&mut fds, Some(&wait)) {
+                Ok(0) if left.is_zero() => return Err(RecvError::Timeout),
                 Ok(0) => {}
                 Ok(_) => return Ok(()),
                 Err(rustix::io::Errno::INTR) => {}

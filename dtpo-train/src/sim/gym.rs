@@ -2,11 +2,22 @@
 //!
 //! The trainer starts `bridge/gym_bridge.py` (compiled into the binary, run with
 //! `$DTPO_PYTHON`, else `python3`) and speaks a compact binary protocol with it over its stdin
-//! and stdout; the protocol is described at the top of that file. One process serves every
+//! and stdout; the protocol is described at the top of that file. One bridge serves every
 //! copy of a plant: each copy ([`Plant::clone_box`]) borrows a *lane* (one `gymnasium.make`
 //! environment in the bridge) while it runs, and [`Plant::lockstep`] steps many lanes per
 //! message, so that rollouts and evaluations pay for the pipe once per step of all their
 //! environments rather than once per environment step.
+//!
+//! # Workers
+//! The bridge is [`GymOptions::workers`] Python processes (`--bridge-workers`, default min(2,
+//! cores)), each holding its own lanes. A lockstep group spreads its environments evenly over
+//! them (the workers beyond the first start when a group of two or more first needs them),
+//! sends each worker its share of a step before reading any reply, and joins the replies in
+//! environment order, so that every core steps the plant. One environment alone (a plant copy
+//! stepped by itself) stays on the first worker, one message per step as before. A lane's
+//! environment is found again by its state on whichever worker holds it, and a state is a
+//! replay log, so nothing depends on which worker steps an environment: results are the same
+//! for any number of workers, bit for bit (tested).
 //!
 //! # States, seeds and reproducibility
 //! A gymnasium environment (Box2D, MuJoCo) cannot be snapshotted, so a bridged plant's
@@ -27,7 +38,11 @@
 //! [`PlantFailure`](crate::sim::plant::PlantFailure) payload, which the library's entry points return as an error
 //! ([`crate::sim::failure`]) and `dtpo-train` prints as one line with exit code 2. Every request
 //! has a deadline ([`GymOptions::timeout`], 60 s by default, `--bridge-timeout`): a bridge that
-//! does not answer in time is killed and fails the same way ([`crate::sim::deadline`]).
+//! does not answer in time is killed and fails the same way ([`crate::sim::deadline`]). The
+//! failure names the worker and the plant (`gym:CartPole-v1 worker 2/2 (python3, pid 4242) was
+//! killed by signal 9`); any failure of one worker (death, silence past the deadline, a refused
+//! request, a reply of the wrong size) kills and reaps every worker, and later requests fail
+//! the same way at once.
 
 use crate::error::Error;
 use crate::rng::TrainRng;
@@ -132,6 +147,10 @@ fn feature_names(gym_id: &str, obs_dim: usize, native: Option<Vec<String>>) -> V
 /// One lane as the bridge holds it while no plant copy uses it.
 #[derive(Debug)]
 struct Lane {
+    /// The worker process holding its environment.
+    worker: usize,
+    /// Its index in that process.
+    local: u32,
     /// The state the lane's environment is in (`None`: unknown or finished: reset before use).
     log: Option<GymState>,
     obs: Vec<f32>,
@@ -150,25 +169,42 @@ struct Handle {
     ended: bool,
 }
 
-/// The bridge process and its lanes.
+/// One bridge process: its pipes, and the request and reply it is working on.
 #[derive(Debug)]
-struct Bridge {
+struct Worker {
     child: Child,
-    /// `None` once closed (on drop).
+    /// `None` once closed.
     stdin: Option<ChildStdin>,
-    /// The replies, each waited for at most `timeout`.
+    /// The replies, each waited for until its request's deadline.
     replies: FrameReader<ChildStdout>,
-    timeout: Duration,
     /// A reply has come (the first request is allowed [`STARTUP_TIMEOUT`] at least).
     answered: bool,
     stderr_tail: Arc<Mutex<VecDeque<String>>>,
+    /// Lanes its process holds (the index of its next new lane).
+    lanes: u32,
+    frame: Vec<u8>,
+    reply: Vec<u8>,
+}
+
+/// The bridge: its worker processes and their lanes. Every message of a group goes out before
+/// any reply is read, so the workers step their shares at the same time.
+#[derive(Debug)]
+struct Bridge {
+    /// Started so far (the first at once, the others when a group first needs them).
+    workers: Vec<Worker>,
+    /// [`GymOptions::workers`].
+    max_workers: usize,
+    /// The gymnasium id, as the SPEC request names it.
+    gym_id: String,
+    /// The first worker's description of the environment: every other worker's must be the same.
+    spec_reply: Vec<u8>,
+    timeout: Duration,
     python: String,
     lanes: Vec<Lane>,
     clock: u64,
-    /// Set when the process failed: every later request fails the same way at once.
+    /// Set when a worker failed: every worker is stopped and every later request fails the same
+    /// way at once.
     failed: Option<String>,
-    frame: Vec<u8>,
-    reply: Vec<u8>,
 }
 
 fn put_u32(b: &mut Vec<u8>, v: u32) {
@@ -329,10 +365,11 @@ fn check_len(reply: &[u8], want: usize) -> Result<(), Error> {
     }
 }
 
-impl Bridge {
-    fn spawn(options: &GymOptions) -> Result<Self, Error> {
-        let python = python();
-        let mut command = Command::new(&python);
+impl Worker {
+    /// Starts `python -c SCRIPT` as worker `number` (1-based; `$DTPO_BRIDGE_WORKER` in its
+    /// environment).
+    fn spawn(python: &str, number: usize) -> Result<Self, Error> {
+        let mut command = Command::new(python);
         // A process group of its own: a Ctrl-C at the terminal reaches the trainer alone, which
         // stops after its iteration's checkpoint (the bridge ends when its stdin closes).
         #[cfg(unix)]
@@ -340,6 +377,7 @@ impl Bridge {
         let mut child = command
             .arg("-c")
             .arg(SCRIPT)
+            .env("DTPO_BRIDGE_WORKER", number.to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -353,6 +391,8 @@ impl Bridge {
             })?;
         let (Some(stdin), Some(stdout), Some(stderr)) = (child.stdin.take(), child.stdout.take(), child.stderr.take())
         else {
+            let _ = child.kill();
+            let _ = child.wait();
             return Err(Error::Bridge(format!("{python}: no pipes")));
         };
         // Keep the last lines the bridge wrote to stderr (a traceback, gymnasium's warnings), to
@@ -369,23 +409,37 @@ impl Bridge {
                 t.push_back(line);
             }
         });
-        Ok(Bridge {
+        Ok(Worker {
             child,
             stdin: Some(stdin),
             replies: FrameReader::new(stdout),
-            timeout: options.timeout,
             answered: false,
             stderr_tail,
-            python,
-            lanes: Vec::new(),
-            clock: 0,
-            failed: None,
+            lanes: 0,
             frame: Vec::new(),
             reply: Vec::new(),
         })
     }
 
-    /// Why the process is gone: its exit status and the last thing it wrote to stderr.
+    fn begin(&mut self, op: u8) {
+        self.frame.clear();
+        self.frame.extend_from_slice(&[0, 0, 0, 0, op]);
+    }
+
+    /// Writes the request in `frame` (its payload after the 5-byte header).
+    fn send(&mut self) -> std::io::Result<()> {
+        let len = u32::try_from(self.frame.len() - 4)
+            .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "request too large"))?;
+        self.frame[..4].copy_from_slice(&len.to_le_bytes());
+        let Some(stdin) = self.stdin.as_mut() else {
+            return Err(std::io::ErrorKind::BrokenPipe.into());
+        };
+        stdin.write_all(&self.frame)?;
+        stdin.flush()
+    }
+
+    /// How it went: its exit status (waited for half a second) and the last thing it wrote to
+    /// stderr.
     fn death(&mut self, what: &str) -> String {
         let deadline = Instant::now() + Duration::from_millis(500);
         let status = loop {
@@ -419,93 +473,229 @@ impl Bridge {
             .map(|t| t.iter().rev().find(|l| !l.trim().is_empty()).cloned())
             .unwrap_or_default();
         match last {
-            Some(l) => format!("{} {how}: {}", self.python, l.trim()),
-            None => format!("{} {how}", self.python),
+            Some(l) => format!("{how}: {}", l.trim()),
+            None => how,
         }
     }
 
-    /// Sends one request (the payload is in `self.frame` after its 5-byte header) and reads the
-    /// reply into `self.reply`.
-    fn call(&mut self) -> Result<(), Error> {
+    /// Kills and reaps the process (nothing happens to one already reaped).
+    fn stop(&mut self) {
+        drop(self.stdin.take());
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn op_name(op: Option<u8>) -> &'static str {
+    match op {
+        Some(SPEC) => "describe the environment",
+        Some(RESET) => "reset",
+        Some(STEP) => "step",
+        _ => "replay",
+    }
+}
+
+impl Bridge {
+    /// Starts the first worker and reads the environment's description from it.
+    fn spawn(gym_id: &str, options: &GymOptions, native_features: Option<Vec<String>>) -> Result<(Self, Spec), Error> {
+        let python = python();
+        let mut bridge = Bridge {
+            workers: vec![Worker::spawn(&python, 1)?],
+            max_workers: options.workers.max(1),
+            gym_id: gym_id.to_owned(),
+            spec_reply: Vec::new(),
+            timeout: options.timeout,
+            python,
+            lanes: Vec::new(),
+            clock: 0,
+            failed: None,
+        };
+        let w = &mut bridge.workers[0];
+        w.begin(SPEC);
+        w.frame.extend_from_slice(gym_id.as_bytes());
+        if let Err(e) = bridge.round(&[0]) {
+            // The first worker's refusal (no gymnasium, an unknown id) is said as the bridge
+            // says it: the plant's id is before it already.
+            let w = &bridge.workers[0];
+            return Err(if w.answered {
+                Error::Bridge(String::from_utf8_lossy(&w.reply).into_owned())
+            } else {
+                e
+            });
+        }
+        let spec = parse_spec(gym_id, &bridge.workers[0].reply, native_features)?;
+        bridge.spec_reply = std::mem::take(&mut bridge.workers[0].reply);
+        bridge.workers[0].lanes = 1;
+        Ok((bridge, spec))
+    }
+
+    /// Worker `w` in an error: `gym:ID worker 2/2 (python3, pid 4242)`.
+    fn name(&self, w: usize) -> String {
+        format!(
+            "{PREFIX}{} worker {}/{} ({}, pid {})",
+            self.gym_id,
+            w + 1,
+            self.max_workers,
+            self.python,
+            self.workers[w].child.id()
+        )
+    }
+
+    /// Stops every worker, failing the bridge with `why`.
+    fn fail_all(&mut self, why: String) -> Error {
+        self.stop_all();
+        self.failed = Some(why.clone());
+        Error::Bridge(why)
+    }
+
+    fn stop_all(&mut self) {
+        for w in &mut self.workers {
+            w.stop();
+        }
+    }
+
+    /// Sends the request in each of `ws`'s frames, all of them before reading any reply, then
+    /// reads the replies into their `reply`s. Any failure (a worker that died, stopped answering
+    /// by its deadline, refused the request or answered nonsense) stops every worker and fails
+    /// the bridge: the lanes' states are unknown after it.
+    fn round(&mut self, ws: &[usize]) -> Result<(), Error> {
         if let Some(f) = &self.failed {
             return Err(Error::Bridge(f.clone()));
         }
-        let len = u32::try_from(self.frame.len() - 4).map_err(|_| Error::Bridge("request too large".to_owned()))?;
-        self.frame[..4].copy_from_slice(&len.to_le_bytes());
-        let Some(stdin) = self.stdin.as_mut() else {
-            return Err(Error::Bridge("closed".into()));
-        };
-        let timeout = if self.answered {
-            self.timeout
-        } else {
-            self.timeout.max(STARTUP_TIMEOUT)
-        };
-        let result = match stdin.write_all(&self.frame).and_then(|()| stdin.flush()) {
-            Ok(()) => self.replies.recv(timeout, &mut self.reply),
-            Err(e) => Err(RecvError::Io(e)),
-        };
-        self.answered |= result.is_ok();
-        match result {
-            Ok(0) => Ok(()),
-            Ok(_) => Err(Error::Bridge(String::from_utf8_lossy(&self.reply).into_owned())),
-            Err(RecvError::Io(e)) => {
-                let why = self.death(&e.to_string());
-                self.failed = Some(why.clone());
-                Err(Error::Bridge(why))
+        let mut deadlines = Vec::with_capacity(ws.len());
+        for &w in ws {
+            let worker = &mut self.workers[w];
+            let timeout = if worker.answered {
+                self.timeout
+            } else {
+                self.timeout.max(STARTUP_TIMEOUT)
+            };
+            if let Err(e) = worker.send() {
+                let why = format!("{} {}", self.name(w), self.workers[w].death(&e.to_string()));
+                return Err(self.fail_all(why));
             }
-            Err(RecvError::Timeout) => {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                let op = match self.frame.get(4) {
-                    Some(&SPEC) => "describe the environment",
-                    Some(&RESET) => "reset",
-                    Some(&STEP) => "step",
-                    _ => "replay",
-                };
-                let why = format!(
-                    "{} did not answer a {op} request within {} (--bridge-timeout); stopped it",
-                    self.python,
+            deadlines.push((Instant::now() + timeout, timeout));
+        }
+        for (&w, &(deadline, timeout)) in ws.iter().zip(&deadlines) {
+            let worker = &mut self.workers[w];
+            let result = worker.replies.recv_by(deadline, &mut worker.reply);
+            worker.answered |= result.is_ok();
+            let why = match result {
+                Ok(0) => continue,
+                Ok(_) => format!("{}: {}", self.name(w), String::from_utf8_lossy(&self.workers[w].reply)),
+                Err(RecvError::Io(e)) => format!("{} {}", self.name(w), self.workers[w].death(&e.to_string())),
+                Err(RecvError::Timeout) => format!(
+                    "{} did not answer a {} request within {} (--bridge-timeout); stopped it",
+                    self.name(w),
+                    op_name(self.workers[w].frame.get(4).copied()),
                     seconds(timeout)
+                ),
+            };
+            return Err(self.fail_all(why));
+        }
+        Ok(())
+    }
+
+    /// Worker `w`'s reply is `want` bytes long, or the bridge fails.
+    fn check_len(&mut self, w: usize, want: usize) -> Result<(), Error> {
+        match check_len(&self.workers[w].reply, want) {
+            Ok(()) => Ok(()),
+            Err(Error::Bridge(e)) => {
+                let why = format!(
+                    "{} {e} to a {} request",
+                    self.name(w),
+                    op_name(self.workers[w].frame.get(4).copied())
                 );
-                self.failed = Some(why.clone());
-                Err(Error::Bridge(why))
+                Err(self.fail_all(why))
             }
+            Err(e) => Err(e),
         }
     }
 
-    fn begin(&mut self, op: u8) {
-        self.frame.clear();
-        self.frame.extend_from_slice(&[0, 0, 0, 0, op]);
+    /// Starts workers up to `n` (at most [`GymOptions::workers`]), all describing the same
+    /// environment as the first.
+    fn grow(&mut self, n: usize) -> Result<(), Error> {
+        let want = n.min(self.max_workers);
+        if self.workers.len() >= want {
+            return Ok(());
+        }
+        if let Some(f) = &self.failed {
+            return Err(Error::Bridge(f.clone()));
+        }
+        let first = self.workers.len();
+        for k in first..want {
+            match Worker::spawn(&self.python, k + 1) {
+                Ok(w) => self.workers.push(w),
+                Err(Error::Bridge(e)) => {
+                    let why = format!("{PREFIX}{} worker {}/{}: {e}", self.gym_id, k + 1, self.max_workers);
+                    return Err(self.fail_all(why));
+                }
+                Err(e) => return Err(e),
+            }
+            let w = &mut self.workers[k];
+            w.begin(SPEC);
+            w.frame.extend_from_slice(self.gym_id.as_bytes());
+        }
+        let new: Vec<usize> = (first..want).collect();
+        self.round(&new)?;
+        for k in new {
+            if self.workers[k].reply != self.spec_reply {
+                let why = format!(
+                    "{} describes the environment otherwise than worker 1: {}",
+                    self.name(k),
+                    String::from_utf8_lossy(&self.workers[k].reply)
+                );
+                return Err(self.fail_all(why));
+            }
+            self.workers[k].lanes = 1;
+        }
+        Ok(())
     }
 
-    fn spec(&mut self, gym_id: &str, native_features: Option<Vec<String>>) -> Result<Spec, Error> {
-        self.begin(SPEC);
-        self.frame.extend_from_slice(gym_id.as_bytes());
-        self.call()?;
-        parse_spec(gym_id, &self.reply, native_features)
-    }
-
-    /// A free lane, preferring one already in `want`, then one holding nothing useful, then the
-    /// least recently used; a new one when all are busy. Returns it and whether it is in `want`.
-    fn acquire(&mut self, want: Option<&GymState>) -> (u32, bool) {
+    /// A free lane: one already in `want` (on a worker whose `load` is below `cap`), else one on
+    /// the least loaded worker, holding nothing useful, or the least recently used there, or a
+    /// new one there. Returns it and whether it is in `want`.
+    fn acquire(&mut self, want: Option<&GymState>, load: &mut [usize], cap: usize) -> (u32, bool) {
         self.clock += 1;
-        let free = || self.lanes.iter().enumerate().filter(|(_, l)| !l.busy);
-        let pick = want
-            .and_then(|w| free().find(|(_, l)| l.log.as_ref() == Some(w)).map(|(i, _)| (i, true)))
-            .or_else(|| free().find(|(_, l)| l.log.is_none()).map(|(i, _)| (i, false)))
-            .or_else(|| free().min_by_key(|(_, l)| l.last_used).map(|(i, _)| (i, false)));
-        let (i, ready) = pick.unwrap_or_else(|| {
-            self.lanes.push(Lane {
-                log: None,
-                obs: Vec::new(),
-                busy: false,
-                last_used: 0,
-            });
-            (self.lanes.len() - 1, false)
+        let found = want.and_then(|w| {
+            self.lanes
+                .iter()
+                .position(|l| !l.busy && load[l.worker] < cap && l.log.as_ref() == Some(w))
         });
+        let (i, ready) = match found {
+            Some(i) => (i, true),
+            None => {
+                let worker = (0..load.len()).min_by_key(|&w| load[w]).unwrap_or(0);
+                let free = || {
+                    self.lanes
+                        .iter()
+                        .enumerate()
+                        .filter(move |(_, l)| !l.busy && l.worker == worker)
+                };
+                let pick = free()
+                    .find(|(_, l)| l.log.is_none())
+                    .or_else(|| free().min_by_key(|(_, l)| l.last_used))
+                    .map(|(i, _)| i);
+                let i = pick.unwrap_or_else(|| {
+                    let w = &mut self.workers[worker];
+                    self.lanes.push(Lane {
+                        worker,
+                        local: w.lanes,
+                        log: None,
+                        obs: Vec::new(),
+                        busy: false,
+                        last_used: 0,
+                    });
+                    w.lanes += 1;
+                    self.lanes.len() - 1
+                });
+                (i, false)
+            }
+        };
         let lane = &mut self.lanes[i];
         lane.busy = true;
         lane.last_used = self.clock;
+        load[lane.worker] += 1;
         (i as u32, ready)
     }
 
@@ -520,9 +710,45 @@ impl Bridge {
         }
     }
 
+    /// The worker and the index in it of `h`'s lane.
+    fn place(&self, h: &Handle) -> (usize, u32) {
+        let lane = &self.lanes[h.lane.unwrap_or(0) as usize];
+        (lane.worker, lane.local)
+    }
+
+    /// `which`'s positions (indices into `which`) per worker, in order.
+    fn split(&self, hs: &[Handle], which: &[usize]) -> Vec<Vec<usize>> {
+        let mut parts = vec![Vec::new(); self.workers.len()];
+        for (j, &k) in which.iter().enumerate() {
+            parts[self.place(&hs[k]).0].push(j);
+        }
+        parts
+    }
+
+    /// The load of a group: how many of `which` already hold a lane on each worker.
+    fn load(&self, hs: &[Handle], which: &[usize]) -> Vec<usize> {
+        let mut load = vec![0; self.workers.len()];
+        for &k in which {
+            if hs[k].lane.is_some() {
+                load[self.place(&hs[k]).0] += 1;
+            }
+        }
+        load
+    }
+
     /// Gives every handle in `which` a lane in its state: found free, or replayed (one message
-    /// for all that need it).
+    /// per worker for all that need it). A group of several handles is spread evenly over the
+    /// workers (started here if need be); one handle alone goes to a lane in its state, or to
+    /// the first worker.
     fn ready(&mut self, hs: &mut [Handle], which: &[usize], act_dim: usize, obs_dim: usize) -> Result<(), Error> {
+        if which.iter().all(|&k| hs[k].lane.is_some()) {
+            return Ok(());
+        }
+        if which.len() > 1 {
+            self.grow(which.len())?;
+        }
+        let mut load = self.load(hs, which);
+        let cap = which.len().div_ceil(self.workers.len());
         let mut replay = Vec::new();
         for &k in which {
             if hs[k].lane.is_some() {
@@ -531,7 +757,7 @@ impl Bridge {
             if hs[k].ended {
                 return Err(Error::Plant("a finished episode was stepped without a reset".into()));
             }
-            let (lane, ready) = self.acquire(Some(&hs[k].log));
+            let (lane, ready) = self.acquire(Some(&hs[k].log), &mut load, cap);
             hs[k].lane = Some(lane);
             if ready {
                 hs[k].obs.clone_from(&self.lanes[lane as usize].obs);
@@ -542,53 +768,70 @@ impl Bridge {
         if replay.is_empty() {
             return Ok(());
         }
-        self.begin(REPLAY);
-        put_u32(&mut self.frame, replay.len() as u32);
-        for &k in &replay {
-            let h = &hs[k];
-            put_u32(&mut self.frame, h.lane.unwrap_or(0));
-            self.frame.extend_from_slice(&h.log.seed.to_le_bytes());
-            put_u32(&mut self.frame, (h.log.actions.len() / act_dim) as u32);
-        }
-        for &k in &replay {
-            for a in &hs[k].log.actions {
-                self.frame.extend_from_slice(&a.to_le_bytes());
+        let parts = self.split(hs, &replay);
+        let ws: Vec<usize> = (0..parts.len()).filter(|&w| !parts[w].is_empty()).collect();
+        for &w in &ws {
+            let mut frame = std::mem::take(&mut self.workers[w].frame);
+            frame.clear();
+            frame.extend_from_slice(&[0, 0, 0, 0, REPLAY]);
+            put_u32(&mut frame, parts[w].len() as u32);
+            for &j in &parts[w] {
+                let h = &hs[replay[j]];
+                put_u32(&mut frame, self.place(h).1);
+                frame.extend_from_slice(&h.log.seed.to_le_bytes());
+                put_u32(&mut frame, (h.log.actions.len() / act_dim) as u32);
             }
+            for &j in &parts[w] {
+                for a in &hs[replay[j]].log.actions {
+                    frame.extend_from_slice(&a.to_le_bytes());
+                }
+            }
+            self.workers[w].frame = frame;
         }
-        self.call()?;
-        self.check_len(replay.len() * obs_dim * 4)?;
-        for (row, &k) in self.reply.chunks_exact(obs_dim * 4).zip(&replay) {
-            hs[k].obs.clear();
-            hs[k].obs.extend(f32s(row));
+        self.round(&ws)?;
+        for &w in &ws {
+            self.check_len(w, parts[w].len() * obs_dim * 4)?;
+            for (row, &j) in self.workers[w].reply.chunks_exact(obs_dim * 4).zip(&parts[w]) {
+                let h = &mut hs[replay[j]];
+                h.obs.clear();
+                h.obs.extend(f32s(row));
+            }
         }
         Ok(())
     }
 
-    fn check_len(&self, want: usize) -> Result<(), Error> {
-        check_len(&self.reply, want)
-    }
-
     fn reset(&mut self, hs: &mut [Handle], which: &[usize], seeds: &[u64], obs_dim: usize) -> Result<(), Error> {
+        let mut load = self.load(hs, which);
+        let cap = which.len().div_ceil(self.workers.len());
         for &k in which {
             if hs[k].lane.is_none() {
-                hs[k].lane = Some(self.acquire(None).0);
+                hs[k].lane = Some(self.acquire(None, &mut load, cap).0);
             }
         }
-        self.begin(RESET);
-        put_u32(&mut self.frame, which.len() as u32);
-        for (&k, seed) in which.iter().zip(seeds) {
-            put_u32(&mut self.frame, hs[k].lane.unwrap_or(0));
-            self.frame.extend_from_slice(&seed.to_le_bytes());
+        let parts = self.split(hs, which);
+        let ws: Vec<usize> = (0..parts.len()).filter(|&w| !parts[w].is_empty()).collect();
+        for &w in &ws {
+            let mut frame = std::mem::take(&mut self.workers[w].frame);
+            frame.clear();
+            frame.extend_from_slice(&[0, 0, 0, 0, RESET]);
+            put_u32(&mut frame, parts[w].len() as u32);
+            for &j in &parts[w] {
+                put_u32(&mut frame, self.place(&hs[which[j]]).1);
+                frame.extend_from_slice(&seeds[j].to_le_bytes());
+            }
+            self.workers[w].frame = frame;
         }
-        self.call()?;
-        self.check_len(which.len() * obs_dim * 4)?;
-        for ((row, &k), &seed) in self.reply.chunks_exact(obs_dim * 4).zip(which).zip(seeds) {
-            let h = &mut hs[k];
-            h.log.seed = seed;
-            h.log.actions.clear();
-            h.ended = false;
-            h.obs.clear();
-            h.obs.extend(f32s(row));
+        self.round(&ws)?;
+        for &w in &ws {
+            self.check_len(w, parts[w].len() * obs_dim * 4)?;
+            for (row, &j) in self.workers[w].reply.chunks_exact(obs_dim * 4).zip(&parts[w]) {
+                let h = &mut hs[which[j]];
+                h.log.seed = seeds[j];
+                h.log.actions.clear();
+                h.ended = false;
+                h.obs.clear();
+                h.obs.extend(f32s(row));
+            }
         }
         Ok(())
     }
@@ -605,60 +848,80 @@ impl Bridge {
         out: &mut [Transition],
     ) -> Result<(), Error> {
         self.ready(hs, which, act_dim, obs_dim)?;
-        self.begin(STEP);
-        put_u32(&mut self.frame, which.len() as u32);
-        for &k in which {
-            put_u32(&mut self.frame, hs[k].lane.unwrap_or(0));
+        let parts = self.split(hs, which);
+        let ws: Vec<usize> = (0..parts.len()).filter(|&w| !parts[w].is_empty()).collect();
+        for &w in &ws {
+            let mut frame = std::mem::take(&mut self.workers[w].frame);
+            frame.clear();
+            frame.extend_from_slice(&[0, 0, 0, 0, STEP]);
+            put_u32(&mut frame, parts[w].len() as u32);
+            for &j in &parts[w] {
+                put_u32(&mut frame, self.place(&hs[which[j]]).1);
+            }
+            for &j in &parts[w] {
+                for a in &actions[j * act_dim..(j + 1) * act_dim] {
+                    frame.extend_from_slice(&a.to_le_bytes());
+                }
+            }
+            self.workers[w].frame = frame;
         }
-        for a in &actions[..which.len() * act_dim] {
-            self.frame.extend_from_slice(&a.to_le_bytes());
-        }
-        self.call()?;
-        let n = which.len();
-        self.check_len(n * (obs_dim * 4 + 9))?;
-        let (rows, rest) = self.reply.split_at(n * obs_dim * 4);
-        let (rewards, flags) = rest.split_at(n * 8);
-        for (j, &k) in which.iter().enumerate() {
-            let h = &mut hs[k];
-            h.log
-                .actions
-                .extend_from_slice(&actions[j * act_dim..(j + 1) * act_dim]);
-            h.obs.clear();
-            h.obs.extend(f32s(&rows[j * obs_dim * 4..(j + 1) * obs_dim * 4]));
-            obs[j * obs_dim..(j + 1) * obs_dim].copy_from_slice(&h.obs);
-            let r = &rewards[j * 8..(j + 1) * 8];
-            let reward = f64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]);
-            let t = Transition {
-                reward,
-                terminated: flags[j] & 1 != 0,
-                truncated: flags[j] & 2 != 0,
-            };
-            h.ended = t.done();
-            out[j] = t;
+        self.round(&ws)?;
+        for &w in &ws {
+            let n = parts[w].len();
+            self.check_len(w, n * (obs_dim * 4 + 9))?;
+            let reply = &self.workers[w].reply;
+            let (rows, rest) = reply.split_at(n * obs_dim * 4);
+            let (rewards, flags) = rest.split_at(n * 8);
+            for (i, &j) in parts[w].iter().enumerate() {
+                let h = &mut hs[which[j]];
+                h.log
+                    .actions
+                    .extend_from_slice(&actions[j * act_dim..(j + 1) * act_dim]);
+                h.obs.clear();
+                h.obs.extend(f32s(&rows[i * obs_dim * 4..(i + 1) * obs_dim * 4]));
+                obs[j * obs_dim..(j + 1) * obs_dim].copy_from_slice(&h.obs);
+                let r = &rewards[i * 8..(i + 1) * 8];
+                let reward = f64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]);
+                let t = Transition {
+                    reward,
+                    terminated: flags[i] & 1 != 0,
+                    truncated: flags[i] & 2 != 0,
+                };
+                h.ended = t.done();
+                out[j] = t;
+            }
         }
         Ok(())
+    }
+
+    /// The workers' process ids, in order.
+    fn pids(&self) -> Vec<u32> {
+        self.workers.iter().map(|w| w.child.id()).collect()
     }
 }
 
 impl Drop for Bridge {
     fn drop(&mut self) {
-        // Closing stdin ends the bridge's read loop; kill it if it does not go in a second.
-        drop(self.stdin.take());
+        // Closing stdin ends each worker's read loop; those still running after a second are
+        // killed. Every one is reaped.
+        for w in &mut self.workers {
+            drop(w.stdin.take());
+        }
         let deadline = Instant::now() + Duration::from_secs(1);
-        loop {
-            match self.child.try_wait() {
-                Ok(Some(_)) | Err(_) => return,
-                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
-                Ok(None) => {
-                    let _ = self.child.kill();
-                    let _ = self.child.wait();
-                    return;
+        for w in &mut self.workers {
+            loop {
+                match w.child.try_wait() {
+                    Ok(Some(_)) | Err(_) => break,
+                    Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+                    Ok(None) => {
+                        w.stop();
+                        break;
+                    }
                 }
             }
         }
     }
 }
-
 fn lock(bridge: &Mutex<Bridge>) -> MutexGuard<'_, Bridge> {
     bridge.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -683,12 +946,11 @@ impl GymPlant {
         Self::spawn_with(id, native_features, &GymOptions::default())
     }
 
-    /// [`GymPlant::spawn`] with `options` (the request deadline) instead of the process-wide
-    /// defaults.
+    /// [`GymPlant::spawn`] with `options` (the request deadline, the worker processes) instead of
+    /// the process-wide defaults.
     pub fn spawn_with(id: &str, native_features: Option<Vec<String>>, options: &GymOptions) -> Result<Self, Error> {
         let gym = gym_id(id).unwrap_or(id);
-        let mut bridge = Bridge::spawn(options)?;
-        let spec = bridge.spec(gym, native_features)?;
+        let (bridge, spec) = Bridge::spawn(gym, options, native_features)?;
         let h = Handle {
             log: GymState::default(),
             obs: vec![0.0; spec.obs_dim()],
@@ -713,6 +975,13 @@ impl GymPlant {
     /// "gymnasium X on Python Y", as the bridge reported.
     pub fn versions(&self) -> &str {
         &self.spec.versions
+    }
+
+    /// The process ids of the bridge's workers started so far, in order (for tests that kill
+    /// one).
+    #[doc(hidden)]
+    pub fn worker_pids(&self) -> Vec<u32> {
+        lock(&self.bridge).pids()
     }
 
     fn decode(&self, state: &PlantState) -> Result<GymState, Error> {

@@ -637,26 +637,43 @@ fn lockstep_rate(plant: &dyn Plant, n: usize, steps: usize) -> (usize, f64) {
     (rounds * n, clock.elapsed().as_secs_f64())
 }
 
-/// `dtpo-train bench-bridge`: steps per second through the bridge, in gymnasium's own
-/// `SyncVectorEnv` in Python with as many environments, and natively when the plant has a
-/// native port; prints one JSON line. The bridge and the vector env are timed in turns,
-/// `repeat` times each, and the best of each is reported: on a shared machine the best of
-/// several is the figure least disturbed by other work.
-pub fn bench_bridge(env: &str, n: usize, steps: usize, repeat: usize) -> Result<()> {
+/// `dtpo-train bench-bridge`: steps per second through the bridge with each number of worker
+/// processes in `workers` (environments split over them), in gymnasium's own `SyncVectorEnv` in
+/// Python with as many environments, and natively when the plant has a native port; prints one
+/// JSON line. The bridges and the vector env are timed in turns, `repeat` times each, and the
+/// best of each is reported: on a shared machine the best of several is the figure least
+/// disturbed by other work.
+pub fn bench_bridge(env: &str, n: usize, steps: usize, repeat: usize, workers: &[usize]) -> Result<()> {
     let Some(gym_id) = crate::sim::gym::gym_id(env) else {
         bail!("--env {env}: not a bridged id (gym:ID)");
     };
     if n == 0 || repeat == 0 {
         bail!("--envs and --repeat must be at least 1");
     }
-    let plant = crate::sim::gym::GymPlant::spawn(env, None).map_err(|e| anyhow::anyhow!("{env}: {e}"))?;
-    let versions = plant.versions().to_owned();
+    if workers.is_empty() || workers.contains(&0) {
+        bail!("--workers: give one or more numbers of worker processes, each at least 1");
+    }
+    let mut plants = Vec::with_capacity(workers.len());
+    for &w in workers {
+        let options = crate::sim::gym::GymOptions {
+            workers: w,
+            ..Default::default()
+        };
+        let plant =
+            crate::sim::gym::GymPlant::spawn_with(env, None, &options).map_err(|e| anyhow::anyhow!("{env}: {e}"))?;
+        // One untimed round: the workers beyond the first start when a group first needs them.
+        lockstep_rate(&plant, n, n);
+        plants.push(plant);
+    }
+    let versions = plants[0].versions().to_owned();
     let python = crate::sim::gym::python();
-    let (mut bridged_rate, mut direct_rate, mut bridged_steps) = (0.0f64, 0.0f64, 0);
+    let (mut bridged_rate, mut direct_rate, mut bridged_steps) = (vec![0.0f64; workers.len()], 0.0f64, 0);
     for _ in 0..repeat {
-        let (s, secs) = lockstep_rate(&plant, n, steps);
-        bridged_steps = s;
-        bridged_rate = bridged_rate.max(s as f64 / secs);
+        for (plant, rate) in plants.iter().zip(&mut bridged_rate) {
+            let (s, secs) = lockstep_rate(plant, n, steps);
+            bridged_steps = s;
+            *rate = rate.max(s as f64 / secs);
+        }
         let direct = std::process::Command::new(&python)
             .arg("-c")
             .arg(VECTOR_BENCH)
@@ -674,11 +691,19 @@ pub fn bench_bridge(env: &str, n: usize, steps: usize, repeat: usize) -> Result<
             serde_json::from_slice(&direct.stdout).context("the vector-env bench's output")?;
         direct_rate = direct_rate.max(direct["steps_per_second"].as_f64().unwrap_or(f64::NAN));
     }
-    drop(plant);
+    drop(plants);
+    let by_workers: serde_json::Map<String, serde_json::Value> = workers
+        .iter()
+        .zip(&bridged_rate)
+        .map(|(w, r)| (w.to_string(), json!(r.round())))
+        .collect();
+    let bridged_rate = bridged_rate[0];
     let mut out = json!({
         "env": env,
         "envs_per_message": n,
+        "bridge_workers": workers[0],
         "bridge_steps_per_second": bridged_rate.round(),
+        "bridge_steps_per_second_by_workers": by_workers,
         "gymnasium_vector_steps_per_second": direct_rate.round(),
         "bridge_time_over_vector_env": ((direct_rate / bridged_rate - 1.0) * 1000.0).round() / 1000.0,
         "steps": bridged_steps,
