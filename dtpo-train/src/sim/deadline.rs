@@ -14,7 +14,7 @@
 //!
 //! [`GymOptions::workers`] (the bridge's worker processes) has a process-wide default the same
 //! way: [`set_default_workers`] (`dtpo-train --bridge-workers`), else `$DTPO_BRIDGE_WORKERS`,
-//! else [`default_workers`]'s min(2, cores).
+//! else [`default_workers`]'s 1.
 
 use rustix::event::{PollFd, PollFlags, Timespec, poll};
 use std::io::{BufReader, Read};
@@ -69,6 +69,9 @@ pub fn parse_seconds(text: &str) -> Result<Duration, String> {
 /// The environment variable giving the default number of bridge workers.
 pub const WORKERS_VAR: &str = "DTPO_BRIDGE_WORKERS";
 
+/// The bridge's worker processes when nothing says otherwise (see [`default_workers`]).
+pub const DEFAULT_WORKERS_COUNT: usize = 1;
+
 /// 0: not set by [`set_default_workers`].
 static DEFAULT_WORKERS: AtomicUsize = AtomicUsize::new(0);
 
@@ -79,14 +82,17 @@ pub fn set_default_workers(workers: usize) {
 }
 
 /// The worker processes of a bridge started without [`GymOptions`]: [`set_default_workers`]'s,
-/// else `$DTPO_BRIDGE_WORKERS`, else min(2, cores) (two measured best on a 2-core machine:
-/// docs/measurements/2026-12-21-2core-x86-64/bridge-workers.md).
+/// else `$DTPO_BRIDGE_WORKERS`, else 1: on the shared 2-core machine of
+/// docs/measurements/2026-12-21-2core-x86-64/bridge-workers.md, loaded by other sessions, two
+/// workers were never faster (the session's share of the CPU, not the cores, bounded the
+/// bridge), so the default stays the single process of before until a free machine shows a
+/// gain.
 pub fn default_workers() -> usize {
     match DEFAULT_WORKERS.load(Ordering::SeqCst) {
         0 => std::env::var(WORKERS_VAR)
             .ok()
             .and_then(|s| parse_workers(&s).ok())
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get().min(2))),
+            .unwrap_or(DEFAULT_WORKERS_COUNT),
         n => n,
     }
 }

@@ -9,11 +9,12 @@
 //! environments rather than once per environment step.
 //!
 //! # Workers
-//! The bridge is [`GymOptions::workers`] Python processes (`--bridge-workers`, default min(2,
-//! cores)), each holding its own lanes. A lockstep group spreads its environments evenly over
-//! them (the workers beyond the first start when a group of two or more first needs them),
-//! sends each worker its share of a step before reading any reply, and joins the replies in
-//! environment order, so that every core steps the plant. One environment alone (a plant copy
+//! The bridge is [`GymOptions::workers`] Python processes (`--bridge-workers`; default 1,
+//! [`crate::sim::deadline::default_workers`] says why), each holding its own lanes. A lockstep
+//! group spreads its environments evenly over them (the workers beyond the first start when a
+//! group of two or more first needs them), sends each worker its share of a step before
+//! reading any reply, and joins the replies in environment order, so that several cores can
+//! step the plant. One environment alone (a plant copy
 //! stepped by itself) stays on the first worker, one message per step as before. A lane's
 //! environment is found again by its state on whichever worker holds it, and a state is a
 //! replay log, so nothing depends on which worker steps an environment: results are the same
