@@ -2,8 +2,8 @@
 //! `polish` on bridged trees, PPO through the bridge, lockstep evaluation against one episode at a
 //! time, the one-line errors (no Python, no gymnasium, unknown id, unsupported space), a
 //! bridge killed mid-run, resumed to the same tree as an uninterrupted run, and the bridge's
-//! worker processes: the same results for any number of them, and a worker that dies or answers
-//! nonsense reported by name, every worker reaped.
+//! worker processes: the same results for any number of them, and a worker that dies, hangs or
+//! answers nonsense reported by name, every worker reaped.
 //!
 //! These need a Python with gymnasium (`$DTPO_PYTHON`, else `python3`). Without one each test
 //! says so and passes, unless `DTPO_REQUIRE_GYM=1` (as `.ci/run` sets), which makes it fail:
@@ -516,7 +516,7 @@ fn results_are_the_same_whatever_the_number_of_bridge_workers() {
 /// `sitecustomize.py` for the bridge's Python: the worker numbered `$DTPO_TEST_BAD_WORKER`
 /// (the bridge sets `$DTPO_BRIDGE_WORKER` in each) misbehaves in CartPole's `step` from its
 /// `$DTPO_TEST_BAD_AFTER`-th call on: `exit` ends the process with code 3, `garble` returns an
-/// observation of five values.
+/// observation of five values, `hang` sleeps for an hour.
 const BAD_WORKER: &str = r#"
 import os
 _bad = os.environ.get("DTPO_TEST_BAD_WORKER")
@@ -533,13 +533,16 @@ if _bad and _bad == os.environ.get("DTPO_BRIDGE_WORKER"):
         if _calls[0] > _after:
             if _how == "exit":
                 os._exit(3)
+            if _how == "hang":
+                import time
+                time.sleep(3600)
             o = np.append(o, np.float32(0))
         return o, r, te, tr, info
     cartpole.CartPoleEnv.step = _bad_step
 "#;
 
 #[test]
-fn a_worker_that_dies_or_answers_nonsense_is_one_error_naming_it() {
+fn a_worker_that_dies_hangs_or_answers_nonsense_is_one_error_naming_it() {
     if !gym_available() {
         return;
     }
@@ -547,10 +550,14 @@ fn a_worker_that_dies_or_answers_nonsense_is_one_error_naming_it() {
     let site = tmp.path().join("site");
     std::fs::create_dir(&site).unwrap();
     std::fs::write(site.join("sitecustomize.py"), BAD_WORKER).unwrap();
-    for (how, said) in [("exit", "exited with code 3"), ("garble", "bytes where")] {
+    for (how, said) in [
+        ("exit", "exited with code 3"),
+        ("garble", "bytes where"),
+        ("hang", "did not answer a step request within 3 s"),
+    ] {
         let dir = tmp.path().join(how);
         let mut args = cartpole_args(dir.to_str().unwrap(), "4");
-        args.extend(["--num-envs", "4", "--bridge-workers", "2"]);
+        args.extend(["--num-envs", "4", "--bridge-workers", "2", "--bridge-timeout", "3"]);
         let started = Instant::now();
         let out = Command::new(env!("CARGO_BIN_EXE_dtpo-train"))
             .args(&args)

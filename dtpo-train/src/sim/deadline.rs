@@ -260,4 +260,15 @@ mod tests {
         }
         assert_eq!(seconds(Duration::from_secs(2)), "2 s");
     }
+
+    #[test]
+    fn worker_counts_parse_from_1_to_64() {
+        assert_eq!(parse_workers("1"), Ok(1));
+        assert_eq!(parse_workers(" 2 "), Ok(2));
+        assert_eq!(parse_workers("64"), Ok(64));
+        for bad in ["0", "65", "-1", "x", "1.5", ""] {
+            assert!(parse_workers(bad).is_err(), "{bad}");
+        }
+        assert!(default_workers() >= 1);
+    }
 }

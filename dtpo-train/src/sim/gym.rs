@@ -586,7 +586,7 @@ impl Bridge {
                 Ok(_) => format!("{}: {}", self.name(w), String::from_utf8_lossy(&self.workers[w].reply)),
                 Err(RecvError::Io(e)) => format!("{} {}", self.name(w), self.workers[w].death(&e.to_string())),
                 Err(RecvError::Timeout) => format!(
-                    "{} did not answer a {} request within {} (--bridge-timeout); stopped it",
+                    "{} did not answer a {} request within {} (--bridge-timeout); stopped every worker",
                     self.name(w),
                     op_name(self.workers[w].frame.get(4).copied()),
                     seconds(timeout)
