@@ -181,7 +181,8 @@ struct Worker {
     /// A reply has come (the first request is allowed [`STARTUP_TIMEOUT`] at least).
     answered: bool,
     stderr_tail: Arc<Mutex<VecDeque<String>>>,
-    /// Lanes its process holds (the index of its next new lane).
+    /// Lanes handed out in its process (the index of its next new lane; lane 0 is the
+    /// environment its SPEC request made).
     lanes: u32,
     frame: Vec<u8>,
     reply: Vec<u8>,
@@ -526,7 +527,6 @@ impl Bridge {
         }
         let spec = parse_spec(gym_id, &bridge.workers[0].reply, native_features)?;
         bridge.spec_reply = std::mem::take(&mut bridge.workers[0].reply);
-        bridge.workers[0].lanes = 1;
         Ok((bridge, spec))
     }
 
@@ -648,7 +648,6 @@ impl Bridge {
                 );
                 return Err(self.fail_all(why));
             }
-            self.workers[k].lanes = 1;
         }
         Ok(())
     }
