@@ -179,7 +179,8 @@ pub fn native_of(id: &str) -> Option<&'static Registered> {
 /// for any other id (they get the classic-control adjustments, as a user's own plant does).
 pub fn bridged_tune(id: &str) -> Option<fn(&mut TrainConfig, Preset)> {
     match crate::sim::gym::gym_id(id)? {
-        "LunarLander-v3" | "LunarLanderContinuous-v3" => Some(lunar_lander_tune),
+        "LunarLander-v3" => Some(lunar_lander_discrete_tune),
+        "LunarLanderContinuous-v3" => Some(lunar_lander_tune),
         _ => None,
     }
 }
@@ -195,6 +196,18 @@ fn lunar_lander_tune(c: &mut TrainConfig, preset: Preset) {
     c.polish_episodes = 0;
     if preset == Preset::Best {
         c.max_iterations = 150;
+    }
+}
+
+/// The discrete lander: [`lunar_lander_tune`] with 300 iterations instead of 150. Its
+/// selection return was still climbing at 150 (docs/results.md, "LunarLander"); at 300, seed 1's
+/// best iterate came at 230 (held-out −75.8 → 28.1) and seeds 2 and 3 kept their earlier ones.
+/// (DTPO on discrete actions has no schedule tied to the run's length, so the first 150
+/// iterations are the 150-iteration run's.)
+fn lunar_lander_discrete_tune(c: &mut TrainConfig, preset: Preset) {
+    lunar_lander_tune(c, preset);
+    if preset == Preset::Best {
+        c.max_iterations = 300;
     }
 }
 
@@ -226,6 +239,20 @@ mod tests {
             e.contains("unknown environment \"CartPole-v0\"") && e.contains("Pendulum-v1"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_landers_get_32_leaves_16_environments_and_their_measured_lengths() {
+        for (id, iterations) in [("gym:LunarLander-v3", 300), ("gym:LunarLanderContinuous-v3", 150)] {
+            let mut c = TrainConfig::preset(Preset::Best, Algo::Dtpo);
+            bridged_tune(id).expect("a lander has its adjustments")(&mut c, Preset::Best);
+            assert_eq!(
+                (c.max_leaf_nodes, c.num_envs, c.polish_episodes, c.max_iterations),
+                (32, 16, 0, iterations),
+                "{id}"
+            );
+        }
+        assert!(bridged_tune("gym:Acrobot-v1").is_none());
     }
 
     #[test]
