@@ -4,7 +4,7 @@
 
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
-use dtpo_train::algo::baselines::{BaselineConfig, Variant};
+use dtpo_train::algo::baselines::{BaselineConfig, BaselinePreset, Normalize, Variant};
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, SigmaMode, TrainConfig};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::{gym, registry};
@@ -375,6 +375,21 @@ pub struct TrainArgs {
     /// RPO: uniform noise ±alpha on the mean during the update.
     #[arg(long, help_heading = "Neural baselines (--algo rpo, ppo)")]
     pub rpo_alpha: Option<f64>,
+    /// RPO/PPO: observation and reward normalization: script (CleanRL's: per environment on a
+    /// box, none on discrete actions), off, or shared (SB3's VecNormalize over all environments)
+    /// [default: the preset's].
+    #[arg(
+        long,
+        value_name = "script|off|shared",
+        help_heading = "Neural baselines (--algo rpo, ppo)"
+    )]
+    pub normalize: Option<Normalize>,
+    /// The hyperparameters of the network (of --algo ppo/rpo, and of the teacher --algo viper
+    /// trains first): script (the CleanRL script's, with the plant's tuned preset) or zoo (the SB3
+    /// rl-baselines3-zoo's PPO: Acrobot-v1 and the two bridged landers) [default: script, or the
+    /// route's].
+    #[arg(long, value_name = "script|zoo", help_heading = "Distillation (--algo viper)")]
+    pub teacher_preset: Option<BaselinePreset>,
     /// The teacher: an RPO/PPO run directory, or a tree (a tree.json, or a run directory holding
     /// one) of a discrete plant, improved by rollouts [default: PPO trained first in DIR/teacher].
     #[arg(long, value_name = "DIR|TREE", help_heading = "Distillation (--algo viper)")]
@@ -532,6 +547,7 @@ const VIPER_FLAGS: &[&str] = &[
     "max_samples",
     "teacher",
     "teacher_algo",
+    "teacher_preset",
     "weighting",
     "total_timesteps",
 ];
@@ -644,6 +660,7 @@ impl TrainArgs {
                     route: r,
                     leaves: None,
                     iterations: None,
+                    teacher_preset: None,
                     budget: route::REFINE_BUDGET,
                 },
                 format!("--route {}", r.name()),
@@ -653,6 +670,7 @@ impl TrainArgs {
                     route: Route::DTPO,
                     leaves: None,
                     iterations: None,
+                    teacher_preset: None,
                     budget: route::REFINE_BUDGET,
                 },
                 "the route --preset implies; --route dtpo+refine adds the refinement".to_owned(),
@@ -686,11 +704,12 @@ impl TrainArgs {
             Variant::Rpo
         };
         let plant = registry::make(&self.env_id)?;
-        let mut c = BaselineConfig::for_plant(variant, plant.as_ref())?;
+        let preset = self.teacher_preset.unwrap_or_default();
+        let mut c = BaselineConfig::for_plant_preset(variant, plant.as_ref(), preset).map_err(flagged)?;
         set!(self => c;
             total_timesteps, num_envs, num_steps, num_minibatches, update_epochs,
             normalize_advantage => norm_adv, ppo_epsilon => clip_coef, clip_vloss, ent_coef,
-            vf_coef, learning_rate, gamma, gae_lambda, seed, rpo_alpha, anneal_lr,
+            vf_coef, learning_rate, gamma, gae_lambda, seed, rpo_alpha, anneal_lr, normalize,
         );
         match self.grad_clip_norm {
             Some(Limit(Some(v))) => c.max_grad_norm = v,
@@ -834,6 +853,7 @@ mod tests {
         "vf_coef",
         "target_kl",
         "rpo_alpha",
+        "normalize",
     ];
 
     #[test]

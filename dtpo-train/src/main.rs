@@ -197,6 +197,7 @@ fn train(mut args: TrainArgs) -> Result<()> {
         // The table's leaf budget is the training stage's `--max-leaf-nodes`, unless given.
         args.max_leaf_nodes = args.max_leaf_nodes.or(plan.leaves);
         args.max_iterations = args.max_iterations.or(plan.iterations);
+        args.teacher_preset = args.teacher_preset.or(plan.teacher_preset);
         let mut record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
         if let Some(r) = &mut record.rollout {
             r.iterations = args.rollout_iterations.unwrap_or(r.iterations);
@@ -220,7 +221,15 @@ fn train(mut args: TrainArgs) -> Result<()> {
         } else {
             Some(args.distill_config()?)
         };
-        return routes::distill(config, args.teacher.clone(), &dir, resuming_distill, args.quiet, &stop);
+        return routes::distill(
+            config,
+            args.teacher.clone(),
+            args.teacher_preset.unwrap_or_default(),
+            &dir,
+            resuming_distill,
+            args.quiet,
+            &stop,
+        );
     }
     let resuming_baseline = resumed == Some(RunKind::Baseline);
     if resuming_baseline || (args.resume.is_none() && args.is_baseline()) {
@@ -299,7 +308,12 @@ fn train_route(
                 let run = if resume {
                     distill_run::resume(dir)?
                 } else {
-                    let run = distill_run::start(args.distill_config()?, args.teacher.clone(), dir)?;
+                    let run = distill_run::start_with_preset(
+                        args.distill_config()?,
+                        args.teacher.clone(),
+                        args.teacher_preset.unwrap_or_default(),
+                        dir,
+                    )?;
                     routes::record_route(dir, record)?;
                     run
                 };

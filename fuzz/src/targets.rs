@@ -6,7 +6,7 @@ use dtpo_core::blob;
 use dtpo_core::env::{Acrobot, CartPole, Env, MountainCar, MountainCarContinuous, Pendulum};
 use dtpo_core::format::{ObsEncoding, ReadOptions, TreeDocument, read_tree_json};
 use dtpo_core::wire::{self, ActuatorFrame, Chunk, Commands, FrameReader, MAX_FRAME, SensorFrame, Sensors, Status};
-use dtpo_train::algo::baselines::{BaselineCheckpoint, BaselineConfig, BaselineTrainer};
+use dtpo_train::algo::baselines::{BaselineConfig, BaselineTrainer, Normalize};
 use dtpo_train::algo::dtpo::{Checkpoint, Trainer};
 use dtpo_train::config::{Algo, Preset, TrainConfig};
 use dtpo_train::sim::gym;
@@ -422,8 +422,8 @@ impl Reader for CheckpointFile {
     }
 }
 
-/// `checkpoint_file::decode::<BaselineCheckpoint>` then `BaselineTrainer::from_checkpoint`, the resume
-/// path of `train --algo rpo|ppo`.
+/// `baseline_run::decode_checkpoint` then `BaselineTrainer::from_checkpoint`, the resume path of
+/// `train --algo rpo|ppo`.
 struct RpoCheckpointFile {
     seeds: Vec<Vec<u8>>,
 }
@@ -451,6 +451,14 @@ impl RpoCheckpointFile {
             seeds: vec![
                 small(BaselineConfig::rpo(), false),
                 small(BaselineConfig::ppo_discrete(), true),
+                small(
+                    BaselineConfig {
+                        normalize: Normalize::Shared,
+                        num_envs: 2,
+                        ..BaselineConfig::ppo_discrete()
+                    },
+                    true,
+                ),
             ],
         }
     }
@@ -461,7 +469,7 @@ impl Reader for RpoCheckpointFile {
         "rpo-checkpoint"
     }
     fn about(&self) -> &'static str {
-        "checkpoint_file::decode::<BaselineCheckpoint> + BaselineTrainer::from_checkpoint"
+        "baseline_run::decode_checkpoint + BaselineTrainer::from_checkpoint"
     }
     fn bound(&self) -> Bound {
         Bound {
@@ -473,7 +481,7 @@ impl Reader for RpoCheckpointFile {
         mutate::input(rng, Kind::Binary, &self.seeds, out)
     }
     fn read(&self, bytes: &[u8], _: usize) -> bool {
-        let Ok(cp) = checkpoint_file::decode::<BaselineCheckpoint>(bytes, Path::new("run/checkpoint.bin")) else {
+        let Ok(cp) = dtpo_train::store::baseline_run::decode_checkpoint(bytes, Path::new("run/checkpoint.bin")) else {
             return false;
         };
         if gym::gym_id(&cp.config.env_id).is_some() {

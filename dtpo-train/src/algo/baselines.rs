@@ -27,15 +27,18 @@
 //!   resumable but do not replay torch's draws (a categorical action is drawn by inverting its
 //!   CDF with one uniform number).
 //! - `num_steps · num_envs` must be a multiple of `num_minibatches` (CleanRL would run a
-//!   shorter last minibatch). A box plant runs only `num_envs = 1` (Table 5's setting): CleanRL
-//!   keeps observation statistics per environment, and which of them a deterministic evaluation
-//!   should freeze is not defined. A discrete plant runs any number (`ppo.py`: 4), stepped one
-//!   after the other within a step, each with its own autoreset.
+//!   shorter last minibatch). A box plant with CleanRL's normalization runs only `num_envs = 1`
+//!   (Table 5's setting): CleanRL keeps observation statistics per environment, and which of
+//!   them a deterministic evaluation should freeze is not defined. Without normalization
+//!   ([`Normalize::Off`]) or with SB3's shared `VecNormalize` ([`Normalize::Shared`], the zoo's
+//!   presets, [`BaselinePreset::Zoo`]) a box plant runs any number too. A discrete plant runs any
+//!   number (`ppo.py`: 4), stepped one after the other within a step, each with its own
+//!   autoreset.
 //! - Training-episode returns are summed in f64 (gymnasium: f32).
 //! - The deterministic evaluation has no CleanRL counterpart (RPO has none; PPO's optional one
 //!   re-creates the wrappers with fresh statistics, and samples): here a box plant's policy is
-//!   the actor mean on observations normalized with the frozen training statistics, clipped to
-//!   the box; a discrete plant's is the most probable action.
+//!   the actor mean on observations normalized with the frozen training statistics (where the
+//!   run normalizes), clipped to the box; a discrete plant's is the most probable action.
 //!
 //! Everything is single-threaded: the same seed gives bit-identical results on one machine.
 
@@ -52,7 +55,8 @@ pub(crate) mod plant_tests;
 #[cfg(test)]
 mod tests;
 
-pub use config::{BaselineConfig, Variant};
+pub use agent::AgentOptimizer;
+pub use config::{BaselineConfig, BaselinePreset, Normalize, Variant, plant_tune, zoo_tune};
 pub use experiment::{ExperimentReport, first_moving_average_at_least, run_experiment};
 pub use trainer::{BaselineCheckpoint, BaselineIterationMetrics, BaselineTrainer, PolicyScratch};
-pub use wrappers::TrainingEpisode;
+pub use wrappers::{EnvSnapshot, SharedNormalizer, TrainingEpisode};

@@ -173,7 +173,18 @@ fn keep_lines(path: &Path, keep: impl Fn(&str) -> bool) -> Result<()> {
 fn read_checkpoint(dir: &Path) -> Result<BaselineCheckpoint> {
     let path = dir.join(CHECKPOINT);
     let bytes = std::fs::read(&path).with_context(|| format!("{}", path.display()))?;
-    crate::store::checkpoint_file::decode(&bytes, &path)
+    decode_checkpoint(&bytes, &path)
+}
+
+/// An RPO/PPO checkpoint file's bytes (`path` only names it in the errors): this build's
+/// format, or format 4, written before the configuration had `normalize` (so CleanRL's
+/// normalization, [`crate::algo::baselines::Normalize::Script`], and no shared statistics).
+pub fn decode_checkpoint(bytes: &[u8], path: &Path) -> Result<BaselineCheckpoint> {
+    use crate::store::checkpoint_file::{FORMAT_VERSION, PREVIOUS_FORMAT, decode_body, split};
+    match split(bytes, path, &[FORMAT_VERSION, PREVIOUS_FORMAT])? {
+        (PREVIOUS_FORMAT, body) => decode_body::<legacy::CheckpointV4>(body, path).map(Into::into),
+        (_, body) => decode_body(body, path),
+    }
 }
 
 /// Reopens an RPO/PPO run on the registered plant its config names; rows after the checkpoint
@@ -352,5 +363,6 @@ fn run_locked(
     Ok(summary)
 }
 
+mod legacy;
 #[cfg(test)]
 mod tests;

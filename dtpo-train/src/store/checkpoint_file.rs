@@ -11,8 +11,14 @@ use std::path::Path;
 
 /// Format of the bytes after the header. Bump it whenever a checkpointed type changes shape.
 /// (Format 1 was the headerless encoding of the first releases; 2 stored Pendulum states, 3 any
-/// plant's in tree runs, 4 any plant's in RPO/PPO runs too.)
-pub const FORMAT_VERSION: u16 = 4;
+/// plant's in tree runs, 4 any plant's in RPO/PPO runs too, 5 the RPO/PPO runs' normalization
+/// setting and shared statistics.)
+pub const FORMAT_VERSION: u16 = 5;
+
+/// The older format [`decode`] still reads: format 4 differs from 5 only in the RPO/PPO
+/// checkpoint, which `store::baseline_run::decode_checkpoint` reads (upgrading a format-4 one);
+/// every other checkpoint's body is the same in both.
+pub const PREVIOUS_FORMAT: u16 = 4;
 
 /// The first bytes of every checkpoint this build writes.
 pub const MAGIC: &[u8; 8] = b"DTPOCKPT";
@@ -25,8 +31,26 @@ pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>> {
     Ok(out)
 }
 
-/// Decodes what [`encode`] wrote; `path` only names the file in the errors.
+/// Decodes what [`encode`] wrote (or a format-[`PREVIOUS_FORMAT`] file, whose body reads the
+/// same for every type but the RPO/PPO checkpoint); `path` only names the file in the errors.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T> {
+    let (_, body) = split(bytes, path, &[FORMAT_VERSION, PREVIOUS_FORMAT])?;
+    decode_body(body, path)
+}
+
+/// The postcard `body` of a checkpoint file (after [`split`]), all of it: bytes left over mean
+/// it was not a `T` (say a body of another format's shape), an error like any other corruption.
+pub fn decode_body<T: DeserializeOwned>(body: &[u8], path: &Path) -> Result<T> {
+    let corrupt = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: corrupt checkpoint: {e}", path.display());
+    let (value, rest) = postcard::take_from_bytes(body).map_err(|e| corrupt(&e))?;
+    if !rest.is_empty() {
+        return Err(corrupt(&format_args!("{} bytes after the end", rest.len())));
+    }
+    Ok(value)
+}
+
+/// The format version and the body of a checkpoint file, checked to be one of `reads`.
+pub fn split<'a>(bytes: &'a [u8], path: &Path, reads: &[u16]) -> Result<(u16, &'a [u8])> {
     let p = path.display();
     let Some(body) = bytes.strip_prefix(MAGIC.as_slice()) else {
         bail!(
@@ -38,10 +62,10 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T> {
         bail!("{p}: truncated checkpoint header");
     };
     let version = u16::from_le_bytes(*version);
-    if version != FORMAT_VERSION {
+    if !reads.contains(&version) {
         bail!("{p}: checkpoint format {version}, this dtpo-train reads format {FORMAT_VERSION}; start the run again");
     }
-    postcard::from_bytes(body).map_err(|e| anyhow::anyhow!("{p}: corrupt checkpoint: {e}"))
+    Ok((version, body))
 }
 
 #[cfg(test)]
@@ -88,5 +112,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("corrupt checkpoint"), "{e}");
+
+        let mut longer = bytes.clone();
+        longer.push(0);
+        let e = decode::<State>(&longer, path).unwrap_err().to_string();
+        assert!(e.contains("corrupt checkpoint: 1 bytes after the end"), "{e}");
+
+        // The previous format reads too (its bodies are this one's but for the RPO/PPO
+        // checkpoint, which has its own reader).
+        let mut previous = bytes.clone();
+        previous[8..10].copy_from_slice(&PREVIOUS_FORMAT.to_le_bytes());
+        assert_eq!(decode::<State>(&previous, path).unwrap(), s);
     }
 }

@@ -16,7 +16,7 @@
 //! Like the other runs: the directory is locked by the value [`start`] and [`resume`] return,
 //! the loop stops after a checkpoint when asked, and a failed plant is an error.
 
-use crate::algo::baselines::{BaselineConfig, BaselineTrainer, Variant};
+use crate::algo::baselines::{BaselineConfig, BaselinePreset, BaselineTrainer, Variant};
 use crate::algo::distill::rollout::RolloutTeacher;
 use crate::algo::distill::{BaselineTeacher, DistillCheckpoint, DistillConfig, DistillMetrics, Distiller, Teacher};
 use crate::algo::refine::{RefineOptions, refine_on};
@@ -52,6 +52,9 @@ pub struct DistillRun {
     pub distiller: Distiller,
     /// The teacher's run directory (`None`: `DIR/teacher`, trained first).
     pub teacher: Option<PathBuf>,
+    /// The hyperparameters of a teacher trained first (config.json's `teacher_preset`; absent
+    /// in one written before it existed: the script's).
+    pub teacher_preset: BaselinePreset,
 }
 
 /// The trained RPO/PPO teacher in `dir`, checked to be for `env_id`.
@@ -67,7 +70,7 @@ pub fn load_teacher(dir: &Path, env_id: &str) -> Result<BaselineTrainer, Error> 
             crate::store::layout::BASELINE_CHECKPOINT
         ))
     })?;
-    let cp: crate::algo::baselines::BaselineCheckpoint = crate::store::checkpoint_file::decode(&bytes, &path)
+    let cp = crate::store::baseline_run::decode_checkpoint(&bytes, &path)
         .map_err(|e| Error::Checkpoint(format!("teacher {d}: {e:#}")))?;
     if cp.config.env_id != env_id {
         return Err(Error::Plant(format!(
@@ -128,15 +131,31 @@ fn save_checkpoint(dir: &Path, cp: &DistillCheckpoint) -> Result<()> {
 }
 
 /// Starts a distillation in `dir` (which must hold no run) on the registered plant
-/// `config.env_id`; a given teacher is checked before anything is written.
+/// `config.env_id`; a given teacher is checked before anything is written. A teacher trained
+/// first gets the script's preset ([`start_with_preset`] picks another).
 pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Result<Locked<DistillRun>> {
+    start_with_preset(config, teacher, BaselinePreset::Script, dir)
+}
+
+/// [`start`], a teacher trained first with `preset`'s hyperparameters (checked to exist for
+/// the plant before anything is written).
+pub fn start_with_preset(
+    config: DistillConfig,
+    teacher: Option<PathBuf>,
+    teacher_preset: BaselinePreset,
+    dir: &Path,
+) -> Result<Locked<DistillRun>> {
     let tree_teacher = teacher.as_deref().and_then(teacher_tree_file);
     let (distiller, lock) = claim_new_run_dir(dir, || {
         let plant = registry::make(&config.env_id)?;
         match (&teacher, &tree_teacher) {
             (_, Some(tree)) => drop(load_tree_teacher(tree, plant.as_ref())?),
             (Some(t), None) => drop(load_teacher(t, &config.env_id)?),
-            (None, None) => {}
+            (None, None) => drop(BaselineConfig::for_plant_preset(
+                config.teacher_algo,
+                plant.as_ref(),
+                teacher_preset,
+            )?),
         }
         Ok(Distiller::new(config, plant)?)
     })?
@@ -147,7 +166,10 @@ pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Res
     }
     let teacher = teacher.map(|t| std::path::absolute(&t).unwrap_or(t));
     let kind = if tree_teacher.is_some() { "rollout" } else { "neural" };
-    let cfg = json!({"algo": "viper", "distill": distiller.config(), "teacher": teacher, "teacher_kind": kind});
+    let mut cfg = json!({"algo": "viper", "distill": distiller.config(), "teacher": teacher, "teacher_kind": kind});
+    if teacher_preset != BaselinePreset::Script {
+        cfg["teacher_preset"] = json!(teacher_preset);
+    }
     write_atomic(
         &dir.join(CONFIG),
         (serde_json::to_string_pretty(&cfg)? + "\n").as_bytes(),
@@ -155,7 +177,14 @@ pub fn start(config: DistillConfig, teacher: Option<PathBuf>, dir: &Path) -> Res
     .map_err(io(&dir.join(CONFIG)))?;
     write_atomic(&dir.join(METRICS), format!("{HEADER}\n").as_bytes()).map_err(io(&dir.join(METRICS)))?;
     save_checkpoint(dir, distiller.checkpoint())?;
-    Ok(Locked::new(DistillRun { distiller, teacher }, lock))
+    Ok(Locked::new(
+        DistillRun {
+            distiller,
+            teacher,
+            teacher_preset,
+        },
+        lock,
+    ))
 }
 
 /// Reopens the distillation in `dir`; metrics rows after the checkpoint are dropped.
@@ -177,6 +206,11 @@ pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
         );
     }
     let teacher = v.get("teacher").and_then(|t| t.as_str()).map(PathBuf::from);
+    let teacher_preset = match v.get("teacher_preset") {
+        None => BaselinePreset::Script,
+        Some(p) => serde_json::from_value(p.clone())
+            .with_context(|| format!("{}: teacher_preset {p}", dir.join(CONFIG).display()))?,
+    };
     let plant = registry::make(&cp.config.env_id)?;
     let rows = cp.iteration;
     let distiller = Distiller::from_checkpoint(cp, plant).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -195,13 +229,20 @@ pub fn resume(dir: &Path) -> Result<Locked<DistillRun>> {
         .map(|(_, l)| format!("{l}\n"))
         .collect();
     write_atomic(&metrics, kept.as_bytes()).map_err(io(&metrics))?;
-    Ok(Locked::new(DistillRun { distiller, teacher }, lock))
+    Ok(Locked::new(
+        DistillRun {
+            distiller,
+            teacher,
+            teacher_preset,
+        },
+        lock,
+    ))
 }
 
-/// Trains (or finishes) the teacher in `dir/teacher` with its script's defaults for the plant
-/// ([`BaselineConfig::for_plant`], so a plant's tuned preset), and evaluates it on the same
-/// held-out episodes as the tree.
-fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<PathBuf> {
+/// Trains (or finishes) the teacher in `dir/teacher` with `preset`'s hyperparameters for the
+/// plant ([`BaselineConfig::for_plant_preset`]: the script's defaults and the plant's tuned
+/// preset, or the zoo's), and evaluates it on the same held-out episodes as the tree.
+fn train_teacher(dir: &Path, config: &DistillConfig, preset: BaselinePreset, stop: &StopFlag) -> Result<PathBuf> {
     let tdir = dir.join(TEACHER);
     if tdir.join(SUMMARY).is_file() {
         return Ok(tdir);
@@ -210,7 +251,7 @@ fn train_teacher(dir: &Path, config: &DistillConfig, stop: &StopFlag) -> Result<
         crate::store::baseline_run::resume(&tdir)?
     } else {
         let plant = registry::make(&config.env_id)?;
-        let mut c = BaselineConfig::for_plant(config.teacher_algo, plant.as_ref())?;
+        let mut c = BaselineConfig::for_plant_preset(config.teacher_algo, plant.as_ref(), preset)?;
         c.seed = config.seed;
         if config.teacher_algo == Variant::Rpo {
             c.total_timesteps = 1_000_000;
@@ -256,7 +297,11 @@ fn run_locked(
     progress: &mut dyn FnMut(&DistillMetrics),
     stop: &StopFlag,
 ) -> Result<serde_json::Value> {
-    let DistillRun { mut distiller, teacher } = run;
+    let DistillRun {
+        mut distiller,
+        teacher,
+        teacher_preset,
+    } = run;
     let clock = std::time::Instant::now();
     let cfg = distiller.config().clone();
     let tree_file = dir.join(TEACHER_TREE);
@@ -266,7 +311,7 @@ fn run_locked(
     } else {
         let teacher_dir = match teacher {
             Some(t) => t,
-            None => train_teacher(dir, &cfg, stop)?,
+            None => train_teacher(dir, &cfg, teacher_preset, stop)?,
         };
         let trainer = load_teacher(&teacher_dir, &cfg.env_id)?;
         (teacher_dir, Some(trainer), None)

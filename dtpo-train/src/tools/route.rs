@@ -11,6 +11,7 @@
 //! is registered, and the fallback is the table's most frequent route. [`crate::tools::routes`]
 //! runs a route in one run directory.
 
+use crate::algo::baselines::BaselinePreset;
 use crate::sim::registry;
 
 /// A route's training stage.
@@ -109,6 +110,8 @@ pub struct Row {
     pub leaves: usize,
     /// DTPO's iterations, where the route needs fewer than the preset's (`None`: the preset's).
     pub iterations: Option<usize>,
+    /// The hyperparameters of the teacher a distillation route trains first.
+    pub teacher_preset: BaselinePreset,
     /// Its figure in docs/results.md: median held-out return over the seeds.
     pub measured: &'static str,
 }
@@ -121,6 +124,7 @@ pub const TABLE: &[Row] = &[
         route: Route::VIPER_REFINE,
         leaves: 4,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
         measured: "500.0, seeds 1-5",
     },
     Row {
@@ -128,6 +132,7 @@ pub const TABLE: &[Row] = &[
         route: Route::VIPER_REFINE,
         leaves: 16,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
         measured: "-80.7, seeds 1-3",
     },
     Row {
@@ -137,6 +142,7 @@ pub const TABLE: &[Row] = &[
         route: Route::DTPO_REFINE_ROLLOUT,
         leaves: 8,
         iterations: Some(200),
+        teacher_preset: BaselinePreset::Script,
         measured: "-99.4, seeds 1-5",
     },
     Row {
@@ -144,6 +150,7 @@ pub const TABLE: &[Row] = &[
         route: Route::DTPO_REFINE,
         leaves: 16,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
         measured: "98.8, seeds 1-5",
     },
     Row {
@@ -151,6 +158,7 @@ pub const TABLE: &[Row] = &[
         route: Route::DTPO_REFINE,
         leaves: 32,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
         measured: "-149.4, seeds 1-5",
     },
 ];
@@ -178,6 +186,9 @@ pub struct Plan {
     pub leaves: Option<usize>,
     /// DTPO's iterations, unless `--max-iterations` says otherwise (`None`: the preset's).
     pub iterations: Option<usize>,
+    /// The teacher's hyperparameters, unless `--teacher-preset` says otherwise (`None`: the
+    /// script's).
+    pub teacher_preset: Option<BaselinePreset>,
     /// Trees the refinement may evaluate (when the route refines).
     pub budget: usize,
 }
@@ -207,6 +218,7 @@ pub fn auto(env_id: &str) -> Plan {
             route: r.route,
             leaves: Some(r.leaves),
             iterations: r.iterations,
+            teacher_preset: Some(r.teacher_preset),
             budget: REFINE_BUDGET,
         },
         None => Plan {
@@ -217,6 +229,7 @@ pub fn auto(env_id: &str) -> Plan {
             },
             leaves: bridged_leaves(env_id),
             iterations: None,
+            teacher_preset: None,
             budget: REFINE_BUDGET,
         },
     }
@@ -251,6 +264,7 @@ mod tests {
                 route: FALLBACK,
                 leaves: None,
                 iterations: None,
+                teacher_preset: None,
                 budget: REFINE_BUDGET
             }
         );

@@ -119,6 +119,7 @@ pub(crate) fn refine_file(
 pub fn distill(
     config: Option<DistillConfig>,
     teacher: Option<PathBuf>,
+    teacher_preset: crate::algo::baselines::BaselinePreset,
     out: &Path,
     resume: bool,
     quiet: bool,
@@ -126,7 +127,7 @@ pub fn distill(
 ) -> Result<()> {
     let run = match (resume, config) {
         (true, _) | (false, None) => distill_run::resume(out)?,
-        (false, Some(c)) => distill_run::start(c, teacher, out)?,
+        (false, Some(c)) => distill_run::start_with_preset(c, teacher, teacher_preset, out)?,
     };
     println!("{}", distill_stage(run, out, quiet, stop)?);
     Ok(())

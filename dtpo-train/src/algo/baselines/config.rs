@@ -17,6 +17,74 @@ pub enum Variant {
     Ppo,
 }
 
+/// How observations and rewards are normalized during training (and observations, frozen, at
+/// evaluation and when teaching).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Normalize {
+    /// The CleanRL script's: on a box plant NormalizeObservation and NormalizeReward(γ) inside
+    /// each environment's stack (so one environment: the evaluation freezes its statistics); on
+    /// a discrete plant none (`ppo.py`). What every configuration written before this field
+    /// existed means.
+    #[default]
+    Script,
+    /// None at all: raw observations and rewards (a box plant keeps ClipAction). SB3's default
+    /// (the zoo's entries without `normalize: true`).
+    Off,
+    /// SB3's `VecNormalize` (the zoo's `normalize: true`): one running statistic of the
+    /// observations and one of the discounted returns, shared by all `num_envs` environments
+    /// and updated with each step's batch of them (observations clipped to ±10, rewards divided
+    /// by the returns' std and clipped to ±10, ε 1e-8); the return of an environment restarts
+    /// at every done.
+    Shared,
+}
+
+impl std::str::FromStr for Normalize {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "script" => Ok(Normalize::Script),
+            "off" => Ok(Normalize::Off),
+            "shared" => Ok(Normalize::Shared),
+            x => Err(format!("expected script, off or shared, got {x:?}")),
+        }
+    }
+}
+
+/// Which hyperparameters an RPO/PPO run (and a teacher trained first) starts from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaselinePreset {
+    /// The CleanRL script's defaults, with the plant's tuned preset where it has one
+    /// ([`plant_tune`]).
+    #[default]
+    Script,
+    /// The SB3 rl-baselines3-zoo's PPO settings for the plant ([`zoo_tune`]); an error on a
+    /// plant (or with an algorithm) the zoo has none for here.
+    Zoo,
+}
+
+impl BaselinePreset {
+    /// The name the command line and config.json spell it with.
+    pub fn name(self) -> &'static str {
+        match self {
+            BaselinePreset::Script => "script",
+            BaselinePreset::Zoo => "zoo",
+        }
+    }
+}
+
+impl std::str::FromStr for BaselinePreset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "script" => Ok(BaselinePreset::Script),
+            "zoo" => Ok(BaselinePreset::Zoo),
+            x => Err(format!("expected script or zoo, got {x:?}")),
+        }
+    }
+}
+
 /// Every hyperparameter of Table 5 that changes the computation. Names are CleanRL's `Args`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BaselineConfig {
@@ -61,6 +129,11 @@ pub struct BaselineConfig {
     pub rpo_alpha: f64,
     /// Seed of every random stream of the run.
     pub seed: u64,
+    /// Observation and reward normalization (absent from a configuration written before it
+    /// existed, which means [`Normalize::Script`]). Always written: postcard, the checkpoints'
+    /// encoding, is positional.
+    #[serde(default)]
+    pub normalize: Normalize,
 }
 
 impl BaselineConfig {
@@ -88,6 +161,7 @@ impl BaselineConfig {
             target_kl: None,
             rpo_alpha: 0.5,
             seed: 1,
+            normalize: Normalize::Script,
         }
     }
 
@@ -128,6 +202,7 @@ impl BaselineConfig {
             target_kl: None,
             rpo_alpha: 0.0,
             seed: 1,
+            normalize: Normalize::Script,
         }
     }
 
@@ -141,6 +216,39 @@ impl BaselineConfig {
     /// distillation trains first both run it.
     pub fn for_plant(variant: Variant, plant: &dyn Plant) -> Result<Self, Error> {
         Self::for_id(variant, &plant.id(), &plant.action_space())
+    }
+
+    /// [`BaselineConfig::for_plant`] from `preset`: [`BaselinePreset::Script`] is
+    /// [`BaselineConfig::for_plant`]; [`BaselinePreset::Zoo`] the zoo's PPO for the plant
+    /// ([`zoo_tune`]), an error where there is none.
+    pub fn for_plant_preset(variant: Variant, plant: &dyn Plant, preset: BaselinePreset) -> Result<Self, Error> {
+        Self::for_id_preset(variant, &plant.id(), &plant.action_space(), preset)
+    }
+
+    /// [`BaselineConfig::for_plant_preset`] for a plant known by its id and its action space.
+    pub fn for_id_preset(
+        variant: Variant,
+        env_id: &str,
+        actions: &ActionSpace<Vec<f32>>,
+        preset: BaselinePreset,
+    ) -> Result<Self, Error> {
+        match preset {
+            BaselinePreset::Script => Self::for_id(variant, env_id, actions),
+            BaselinePreset::Zoo => {
+                let tune = zoo_tune(env_id, variant).ok_or_else(|| {
+                    Error::config(
+                        "teacher_preset",
+                        format!(
+                            "zoo: no rl-baselines3-zoo settings for {variant:?} on {env_id} here (there are for PPO on \
+                             Acrobot-v1, gym:Acrobot-v1, gym:LunarLander-v3 and gym:LunarLanderContinuous-v3)"
+                        ),
+                    )
+                })?;
+                let mut c = Self::for_id(variant, env_id, actions)?;
+                tune(&mut c);
+                Ok(c)
+            }
+        }
     }
 
     /// [`BaselineConfig::for_plant`] for a plant known by its id and its action space.
@@ -259,8 +367,10 @@ impl BaselineConfig {
     }
 
     /// [`BaselineConfig::validate`], and that the configuration can run on a plant with `actions`:
-    /// RPO needs a box, and a box plant runs one environment (CleanRL normalizes observations per
-    /// environment, and the evaluation freezes the statistics of the one there is).
+    /// RPO needs a box, and a box plant with the script's normalization ([`Normalize::Script`])
+    /// runs one environment (CleanRL normalizes observations per environment, and the evaluation
+    /// freezes the statistics of the one there is); without normalization, or with the shared
+    /// one, any number.
     pub fn validate_for(&self, env_id: &str, actions: &ActionSpace<Vec<f32>>) -> Result<(), Error> {
         self.validate()?;
         match actions {
@@ -269,11 +379,12 @@ impl BaselineConfig {
                 "{env_id}: a Discrete(0) action space has no action to take"
             ))),
             ActionSpace::Discrete(_) => Ok(()),
-            ActionSpace::Box { .. } if self.num_envs != 1 => Err(Error::config(
+            ActionSpace::Box { .. } if self.num_envs != 1 && self.normalize == Normalize::Script => Err(Error::config(
                 "num_envs",
                 format!(
-                    "{}: a box plant ({env_id}) runs one environment (each has its own \
-                     observation statistics, and the evaluation freezes the one there is)",
+                    "{}: a box plant ({env_id}) with CleanRL's normalization runs one environment (each has its \
+                     own observation statistics, and the evaluation freezes the one there is); --normalize off \
+                     or shared runs several",
                     self.num_envs
                 ),
             )),
@@ -297,12 +408,29 @@ impl BaselineConfig {
 
 /// A baseline's (and a distillation teacher's) adjustments to its CleanRL script's defaults
 /// for the plant `id` and `variant` ([`BaselineConfig::for_plant`] applies them), or `None`
-/// where the script's defaults stand: only `gym:LunarLander-v3` with PPO
-/// (`lunar_lander_ppo_tune`), where `ppo.py`'s defaults hover (−67.2 after 500 k steps, seed
-/// 1; docs/results.md, "CleanRL through the bridge").
+/// where the script's defaults stand: PPO on the two bridged landers, with the zoo's settings
+/// ([`zoo_tune`]): on `gym:LunarLander-v3` `ppo.py`'s defaults hover (−67.2 after 500 k steps,
+/// seed 1; docs/results.md, "CleanRL through the bridge"), and on `gym:LunarLanderContinuous-v3`
+/// the zoo's PPO teaches better trees than RPO (docs/results.md, "Zoo teachers").
 pub fn plant_tune(id: &str, variant: Variant) -> Option<fn(&mut BaselineConfig)> {
     match (crate::sim::gym::gym_id(id)?, variant) {
-        ("LunarLander-v3", Variant::Ppo) => Some(lunar_lander_ppo_tune),
+        ("LunarLander-v3" | "LunarLanderContinuous-v3", Variant::Ppo) => zoo_tune(id, variant),
+        _ => None,
+    }
+}
+
+/// The SB3 rl-baselines3-zoo's PPO settings (`hyperparams/ppo.yml`) for the plant `id` (native
+/// or bridged: `Acrobot-v1` and `gym:Acrobot-v1` alike), on top of the CleanRL script's
+/// defaults, or `None` where the zoo has none here (any plant but these, and RPO).
+/// [`BaselinePreset::Zoo`] applies them; [`plant_tune`] too on the landers.
+pub fn zoo_tune(id: &str, variant: Variant) -> Option<fn(&mut BaselineConfig)> {
+    if variant != Variant::Ppo {
+        return None;
+    }
+    match crate::sim::gym::gym_id(id).unwrap_or(id) {
+        "LunarLander-v3" => Some(lunar_lander_ppo_tune),
+        "LunarLanderContinuous-v3" => Some(lunar_lander_continuous_ppo_tune),
+        "Acrobot-v1" => Some(acrobot_ppo_tune),
         _ => None,
     }
 }
@@ -325,6 +453,43 @@ fn lunar_lander_ppo_tune(c: &mut BaselineConfig) {
     c.learning_rate = 3e-4;
     c.anneal_lr = false;
     c.clip_vloss = false;
+}
+
+/// SB3's value loss is `vf_coef · mean((R − V)²)`, CleanRL's `vf_coef · ½·mean((R − V)²)`: SB3's
+/// default `vf_coef` 0.5 is CleanRL's 1.0. (The discrete lander's preset predates this and keeps
+/// CleanRL's 0.5, as measured.)
+const SB3_VF_COEF: f64 = 1.0;
+
+/// The zoo's PPO on LunarLanderContinuous (`hyperparams/ppo.yml`, `LunarLanderContinuous-v3`,
+/// no `normalize`, where the zoo's agent reaches ≈ 271): the discrete lander's settings (16
+/// environments of 1024 steps, minibatches of 64, 4 epochs, γ 0.999, GAE λ 0.98, entropy 0.01,
+/// 1 M steps, learning rate 3e-4 unannealed, no value clipping), and SB3's defaults for a box:
+/// no observation or reward normalization (ClipAction stays), log-std initialised at 0 and
+/// independent of the state (CleanRL's too), SB3's value-loss weight.
+fn lunar_lander_continuous_ppo_tune(c: &mut BaselineConfig) {
+    lunar_lander_ppo_tune(c);
+    c.normalize = Normalize::Off;
+    c.vf_coef = SB3_VF_COEF;
+}
+
+/// The zoo's PPO on Acrobot (`hyperparams/ppo.yml`, `Acrobot-v1`): `normalize: true`
+/// ([`Normalize::Shared`], VecNormalize with γ 0.99), 16 environments of 256 steps,
+/// minibatches of 64 (SB3's default), 4 epochs, γ 0.99, GAE λ 0.94, no entropy bonus, 1 M steps;
+/// SB3's learning rate 3e-4 unannealed, no value clipping and its value-loss weight.
+fn acrobot_ppo_tune(c: &mut BaselineConfig) {
+    c.normalize = Normalize::Shared;
+    c.num_envs = 16;
+    c.num_steps = 256;
+    c.num_minibatches = 16 * 256 / 64;
+    c.update_epochs = 4;
+    c.gamma = 0.99;
+    c.gae_lambda = 0.94;
+    c.ent_coef = 0.0;
+    c.total_timesteps = 1_000_000;
+    c.learning_rate = 3e-4;
+    c.anneal_lr = false;
+    c.clip_vloss = false;
+    c.vf_coef = SB3_VF_COEF;
 }
 
 /// Why `--algo rpo` cannot run on a discrete plant.
@@ -376,23 +541,150 @@ mod plant_tune_tests {
             };
             assert_eq!(c, want);
         }
-        let bx = ActionSpace::Box {
+        // RPO on the continuous lander keeps its script's defaults (its PPO: the zoo's, below).
+        let id = "gym:LunarLanderContinuous-v3";
+        let c = BaselineConfig::for_id(Variant::Rpo, id, &lander_box()).unwrap();
+        let want = BaselineConfig {
+            env_id: id.into(),
+            ..BaselineConfig::rpo()
+        };
+        assert_eq!(c, want);
+    }
+
+    fn lander_box() -> ActionSpace<Vec<f32>> {
+        ActionSpace::Box {
             low: vec![-1.0; 2],
             high: vec![1.0; 2],
-        };
-        for (v, base) in [
-            (Variant::Ppo, BaselineConfig::ppo()),
-            (Variant::Rpo, BaselineConfig::rpo()),
-        ] {
-            let id = "gym:LunarLanderContinuous-v3";
-            let c = BaselineConfig::for_id(v, id, &bx).unwrap();
-            assert_eq!(
-                c,
-                BaselineConfig {
-                    env_id: id.into(),
-                    ..base
-                }
-            );
         }
+    }
+
+    #[test]
+    fn the_continuous_lander_gets_the_zoo_ppo_without_normalization_on_16_environments() {
+        let id = "gym:LunarLanderContinuous-v3";
+        let c = BaselineConfig::for_id(Variant::Ppo, id, &lander_box()).unwrap();
+        let zoo = (16, 1024, 64, 4, 0.999, 0.98, 0.01, 1_000_000, 3e-4, false, false);
+        assert_eq!(
+            (
+                c.num_envs,
+                c.num_steps,
+                c.minibatch_size(),
+                c.update_epochs,
+                c.gamma,
+                c.gae_lambda,
+                c.ent_coef,
+                c.total_timesteps,
+                c.learning_rate,
+                c.anneal_lr,
+                c.clip_vloss
+            ),
+            zoo
+        );
+        assert_eq!(c.normalize, Normalize::Off);
+        // SB3's vf_coef 0.5 on a loss without CleanRL's ½; the rest SB3's defaults.
+        assert_eq!(
+            (
+                c.vf_coef,
+                c.clip_coef,
+                c.max_grad_norm,
+                c.norm_adv,
+                c.rpo_alpha,
+                c.target_kl
+            ),
+            (1.0, 0.2, 0.5, true, 0.0, None)
+        );
+        // Sixteen environments on a box: valid without normalization.
+        c.validate_for(id, &lander_box()).unwrap();
+        // The zoo preset is the same thing.
+        let z = BaselineConfig::for_id_preset(Variant::Ppo, id, &lander_box(), BaselinePreset::Zoo).unwrap();
+        assert_eq!(z, c);
+    }
+
+    #[test]
+    fn the_zoo_preset_of_acrobot_is_vecnormalize_on_16_environments_and_the_script_one_stays_ppo_py() {
+        let discrete = ActionSpace::Discrete(3);
+        for id in ["Acrobot-v1", "gym:Acrobot-v1"] {
+            let c = BaselineConfig::for_id_preset(Variant::Ppo, id, &discrete, BaselinePreset::Zoo).unwrap();
+            assert_eq!(c.env_id, id);
+            assert_eq!(c.normalize, Normalize::Shared);
+            assert_eq!(
+                (
+                    c.num_envs,
+                    c.num_steps,
+                    c.minibatch_size(),
+                    c.update_epochs,
+                    c.total_timesteps
+                ),
+                (16, 256, 64, 4, 1_000_000)
+            );
+            assert_eq!(
+                (
+                    c.gamma,
+                    c.gae_lambda,
+                    c.ent_coef,
+                    c.learning_rate,
+                    c.anneal_lr,
+                    c.clip_vloss,
+                    c.vf_coef
+                ),
+                (0.99, 0.94, 0.0, 3e-4, false, false, 1.0)
+            );
+            c.validate_for(id, &discrete).unwrap();
+            // The script preset (what --algo ppo and the tables ran) is ppo.py's, untouched.
+            let s = BaselineConfig::for_id_preset(Variant::Ppo, id, &discrete, BaselinePreset::Script).unwrap();
+            let want = BaselineConfig {
+                env_id: id.into(),
+                ..BaselineConfig::ppo_discrete()
+            };
+            assert_eq!(s, want);
+        }
+        // No zoo entry here: another plant, or RPO; the error names the flag's field.
+        let e = BaselineConfig::for_id_preset(
+            Variant::Ppo,
+            "CartPole-v1",
+            &ActionSpace::Discrete(2),
+            BaselinePreset::Zoo,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                Error::Config {
+                    field: "teacher_preset",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("CartPole-v1"), "{e}");
+        let e = BaselineConfig::for_id_preset(
+            Variant::Rpo,
+            "gym:LunarLanderContinuous-v3",
+            &lander_box(),
+            BaselinePreset::Zoo,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("Rpo"), "{e}");
+    }
+
+    #[test]
+    fn a_configuration_without_normalize_reads_as_the_script() {
+        let c = BaselineConfig::rpo();
+        let mut json = serde_json::to_value(&c).unwrap();
+        assert_eq!(json["normalize"], "script");
+        // A config.json written before the field existed.
+        json.as_object_mut().unwrap().remove("normalize");
+        let old: BaselineConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(old, c);
+        let off = BaselineConfig {
+            normalize: Normalize::Off,
+            ..c
+        };
+        let json = serde_json::to_value(&off).unwrap();
+        assert_eq!(json["normalize"], "off");
+        assert_eq!(serde_json::from_value::<BaselineConfig>(json).unwrap(), off);
+        assert_eq!("shared".parse::<Normalize>(), Ok(Normalize::Shared));
+        assert!("vec".parse::<Normalize>().is_err());
+        assert_eq!("zoo".parse::<BaselinePreset>(), Ok(BaselinePreset::Zoo));
+        assert_eq!(BaselinePreset::Zoo.name(), "zoo");
     }
 }

@@ -10,7 +10,10 @@ use serde::{Deserialize, Serialize};
 use super::agent::{Agent, AgentOptimizer, Head};
 use super::categorical;
 use super::loss::{LossCoefs, LossScratch, Minibatch, loss_and_grad};
-use super::wrappers::{Normalizers, ObsNormalizer, RMS_INITIAL_COUNT, RewardNormalizer, WrappedEnv};
+use super::wrappers::{
+    NORM_EPS, Normalizers, ObsNormalizer, RMS_INITIAL_COUNT, RewardNormalizer, RunningMeanStd, SharedNormalizer,
+    WrappedEnv,
+};
 use super::*;
 use crate::learn::mlp::init::uniform_f64;
 use crate::rng::TrainRng;
@@ -646,7 +649,7 @@ fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
                 reward: RewardNormalizer::default(),
             })
         },
-        "environment 1: checkpoint: normalizer statistics, but Walk-test (a discrete plant) has none",
+        "environment 1: checkpoint: per-environment normalizer statistics, but Walk-test has none",
     );
     refused(
         &|cp| {
@@ -686,4 +689,237 @@ fn checkpoints_that_do_not_fit_the_plant_are_refused_naming_the_part() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("optimizer"), "{e}");
+}
+
+// ------------------------------------------------------------------ without CleanRL's normalization
+
+/// [`drift2_config`] as PPO with no normalization and two environments (the zoo's lander
+/// settings' shape).
+fn drift2_off_config() -> BaselineConfig {
+    BaselineConfig {
+        variant: Variant::Ppo,
+        rpo_alpha: 0.0,
+        normalize: Normalize::Off,
+        num_envs: 2,
+        num_steps: 64,
+        ..drift2_config()
+    }
+}
+
+#[test]
+fn a_box_plant_runs_several_environments_only_without_cleanrls_normalization() {
+    let bx = Drift2::boxed().action_space();
+    let c = drift2_off_config();
+    c.validate_for(&c.env_id, &bx).unwrap();
+    let shared = BaselineConfig {
+        normalize: Normalize::Shared,
+        ..drift2_off_config()
+    };
+    shared.validate_for(&shared.env_id, &bx).unwrap();
+    let script = BaselineConfig {
+        normalize: Normalize::Script,
+        ..drift2_off_config()
+    };
+    let e = script.validate_for(&script.env_id, &bx).unwrap_err().to_string();
+    assert!(e.contains("num_envs") && e.contains("2: a box plant"), "{e}");
+    assert!(BaselineTrainer::with_plant(script, Drift2::boxed()).is_err());
+}
+
+#[test]
+fn without_normalization_a_box_plant_sees_raw_observations_and_rewards_and_still_clips() {
+    let mut env = WrappedEnv::with_normalizers(Drift2::boxed(), 0.99, false);
+    assert!(env.obs_normalizer().is_none() && env.reward_normalizer().is_none());
+    let mut reference = Drift2::boxed();
+    let mut r = rng(8);
+    let mut r2 = rng(8);
+    let (mut obs, mut raw) = ([0.0f32; 3], [0.0f32; 3]);
+    env.reset(&mut r, &mut obs);
+    reference.reset(&mut r2, &mut raw);
+    assert_eq!(obs, raw);
+    for t in 0..30 {
+        // Outside both bounds: the plant panics unless ClipAction is still there.
+        let a = if t % 2 == 0 { [5.0, -3.0] } else { [-4.0, 0.9] };
+        let clipped = if t % 2 == 0 { [1.0, 0.0] } else { [-1.0, 0.5] };
+        let s = env.step(&a, &mut r, &mut obs);
+        let want = reference.step(&clipped, &mut raw);
+        assert_eq!(s.reward, want.reward, "step {t}: the raw reward");
+        if s.done() {
+            break;
+        }
+        assert_eq!(obs, raw, "step {t}: the raw observation");
+    }
+    assert!(env.snapshot().normalizers.is_none());
+}
+
+#[test]
+fn ppo_without_normalization_acts_on_raw_observations_and_resumes_bit_identically() {
+    let mut t = BaselineTrainer::with_plant(drift2_off_config(), Drift2::boxed()).unwrap();
+    assert!(t.obs_normalizer().is_none());
+    let m = t.step().unwrap();
+    assert_eq!(m.timesteps, 2 * 64);
+    // The deterministic action is the actor mean on the raw observation, clipped to the box.
+    let mut scratch = PolicyScratch::default();
+    let mut r = rng(4);
+    for _ in 0..50 {
+        let raw = [
+            uniform(&mut r, -3.0, 3.0) as f32,
+            uniform(&mut r, -3.0, 3.0) as f32,
+            uniform(&mut r, -3.0, 3.0) as f32,
+        ];
+        let mut a = [0.0f32; 2];
+        t.deterministic_action(&raw, &mut a, &mut scratch);
+        let mut mean = [0.0f32; 2];
+        t.agent()
+            .actor_outputs(&raw, &mut mean, &mut crate::learn::mlp::MlpScratch::new());
+        assert_eq!(a, [mean[0].clamp(-1.0, 1.0), mean[1].clamp(0.0, 0.5)]);
+    }
+    let cp = t.checkpoint();
+    assert!(cp.shared.is_none() && cp.envs.iter().all(|e| e.normalizers.is_none()));
+    assert_eq!(cp.envs.len(), 2);
+
+    let mut whole = BaselineTrainer::with_plant(drift2_off_config(), Drift2::boxed()).unwrap();
+    let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
+    assert_eq!(expected.len(), 3);
+    let cp: BaselineCheckpoint = postcard::from_bytes(&postcard::to_stdvec(&t.checkpoint()).unwrap()).unwrap();
+    let mut resumed = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed()).unwrap();
+    let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
+    assert_eq!([vec![without_wall(m)], rest].concat(), expected);
+    assert_eq!(state_bytes(&resumed), state_bytes(&whole));
+
+    // A checkpoint with per-environment statistics does not fit a configuration without them.
+    let mut cp = whole.checkpoint();
+    cp.envs[0].normalizers = Some(Normalizers {
+        obs: ObsNormalizer::new(3),
+        reward: RewardNormalizer::default(),
+    });
+    let e = BaselineTrainer::from_checkpoint_with_plant(cp, Drift2::boxed())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("environment 0: checkpoint: per-environment normalizer statistics"),
+        "{e}"
+    );
+}
+
+// ------------------------------------------------------------------ SB3's shared VecNormalize
+
+#[test]
+fn the_shared_normalizer_is_vecnormalize_on_each_steps_batch() {
+    let mut n = SharedNormalizer::new(2, 3);
+    // Three environments' observations: one batch, NumPy's batch mean and variance.
+    let mut obs = [1.0f32, 10.0, 2.0, 20.0, 3.0, 60.0];
+    n.observe(&mut obs);
+    let mut want = RunningMeanStd::new(2);
+    want.update_from_moments(&[2.0, 30.0], &[2.0 / 3.0, 1400.0 / 3.0], 3.0);
+    assert_eq!(n.obs.rms, want);
+    for (i, raw) in [1.0f64, 10.0, 2.0, 20.0, 3.0, 60.0].iter().enumerate() {
+        let d = i % 2;
+        let z = ((raw - want.mean[d]) / (want.var[d] + NORM_EPS).sqrt()).clamp(-10.0, 10.0) as f32;
+        assert_eq!(obs[i], z, "{i}");
+    }
+    // Rewards: the returns accumulate with γ, their batch updates ret_rms, each reward is divided
+    // by its std (no mean subtracted), and a done restarts that environment's return.
+    let gamma = 0.5;
+    let mut r = [1.0, -2.0, 4.0];
+    n.rewards(&mut r, &[false, true, false], gamma);
+    let mut ret = RunningMeanStd::new(1);
+    ret.update(&[1.0, -2.0, 4.0]);
+    assert_eq!(n.ret, ret);
+    let s = (ret.var[0] + NORM_EPS).sqrt();
+    assert_eq!(r, [1.0 / s, -2.0 / s, 4.0 / s]);
+    assert_eq!(n.returns, vec![1.0, 0.0, 4.0]);
+    let mut r = [2.0, 2.0, 2.0];
+    n.rewards(&mut r, &[false; 3], gamma);
+    assert_eq!(n.returns, vec![2.5, 2.0, 4.0]);
+    ret.update(&[2.5, 2.0, 4.0]);
+    assert_eq!(n.ret, ret);
+    // A reward far beyond the returns' scale is clipped to ±10 (the statistics of a long run:
+    // one batch hardly moves them).
+    n.ret = RunningMeanStd {
+        mean: vec![0.0],
+        var: vec![1.0],
+        count: 1e12,
+    };
+    let mut r = [1e3, -1e3, 0.0];
+    n.rewards(&mut r, &[true; 3], gamma);
+    assert_eq!(r, [10.0, -10.0, 0.0]);
+    assert_eq!(n.returns, vec![0.0; 3]);
+    assert!(n.check(2, 3).is_ok());
+    assert!(n.check(3, 3).unwrap_err().contains("for 3 observations"));
+    assert!(n.check(2, 4).unwrap_err().contains("3 returns for 4 environments"));
+}
+
+/// [`walk_config`] with SB3's shared normalizer.
+fn walk_shared_config() -> BaselineConfig {
+    BaselineConfig {
+        normalize: Normalize::Shared,
+        ..walk_config()
+    }
+}
+
+#[test]
+fn discrete_ppo_with_the_shared_normalizer_acts_on_frozen_statistics_and_resumes_bit_identically() {
+    let mut t = BaselineTrainer::with_plant(walk_shared_config(), Walk::boxed()).unwrap();
+    // The first batch is the four reset observations.
+    let first = t.obs_normalizer().unwrap().clone();
+    assert_eq!(first.rms.count, RMS_INITIAL_COUNT + 4.0);
+    let m = t.step().unwrap();
+    // One batch of four per step, so 32 more.
+    let norm = t.obs_normalizer().unwrap().clone();
+    assert_eq!(norm.rms.count, RMS_INITIAL_COUNT + 4.0 * 33.0);
+    // The policy acts on the observation normalized with the statistics, which the
+    // evaluation leaves as they are.
+    let mut scratch = PolicyScratch::default();
+    let mut mlp = crate::learn::mlp::MlpScratch::new();
+    for x in [-1.0f32, -0.3, 0.0, 0.4, 1.0] {
+        let raw = [x, 0.5 * x];
+        let mut a = [0.0f32];
+        t.deterministic_action(&raw, &mut a, &mut scratch);
+        let mut seen = [0.0f32; 2];
+        norm.apply(&raw, &mut seen);
+        let mut logits = [0.0f32; 2];
+        t.agent().actor_outputs(&seen, &mut logits, &mut mlp);
+        assert_eq!(a[0], categorical::argmax(&logits) as f32);
+    }
+    let starts = crate::sim::rollout::final_start_states(t.plant(), 1, 4);
+    t.evaluate(&starts, 0.99);
+    assert_eq!(t.obs_normalizer(), Some(&norm));
+    // The rewards trained on are the normalized ones: the walk's raw rewards are 0 or 1.
+    let cp = t.checkpoint();
+    let shared = cp.shared.as_ref().unwrap();
+    assert!(shared.ret.count > 4.0 * 32.0);
+    assert!(cp.envs.iter().all(|e| e.normalizers.is_none()));
+
+    let mut whole = BaselineTrainer::with_plant(walk_shared_config(), Walk::boxed()).unwrap();
+    let expected: Vec<_> = std::iter::from_fn(|| whole.step()).map(without_wall).collect();
+    let cp: BaselineCheckpoint = postcard::from_bytes(&postcard::to_stdvec(&t.checkpoint()).unwrap()).unwrap();
+    let mut resumed = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed()).unwrap();
+    let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
+    assert_eq!([vec![without_wall(m)], rest].concat(), expected);
+    assert_eq!(state_bytes(&resumed), state_bytes(&whole));
+    // The normalized run learns something else than the raw one from the same seed.
+    let mut raw = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    while raw.step().is_some() {}
+    assert_ne!(raw.agent().actor().params(), whole.agent().actor().params());
+
+    // Shared statistics missing, not of the config's, or of the wrong width are refused.
+    let refused = |edit: &dyn Fn(&mut BaselineCheckpoint), needle: &str| {
+        let mut cp = whole.checkpoint();
+        edit(&mut cp);
+        let e = BaselineTrainer::from_checkpoint_with_plant(cp, Walk::boxed())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "expected {needle:?} in: {e}");
+    };
+    refused(&|cp| cp.shared = None, "the checkpoint has none");
+    refused(
+        &|cp| cp.config.normalize = Normalize::Script,
+        "the config does not normalize with them",
+    );
+    refused(
+        &|cp| {
+            cp.shared.as_mut().unwrap().returns.pop();
+        },
+        "3 returns for 4 environments",
+    );
 }

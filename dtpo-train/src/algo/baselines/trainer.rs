@@ -28,9 +28,9 @@ use serde::{Deserialize, Serialize};
 
 use super::agent::{Agent, AgentOptimizer, Head};
 use super::categorical;
-use super::config::BaselineConfig;
+use super::config::{BaselineConfig, Normalize};
 use super::loss::{LossCoefs, LossScratch, Minibatch, MinibatchStats, draw_noise, log_prob, loss_and_grad};
-use super::wrappers::{EnvSnapshot, ObsNormalizer, TrainingEpisode, WrappedEnv, clip_action};
+use super::wrappers::{EnvSnapshot, ObsNormalizer, SharedNormalizer, TrainingEpisode, WrappedEnv, clip_action};
 
 /// Everything needed to continue a run bit-identically.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -55,6 +55,8 @@ pub struct BaselineCheckpoint {
     pub envs: Vec<EnvSnapshot>,
     /// The observations the next iteration starts from, `num_envs × obs_dim`.
     pub next_obs: Vec<f32>,
+    /// The shared normalizer ([`Normalize::Shared`]; `None` otherwise).
+    pub shared: Option<SharedNormalizer>,
 }
 
 /// What one iteration reports (CleanRL's TensorBoard scalars). The losses and KLs are those of
@@ -142,6 +144,8 @@ pub struct BaselineTrainer {
     optimizer: AgentOptimizer,
     envs: Vec<WrappedEnv>,
     next_obs: Vec<f32>,
+    /// SB3's VecNormalize over all the environments ([`Normalize::Shared`]).
+    shared: Option<SharedNormalizer>,
     iteration: usize,
     timesteps: u64,
     wall_offset: f64,
@@ -174,7 +178,8 @@ impl BaselineTrainer {
 
     /// A new run on `plant` (a registered one, or the caller's own); `config.env_id` must be
     /// its id. Initial parameters from `Init`; the environments are reset in order from
-    /// `Rollout` at `u64::MAX`.
+    /// `Rollout` at `u64::MAX` (then, with the shared normalizer, their observations are its
+    /// first batch).
     pub fn with_plant(config: BaselineConfig, plant: Box<dyn Plant>) -> Result<Self, Error> {
         config.validate()?;
         check_plant(&config, plant.as_ref())?;
@@ -184,15 +189,21 @@ impl BaselineTrainer {
         let obs_dim = plant.obs_dim();
         let mut rng = stream(config.seed, Stream::Rollout, u64::MAX);
         let mut next_obs = vec![0.0f32; config.num_envs * obs_dim];
+        let per_env = config.normalize == Normalize::Script;
         let envs = next_obs
             .chunks_exact_mut(obs_dim)
             .map(|obs| {
-                let mut env = WrappedEnv::new(plant.clone_box(), config.gamma);
+                let mut env = WrappedEnv::with_normalizers(plant.clone_box(), config.gamma, per_env);
                 env.reset(&mut rng, obs);
                 env
             })
             .collect();
-        Ok(Self::assemble(config, plant, agent, optimizer, envs, next_obs))
+        let shared = (config.normalize == Normalize::Shared).then(|| {
+            let mut n = SharedNormalizer::new(obs_dim, config.num_envs);
+            n.observe(&mut next_obs);
+            n
+        });
+        Ok(Self::assemble(config, plant, agent, optimizer, envs, next_obs, shared))
     }
 
     fn assemble(
@@ -202,6 +213,7 @@ impl BaselineTrainer {
         optimizer: AgentOptimizer,
         envs: Vec<WrappedEnv>,
         next_obs: Vec<f32>,
+        shared: Option<SharedNormalizer>,
     ) -> Self {
         let action_box = match plant.action_space() {
             ActionSpace::Box { low, high } => Some((low, high)),
@@ -216,6 +228,7 @@ impl BaselineTrainer {
             optimizer,
             envs,
             next_obs,
+            shared,
             iteration: 0,
             timesteps: 0,
             wall_offset: 0.0,
@@ -265,16 +278,33 @@ impl BaselineTrainer {
                 cp.config.num_envs * obs_dim
             )));
         }
+        match (cp.config.normalize, &cp.shared) {
+            (Normalize::Shared, Some(n)) => n
+                .check(obs_dim, cp.config.num_envs)
+                .map_err(|m| Error::Checkpoint(format!("checkpoint {m}")))?,
+            (Normalize::Shared, None) => {
+                return Err(Error::Checkpoint(
+                    "checkpoint: the config normalizes with shared statistics, the checkpoint has none".into(),
+                ));
+            }
+            (_, Some(_)) => {
+                return Err(Error::Checkpoint(
+                    "checkpoint: shared normalizer statistics, but the config does not normalize with them".into(),
+                ));
+            }
+            (_, None) => {}
+        }
+        let per_env = cp.config.normalize == Normalize::Script;
         let envs = cp
             .envs
             .into_iter()
             .enumerate()
             .map(|(e, s)| {
-                WrappedEnv::from_snapshot(plant.clone_box(), s, cp.config.gamma)
+                WrappedEnv::from_snapshot(plant.clone_box(), s, cp.config.gamma, per_env)
                     .map_err(|m| Error::Checkpoint(format!("environment {e}: {m}")))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let mut t = Self::assemble(cp.config, plant, agent, cp.optimizer, envs, cp.next_obs);
+        let mut t = Self::assemble(cp.config, plant, agent, cp.optimizer, envs, cp.next_obs, cp.shared);
         t.iteration = cp.iteration;
         t.timesteps = cp.timesteps;
         t.wall_offset = cp.wall_seconds;
@@ -294,6 +324,7 @@ impl BaselineTrainer {
             optimizer: self.optimizer.clone(),
             envs: self.envs.iter().map(WrappedEnv::snapshot).collect(),
             next_obs: self.next_obs.clone(),
+            shared: self.shared.clone(),
         }
     }
 
@@ -307,10 +338,15 @@ impl BaselineTrainer {
         &self.agent
     }
 
-    /// The observation statistics the policy was trained with (frozen for evaluation); `None`
-    /// on a discrete plant, whose policy sees raw observations.
+    /// The observation statistics the policy was trained with (frozen for evaluation): the
+    /// first environment's with CleanRL's normalization on a box plant, the shared ones with
+    /// [`Normalize::Shared`]; `None` where the policy sees raw observations (a discrete plant
+    /// with the script's stack, or [`Normalize::Off`]).
     pub fn obs_normalizer(&self) -> Option<&ObsNormalizer> {
-        self.envs.first().and_then(WrappedEnv::obs_normalizer)
+        match &self.shared {
+            Some(n) => Some(&n.obs),
+            None => self.envs.first().and_then(WrappedEnv::obs_normalizer),
+        }
     }
 
     /// Iterations completed.
@@ -344,26 +380,25 @@ impl BaselineTrainer {
     }
 
     /// The deterministic action for a raw observation, into `action` (the plant's action
-    /// width). Box: the actor mean on the observation normalized with the current (frozen)
-    /// statistics, clipped to the box as ClipAction would. Discrete: the most probable action
-    /// (`argmax` of the logits on the raw observation), as `[i as f32]`.
+    /// width), on the observation normalized with the current (frozen) statistics where the run
+    /// normalizes ([`BaselineTrainer::obs_normalizer`]), else on the raw one. Box: the actor mean,
+    /// clipped to the box as ClipAction would. Discrete: the most probable action (`argmax` of
+    /// the logits), as `[i as f32]`.
     pub fn deterministic_action(&self, raw_obs: &[f32], action: &mut [f32], scratch: &mut PolicyScratch) {
         let PolicyScratch { mlp, obs, out } = scratch;
         out.resize(self.agent.head().actor_outputs(), 0.0);
-        match &self.action_box {
-            Some((low, high)) => {
-                let norm = self
-                    .obs_normalizer()
-                    .expect("a box plant's wrapper stack normalizes observations");
+        let seen: &[f32] = match self.obs_normalizer() {
+            Some(norm) => {
                 obs.resize(raw_obs.len(), 0.0);
                 norm.apply(raw_obs, obs);
-                self.agent.actor_outputs(obs, out, mlp);
-                clip_action(out, low, high, action);
+                obs
             }
-            None => {
-                self.agent.actor_outputs(raw_obs, out, mlp);
-                action[0] = categorical::argmax(out) as f32;
-            }
+            None => raw_obs,
+        };
+        self.agent.actor_outputs(seen, out, mlp);
+        match &self.action_box {
+            Some((low, high)) => clip_action(out, low, high, action),
+            None => action[0] = categorical::argmax(out) as f32,
         }
     }
 
@@ -464,6 +499,13 @@ impl BaselineTrainer {
                 r.values.push(value);
                 r.rewards.push(s.reward);
                 r.dones.push(s.done());
+            }
+            // VecNormalize sees the step's batch at once: every environment's next observation
+            // (the reset one after a done) and reward.
+            if let Some(n) = &mut self.shared {
+                let from = r.rewards.len() - n_envs;
+                n.observe(&mut self.next_obs);
+                n.rewards(&mut r.rewards[from..], &r.dones[from..], self.config.gamma);
             }
         }
         episodes

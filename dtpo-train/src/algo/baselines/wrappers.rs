@@ -7,6 +7,10 @@
 //!   NormalizeReward(γ) → clip reward to ±10;
 //! - a discrete plant (`ppo.py`): RecordEpisodeStatistics only (raw observations and rewards).
 //!
+//! Without the script's normalization (`Normalize::Off` or `Normalize::Shared`), a box plant's
+//! stack is RecordEpisodeStatistics → ClipAction only; [`SharedNormalizer`] is SB3's
+//! `VecNormalize` over all the environments, applied by the trainer to each step's batch.
+//!
 //! The order matters: episode statistics see raw rewards, the observation statistics see the
 //! last observation of an episode *and* the reset observation after it, and the reward
 //! normalizer's return accumulator is cut only by termination (never by the time limit), so on
@@ -285,9 +289,15 @@ pub struct WrappedEnv {
 }
 
 impl WrappedEnv {
-    /// `plant` (in whatever state it is) inside its stack, with fresh statistics; call
+    /// `plant` (in whatever state it is) inside its CleanRL stack, with fresh statistics; call
     /// [`WrappedEnv::reset`] before stepping.
     pub fn new(plant: Box<dyn Plant>, gamma: f64) -> Self {
+        Self::with_normalizers(plant, gamma, true)
+    }
+
+    /// [`WrappedEnv::new`], and on a box plant the normalizers only when `normalize` (without
+    /// them: ClipAction alone, raw observations and rewards).
+    pub fn with_normalizers(plant: Box<dyn Plant>, gamma: f64, normalize: bool) -> Self {
         let (clip, normalizers) = match plant.action_space() {
             ActionSpace::Box { low, high } => (
                 Some(ActionBox {
@@ -295,7 +305,7 @@ impl WrappedEnv {
                     low,
                     high,
                 }),
-                Some(Normalizers {
+                normalize.then(|| Normalizers {
                     obs: ObsNormalizer::new(plant.obs_dim()),
                     reward: RewardNormalizer::default(),
                 }),
@@ -313,10 +323,11 @@ impl WrappedEnv {
         }
     }
 
-    /// Continues from a snapshot taken on the same kind of plant; errors (naming the part) if
-    /// the plant state is not one of `plant`'s or the statistics do not fit it.
-    pub fn from_snapshot(plant: Box<dyn Plant>, s: EnvSnapshot, gamma: f64) -> Result<Self, Error> {
-        let mut env = Self::new(plant, gamma);
+    /// Continues from a snapshot taken on the same kind of plant, in the stack
+    /// [`WrappedEnv::with_normalizers`] builds with `normalize`; errors (naming the part) if the
+    /// plant state is not one of `plant`'s or the statistics do not fit it.
+    pub fn from_snapshot(plant: Box<dyn Plant>, s: EnvSnapshot, gamma: f64, normalize: bool) -> Result<Self, Error> {
+        let mut env = Self::with_normalizers(plant, gamma, normalize);
         let obs_dim = env.plant.obs_dim();
         match (&env.normalizers, &s.normalizers) {
             (None, None) => {}
@@ -338,13 +349,14 @@ impl WrappedEnv {
             }
             (Some(_), None) => {
                 return Err(Error::Checkpoint(format!(
-                    "checkpoint: no normalizer statistics, but {} (a box plant) has them",
+                    "checkpoint: no normalizer statistics, but {} (a box plant with CleanRL's normalization) has them",
                     env.plant.id()
                 )));
             }
             (None, Some(_)) => {
                 return Err(Error::Checkpoint(format!(
-                    "checkpoint: normalizer statistics, but {} (a discrete plant) has none",
+                    "checkpoint: per-environment normalizer statistics, but {} has none (a discrete plant, or \
+                     a configuration without CleanRL's normalization)",
                     env.plant.id()
                 )));
             }
@@ -428,6 +440,93 @@ impl WrappedEnv {
             terminated: s.terminated,
             truncated: s.truncated,
             episode,
+        }
+    }
+}
+
+/// SB3's `VecNormalize` (`norm_obs` and `norm_reward`, `clip_obs` and `clip_reward` 10, ε 1e-8):
+/// one observation statistic and one statistic of the discounted returns, shared by all the
+/// environments and updated with each step's batch (one row per environment, NumPy's batch
+/// moments merged by [`RunningMeanStd::update`]). The observations it sees are those the vector
+/// env returns: after a done the reset one, never the terminal one. Frozen (only
+/// [`SharedNormalizer::obs`]'s [`ObsNormalizer::apply`]) at evaluation and when teaching.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SharedNormalizer {
+    /// The observation statistics (applied as NormalizeObservation's: `(x − μ)/sqrt(var + ε)`,
+    /// clipped to ±10).
+    pub obs: ObsNormalizer,
+    /// The statistics of the discounted returns (`ret_rms`).
+    pub ret: RunningMeanStd,
+    /// Each environment's discounted return (`returns`), 0 after a done.
+    pub returns: Vec<f64>,
+}
+
+impl SharedNormalizer {
+    /// Fresh statistics for `num_envs` environments of `obs_dim` observations.
+    pub fn new(obs_dim: usize, num_envs: usize) -> Self {
+        SharedNormalizer {
+            obs: ObsNormalizer::new(obs_dim),
+            ret: RunningMeanStd::new(1),
+            returns: vec![0.0; num_envs],
+        }
+    }
+
+    /// Checks the widths against a run of `num_envs` environments of `obs_dim` observations.
+    pub fn check(&self, obs_dim: usize, num_envs: usize) -> Result<(), String> {
+        let rms = &self.obs.rms;
+        if rms.mean.len() != obs_dim || rms.var.len() != obs_dim {
+            return Err(format!(
+                "shared observation statistics: {} means and {} variances for {obs_dim} observations",
+                rms.mean.len(),
+                rms.var.len()
+            ));
+        }
+        if self.ret.mean.len() != 1 || self.ret.var.len() != 1 {
+            return Err("shared return statistics: not one-dimensional".into());
+        }
+        if self.returns.len() != num_envs {
+            return Err(format!(
+                "shared normalizer: {} returns for {num_envs} environments",
+                self.returns.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Updates the observation statistics with the batch `obs` (`num_envs × obs_dim` raw
+    /// observations), then normalizes it in place: `VecNormalize.reset`'s and `step_wait`'s
+    /// `obs_rms.update(obs)`, `normalize_obs(obs)`.
+    pub fn observe(&mut self, obs: &mut [f32]) {
+        let dim = self.obs.dim();
+        if dim == 0 {
+            return;
+        }
+        let rows: Vec<f64> = obs.iter().map(|x| f64::from(*x)).collect();
+        self.obs.rms.update(&rows);
+        let mut raw = vec![0.0f32; dim];
+        for row in obs.chunks_exact_mut(dim) {
+            raw.copy_from_slice(row);
+            self.obs.apply(&raw, row);
+        }
+    }
+
+    /// One step's rewards (one per environment, raw in, normalized out) and dones:
+    /// `returns ← returns·γ + r`, `ret_rms.update(returns)`, `r ← clip(r / sqrt(var + ε), ±10)`,
+    /// then `returns[done] ← 0` (termination and truncation alike).
+    pub fn rewards(&mut self, rewards: &mut [f64], dones: &[bool], gamma: f64) {
+        debug_assert!(rewards.len() == self.returns.len() && dones.len() == self.returns.len());
+        for (ret, r) in self.returns.iter_mut().zip(rewards.iter()) {
+            *ret = *ret * gamma + r;
+        }
+        self.ret.update(&self.returns);
+        let scale = (self.ret.var[0] + NORM_EPS).sqrt();
+        for r in rewards.iter_mut() {
+            *r = (*r / scale).clamp(-REWARD_CLIP, REWARD_CLIP);
+        }
+        for (ret, done) in self.returns.iter_mut().zip(dones) {
+            if *done {
+                *ret = 0.0;
+            }
         }
     }
 }

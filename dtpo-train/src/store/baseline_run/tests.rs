@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::algo::baselines::plant_tests::{WALK_THRESHOLD, Walk, state_bytes, walk_config, without_wall};
-use crate::algo::baselines::{BaselineCheckpoint, BaselineTrainer};
+use crate::algo::baselines::{BaselineCheckpoint, BaselineConfig, BaselineTrainer, Normalize};
 use std::path::Path;
 
 #[test]
@@ -106,4 +106,53 @@ fn the_evaluation_settings_are_recorded_in_config_json_and_older_files_mean_the_
     let config: BaselineConfig =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join(CONFIG)).unwrap()).unwrap();
     assert_eq!(config, walk_config());
+}
+
+#[test]
+fn a_format_4_checkpoint_reads_as_cleanrls_normalization_and_resumes() {
+    use crate::store::checkpoint_file::{FORMAT_VERSION, MAGIC, PREVIOUS_FORMAT, encode};
+    let mut t = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
+    t.step();
+    let cp = t.checkpoint();
+    assert_eq!((cp.config.normalize, cp.shared.is_some()), (Normalize::Script, false));
+    let body = postcard::to_stdvec(&cp).unwrap();
+    // Format 4 is this body without the config's last field (`normalize`, the variant index 0,
+    // one byte) and the checkpoint's last (`shared`, `None`, one byte).
+    let config_len = postcard::to_stdvec(&cp.config).unwrap().len();
+    assert_eq!((body[config_len - 1], body[body.len() - 1]), (0, 0));
+    let mut old = MAGIC.to_vec();
+    old.extend_from_slice(&PREVIOUS_FORMAT.to_le_bytes());
+    old.extend_from_slice(&body[..config_len - 1]);
+    old.extend_from_slice(&body[config_len..body.len() - 1]);
+    let path = Path::new("old/rpo-checkpoint.bin");
+    let read = decode_checkpoint(&old, path).unwrap();
+    assert_eq!(postcard::to_stdvec(&read).unwrap(), body);
+    let mut resumed = BaselineTrainer::from_checkpoint_with_plant(read, Walk::boxed()).unwrap();
+    assert_eq!(resumed.iteration(), 1);
+    let rest: Vec<_> = std::iter::from_fn(|| resumed.step()).map(without_wall).collect();
+    let tail: Vec<_> = std::iter::from_fn(|| t.step()).map(without_wall).collect();
+    assert_eq!(rest, tail);
+
+    // This build's format reads as it was written, the shared statistics with it.
+    let shared = BaselineTrainer::with_plant(
+        BaselineConfig {
+            normalize: Normalize::Shared,
+            ..walk_config()
+        },
+        Walk::boxed(),
+    )
+    .unwrap();
+    let bytes = encode(&shared.checkpoint()).unwrap();
+    assert_eq!(u16::from_le_bytes([bytes[8], bytes[9]]), FORMAT_VERSION);
+    let back = decode_checkpoint(&bytes, path).unwrap();
+    assert_eq!(back.shared, shared.checkpoint().shared);
+    assert!(back.shared.is_some());
+    // A format-4 header on a body of format 5 is corrupt, not misread.
+    let mut mislabelled = bytes.clone();
+    mislabelled[8..10].copy_from_slice(&PREVIOUS_FORMAT.to_le_bytes());
+    let e = decode_checkpoint(&mislabelled, path)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("old/rpo-checkpoint.bin: corrupt checkpoint"), "{e}");
 }

@@ -201,3 +201,46 @@ fn a_tree_teacher_for_another_plant_or_continuous_actions_is_refused() {
     assert!(e.contains("velocity.json") && !e.contains('\n'), "{e}");
     assert!(!out.exists());
 }
+
+#[test]
+fn a_teacher_trained_first_with_the_zoo_preset_normalizes_with_shared_statistics_and_teaches() {
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("zoo");
+    let c = DistillConfig {
+        iterations: 2,
+        steps_per_iteration: 500,
+        max_leaf_nodes: 4,
+        max_samples: 1000,
+        eval_episodes: 2,
+        evaluation_rollouts: 3,
+        // Two of the zoo's 16 × 256-step iterations.
+        teacher_timesteps: Some(2 * 16 * 256),
+        ..DistillConfig::new("Acrobot-v1")
+    };
+    let run = start_with_preset(c.clone(), None, BaselinePreset::Zoo, &dir).unwrap();
+    assert_eq!(run.teacher_preset, BaselinePreset::Zoo);
+    let cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(CONFIG)).unwrap()).unwrap();
+    assert_eq!(cfg["teacher_preset"], "zoo");
+    drop(run);
+    // The preset is read back from config.json by a resumed run.
+    let run = resume(&dir).unwrap();
+    assert_eq!(run.teacher_preset, BaselinePreset::Zoo);
+    run_to_end_or_stop(run, &dir, &mut |_| {}, &StopFlag::new()).unwrap();
+    let tdir = dir.join(TEACHER);
+    let tcfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(tdir.join(CONFIG)).unwrap()).unwrap();
+    assert_eq!(
+        (tcfg["normalize"].as_str(), tcfg["num_envs"].as_u64()),
+        (Some("shared"), Some(16))
+    );
+    let teacher = load_teacher(&tdir, "Acrobot-v1").unwrap();
+    assert!(teacher.obs_normalizer().is_some());
+    assert!(dir.join(TREE).is_file());
+
+    // A plant the zoo has no settings for here is refused before anything is written.
+    let none = root.path().join("none");
+    let e = start_with_preset(config(), None, BaselinePreset::Zoo, &none)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(format!("{e:#}").contains("no rl-baselines3-zoo settings"), "{e:#}");
+    assert!(!none.join(CONFIG).exists());
+}
