@@ -13,8 +13,12 @@
 #
 #   scripts/lander-routes.sh OUT [SEEDS] [PLANTS]    e.g. scripts/lander-routes.sh /tmp/lander "1 2 3"
 #
+# TEACHER="--algo ppo" (say) trains every plant's teacher with those flags instead (on
+# gym:LunarLanderContinuous-v3 `--algo ppo` runs the zoo's PPO preset).
+#
 # Writes OUT/<plant>/{teacher,viper}-s<S>/ and appends one line per figure to OUT/results.tsv:
-# plant, route, seed, leaves, mean return, share ≥ 200, wall seconds.
+# plant, route, seed, leaves, mean return, share ≥ 200, wall seconds, and `uptime`'s 1-minute
+# load average when the step ended.
 set -euo pipefail
 out=${1:?usage: lander-routes.sh OUT [SEEDS] [PLANTS]}
 seeds=${2:-1 2 3}
@@ -27,7 +31,8 @@ score() { # returns.json (a summary.json or an `eval` output) -> "mean<TAB>share
 print("%.1f\t%.1f" % (d["mean_return"], 100 * sum(x >= 200 for x in r) / len(r)))' "$1"
 }
 record() { # plant route seed leaves returns.json seconds
-  printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$1" "$2" "$3" "$4" "$(score "$5")" "$6" | tee -a "$out/results.tsv"
+  local load; load=$(cut -d' ' -f1 /proc/loadavg)
+  printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$1" "$2" "$3" "$4" "$(score "$5")" "$6" "$load" | tee -a "$out/results.tsv"
 }
 timed() { # dir command...: runs the command, prints its wall seconds
   local t0; t0=$(date +%s.%N)
@@ -35,7 +40,8 @@ timed() { # dir command...: runs the command, prints its wall seconds
   python3 -c "import time; print(round(time.time() - $t0, 1))"
 }
 for plant in $plants; do
-  case $plant in
+  case ${TEACHER:+set}:$plant in
+    set:*) read -r -a teacher <<<"$TEACHER" ;;
     *Continuous*) teacher=(--algo rpo --total-timesteps 1000000) ;;
     *) teacher=(--algo ppo) ;;
   esac
