@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # LunarLander by distillation through the gymnasium bridge (docs/results.md, "LunarLander by
-# distillation (issue 19)"). Per plant and seed: the teacher (`train --algo ppo` on
-# gym:LunarLander-v3, which runs the SB3 zoo's PPO preset there; `--algo rpo --total-timesteps
-# 1000000` on gym:LunarLanderContinuous-v3: the teacher `train --algo viper` trains first in
-# DIR/teacher, run here on its own so that its seconds are its own), then the 32-leaf distillation
+# distillation (issue 19)" and "Zoo teachers (issue 19)"). Per plant and seed: the teacher
+# (`train --algo ppo`, which runs the SB3 zoo's PPO preset on both landers: the teacher `train
+# --algo viper` trains first in DIR/teacher, run here on its own so that its seconds are its
+# own; the first table's continuous rows had `--algo rpo --total-timesteps 1000000`, TEACHER
+# below), then the 32-leaf distillation
 # of it (`train --algo viper --teacher`), then, with POLISH=B, the tree refined (`polish
 # --thresholds --budget B --episodes ${POLISH_EPISODES:-50}`). Every figure is the deterministic
 # policy over the 1000 held-out episodes of the seed (the run's final evaluation, the start states
@@ -13,8 +14,8 @@
 #
 #   scripts/lander-routes.sh OUT [SEEDS] [PLANTS]    e.g. scripts/lander-routes.sh /tmp/lander "1 2 3"
 #
-# TEACHER="--algo ppo" (say) trains every plant's teacher with those flags instead (on
-# gym:LunarLanderContinuous-v3 `--algo ppo` runs the zoo's PPO preset).
+# TEACHER="--algo rpo --total-timesteps 1000000" (say) trains every plant's teacher with those
+# flags instead.
 #
 # Writes OUT/<plant>/{teacher,viper}-s<S>/ and appends one line per figure to OUT/results.tsv:
 # plant, route, seed, leaves, mean return, share ≥ 200, wall seconds, and `uptime`'s 1-minute
@@ -42,7 +43,6 @@ timed() { # dir command...: runs the command, prints its wall seconds
 for plant in $plants; do
   case ${TEACHER:+set}:$plant in
     set:*) read -r -a teacher <<<"$TEACHER" ;;
-    *Continuous*) teacher=(--algo rpo --total-timesteps 1000000) ;;
     *) teacher=(--algo ppo) ;;
   esac
   dir=$out/${plant#gym:}

@@ -395,7 +395,7 @@ pub struct TrainArgs {
     #[arg(long, value_name = "DIR|TREE", help_heading = "Distillation (--algo viper)")]
     pub teacher: Option<PathBuf>,
     /// The algorithm of a teacher trained first [default: ppo on discrete actions, rpo (1 M
-    /// steps) on a box].
+    /// steps) on a box, but ppo (the zoo's) on gym:LunarLanderContinuous-v3].
     #[arg(long, value_parser = ["ppo", "rpo"], help_heading = "Distillation (--algo viper)")]
     pub teacher_algo: Option<String>,
     /// How visited states are weighted: viper (resampled by the teacher's Q-gap proxy) or dagger.

@@ -168,13 +168,17 @@ impl DistillConfig {
         }
     }
 
-    /// [`DistillConfig::new`] with the teacher that learns the plant best at CleanRL's
-    /// settings: PPO (`ppo.py`) on discrete actions, RPO on a box (`ppo_continuous_action.py`
-    /// reaches −984 on Pendulum-v1 in 1 M steps where RPO reaches −152; docs/paper.md).
+    /// [`DistillConfig::new`] with the teacher that learns the plant best: PPO (`ppo.py`) on
+    /// discrete actions; on a box RPO (`ppo_continuous_action.py` reaches −984 on Pendulum-v1 in
+    /// 1 M steps where RPO reaches −152; docs/paper.md), unless the plant's PPO has a tuned
+    /// preset ([`crate::algo::baselines::plant_tune`]: the zoo's PPO on
+    /// gym:LunarLanderContinuous-v3, median 259.4 against RPO's 207.4, whose 32-leaf students
+    /// score 192.7 against 170.9; docs/results.md, "Zoo teachers").
     pub fn for_actions(env_id: &str, actions: &ActionSpace<Vec<f32>>) -> Self {
+        use crate::algo::baselines::{Variant, plant_tune};
         let mut c = Self::new(env_id);
-        if matches!(actions, ActionSpace::Box { .. }) {
-            c.teacher_algo = crate::algo::baselines::Variant::Rpo;
+        if matches!(actions, ActionSpace::Box { .. }) && plant_tune(env_id, Variant::Ppo).is_none() {
+            c.teacher_algo = Variant::Rpo;
         }
         c
     }

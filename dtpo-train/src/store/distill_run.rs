@@ -5,8 +5,9 @@
 //!
 //! The teacher is an RPO/PPO run directory ([`crate::store::baseline_run`]): the one given
 //! (`--teacher DIR`), or `DIR/teacher`, trained by [`run_to_end_or_stop`] first with CleanRL's
-//! defaults for the plant (`ppo.py` on discrete actions, RPO for 1 M steps on a box), itself
-//! checkpointed and resumed like any baseline run. Or it is a tree (`--teacher TREE.json`, or a
+//! defaults for the plant (`ppo.py` on discrete actions, RPO for 1 M steps on a box) and its
+//! tuned preset (the zoo's PPO on the landers), or the zoo's PPO ([`start_with_preset`],
+//! `--teacher-preset zoo`), itself checkpointed and resumed like any baseline run. Or it is a tree (`--teacher TREE.json`, or a
 //! run directory holding a `tree.json` and no neural checkpoint) on a plant with discrete
 //! actions: the tree improved by rollouts ([`RolloutTeacher`]). Its bytes are copied into the run
 //! as [`TEACHER_TREE`] before the first iteration, so a resumed run reads the same teacher

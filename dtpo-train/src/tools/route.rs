@@ -132,8 +132,9 @@ pub const TABLE: &[Row] = &[
         route: Route::VIPER_REFINE,
         leaves: 16,
         iterations: None,
-        teacher_preset: BaselinePreset::Script,
-        measured: "-80.7, seeds 1-3",
+        // The zoo's PPO teaches better trees than ppo.py's (-80.7 on seeds 1-3 with it).
+        teacher_preset: BaselinePreset::Zoo,
+        measured: "-77.4, seeds 1-5",
     },
     Row {
         env: "MountainCar-v0",
@@ -170,8 +171,9 @@ pub const TABLE: &[Row] = &[
 pub const FALLBACK: Route = Route::DTPO_REFINE;
 
 /// The route of a bridged plant (`gym:…`): distillation alone, the route best through the
-/// bridge (docs/results.md, "LunarLander by distillation": medians 155.0 and 170.9 with 32 leaves
-/// against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and gym:LunarLanderContinuous-v3). No
+/// bridge (docs/results.md, "LunarLander by distillation" and "Zoo teachers": medians 155.0 and
+/// 192.7 with 32 leaves against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and
+/// gym:LunarLanderContinuous-v3, the zoo's PPO teaching both). No
 /// refinement: through the bridge each of its evaluations is hundreds of episodes stepped in
 /// Python, 100 trees took 10–17 minutes, and at that budget it did not help on every plant.
 pub const BRIDGE_FALLBACK: Route = Route::VIPER;
@@ -245,7 +247,11 @@ mod tests {
         assert_eq!((p.route, p.leaves), (Route::VIPER_REFINE, Some(4)));
         let p = auto("Pendulum-v1");
         assert_eq!((p.route, p.leaves, p.budget), (Route::DTPO_REFINE, Some(32), 4000));
-        assert_eq!(auto("Acrobot-v1").route, Route::VIPER_REFINE);
+        let p = auto("Acrobot-v1");
+        assert_eq!((p.route, p.leaves), (Route::VIPER_REFINE, Some(16)));
+        // Its teacher: the zoo's PPO (measured better there than ppo.py's).
+        assert_eq!(p.teacher_preset, Some(BaselinePreset::Zoo));
+        assert_eq!(auto("CartPole-v1").teacher_preset, Some(BaselinePreset::Script));
         let p = auto("MountainCar-v0");
         assert_eq!(
             (p.route, p.leaves, p.iterations),

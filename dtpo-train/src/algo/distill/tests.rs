@@ -155,3 +155,18 @@ fn a_checkpoint_for_another_plant_or_with_bad_sizes_is_an_error() {
     let e = Distiller::from_checkpoint(cp, EnvPlant::boxed(CartPole::default())).unwrap_err();
     assert!(e.to_string().contains("sizes"), "{e}");
 }
+
+#[test]
+fn a_box_plant_is_taught_by_rpo_unless_its_ppo_has_a_tuned_preset() {
+    use crate::algo::baselines::Variant;
+    let bx = ActionSpace::Box {
+        low: vec![-1.0; 2],
+        high: vec![1.0; 2],
+    };
+    let algo = |id: &str, a: &ActionSpace<Vec<f32>>| DistillConfig::for_actions(id, a).teacher_algo;
+    assert_eq!(algo("Pendulum-v1", &bx), Variant::Rpo);
+    assert_eq!(algo("MountainCarContinuous-v0", &bx), Variant::Rpo);
+    // The zoo's PPO on the continuous lander (measured better than RPO as a teacher).
+    assert_eq!(algo("gym:LunarLanderContinuous-v3", &bx), Variant::Ppo);
+    assert_eq!(algo("CartPole-v1", &ActionSpace::Discrete(2)), Variant::Ppo);
+}
