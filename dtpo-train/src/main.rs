@@ -198,6 +198,9 @@ fn train(mut args: TrainArgs) -> Result<()> {
         args.max_leaf_nodes = args.max_leaf_nodes.or(plan.leaves);
         args.max_iterations = args.max_iterations.or(plan.iterations);
         args.teacher_preset = args.teacher_preset.or(plan.teacher_preset);
+        if plan.route.train == Train::Viper {
+            args.eval_episodes = args.eval_episodes.or(plan.selection_episodes);
+        }
         let mut record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
         if let Some(r) = &mut record.rollout {
             r.iterations = args.rollout_iterations.unwrap_or(r.iterations);

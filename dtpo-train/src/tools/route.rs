@@ -112,6 +112,9 @@ pub struct Row {
     pub iterations: Option<usize>,
     /// The hyperparameters of the teacher a distillation route trains first.
     pub teacher_preset: BaselinePreset,
+    /// The distillation's selection episodes, where the route uses more than its default 20
+    /// (`None`: the default).
+    pub selection_episodes: Option<usize>,
     /// Its figure in docs/results.md: median held-out return over the seeds.
     pub measured: &'static str,
 }
@@ -125,6 +128,7 @@ pub const TABLE: &[Row] = &[
         leaves: 4,
         iterations: None,
         teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "500.0, seeds 1-5",
     },
     Row {
@@ -132,9 +136,12 @@ pub const TABLE: &[Row] = &[
         route: Route::VIPER_REFINE,
         leaves: 16,
         iterations: None,
-        // The zoo's PPO teaches better trees than ppo.py's (-80.7 on seeds 1-3 with it).
+        // The zoo's PPO teaches better trees than ppo.py's (-80.7 on seeds 1-3 with it), and
+        // 100 selection episodes pick better iterates than 20 (-77.4 with 20; over seeds 1-10
+        // a mean of -75.6 against -77.3, but on seeds 6-10 alone medians -78.0 and -78.2).
         teacher_preset: BaselinePreset::Zoo,
-        measured: "-77.4, seeds 1-5",
+        selection_episodes: Some(100),
+        measured: "-73.4, seeds 1-5",
     },
     Row {
         env: "MountainCar-v0",
@@ -144,6 +151,7 @@ pub const TABLE: &[Row] = &[
         leaves: 8,
         iterations: Some(200),
         teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "-99.4, seeds 1-5",
     },
     Row {
@@ -152,6 +160,7 @@ pub const TABLE: &[Row] = &[
         leaves: 16,
         iterations: None,
         teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "98.8, seeds 1-5",
     },
     Row {
@@ -160,6 +169,7 @@ pub const TABLE: &[Row] = &[
         leaves: 32,
         iterations: None,
         teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "-149.4, seeds 1-5",
     },
 ];
@@ -191,6 +201,9 @@ pub struct Plan {
     /// The teacher's hyperparameters, unless `--teacher-preset` says otherwise (`None`: the
     /// script's).
     pub teacher_preset: Option<BaselinePreset>,
+    /// The distillation's selection episodes, unless `--eval-episodes` says otherwise (`None`:
+    /// its default).
+    pub selection_episodes: Option<usize>,
     /// Trees the refinement may evaluate (when the route refines).
     pub budget: usize,
 }
@@ -221,6 +234,7 @@ pub fn auto(env_id: &str) -> Plan {
             leaves: Some(r.leaves),
             iterations: r.iterations,
             teacher_preset: Some(r.teacher_preset),
+            selection_episodes: r.selection_episodes,
             budget: REFINE_BUDGET,
         },
         None => Plan {
@@ -232,6 +246,7 @@ pub fn auto(env_id: &str) -> Plan {
             leaves: bridged_leaves(env_id),
             iterations: None,
             teacher_preset: None,
+            selection_episodes: None,
             budget: REFINE_BUDGET,
         },
     }
@@ -249,9 +264,17 @@ mod tests {
         assert_eq!((p.route, p.leaves, p.budget), (Route::DTPO_REFINE, Some(32), 4000));
         let p = auto("Acrobot-v1");
         assert_eq!((p.route, p.leaves), (Route::VIPER_REFINE, Some(16)));
-        // Its teacher: the zoo's PPO (measured better there than ppo.py's).
-        assert_eq!(p.teacher_preset, Some(BaselinePreset::Zoo));
-        assert_eq!(auto("CartPole-v1").teacher_preset, Some(BaselinePreset::Script));
+        // Its teacher: the zoo's PPO (measured better there than ppo.py's), its selection on
+        // 100 episodes; the other rows keep the script's teacher and the default selection.
+        assert_eq!(
+            (p.teacher_preset, p.selection_episodes),
+            (Some(BaselinePreset::Zoo), Some(100))
+        );
+        let p = auto("CartPole-v1");
+        assert_eq!(
+            (p.teacher_preset, p.selection_episodes),
+            (Some(BaselinePreset::Script), None)
+        );
         let p = auto("MountainCar-v0");
         assert_eq!(
             (p.route, p.leaves, p.iterations),
@@ -271,6 +294,7 @@ mod tests {
                 leaves: None,
                 iterations: None,
                 teacher_preset: None,
+                selection_episodes: None,
                 budget: REFINE_BUDGET
             }
         );
