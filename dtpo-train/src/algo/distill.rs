@@ -173,7 +173,7 @@ impl DistillConfig {
     /// 1 M steps where RPO reaches −152; docs/paper.md), unless the plant's PPO has a tuned
     /// preset ([`crate::algo::baselines::plant_tune`]: the zoo's PPO on
     /// gym:LunarLanderContinuous-v3, median 259.4 against RPO's 207.4, whose 32-leaf students
-    /// score 192.7 against 170.9; docs/results.md, "Zoo teachers").
+    /// score 192.7 against 170.9; docs/results.md, "Zoo teachers on the continuous lander").
     pub fn for_actions(env_id: &str, actions: &ActionSpace<Vec<f32>>) -> Self {
         use crate::algo::baselines::{Variant, plant_tune};
         let mut c = Self::new(env_id);

@@ -411,7 +411,8 @@ impl BaselineConfig {
 /// where the script's defaults stand: PPO on the two bridged landers, with the zoo's settings
 /// ([`zoo_tune`]): on `gym:LunarLander-v3` `ppo.py`'s defaults hover (−67.2 after 500 k steps,
 /// seed 1; docs/results.md, "CleanRL through the bridge"), and on `gym:LunarLanderContinuous-v3`
-/// the zoo's PPO teaches better trees than RPO (docs/results.md, "Zoo teachers").
+/// the zoo's PPO teaches better trees than RPO (docs/results.md, "Zoo teachers on the
+/// continuous lander").
 pub fn plant_tune(id: &str, variant: Variant) -> Option<fn(&mut BaselineConfig)> {
     match (crate::sim::gym::gym_id(id)?, variant) {
         ("LunarLander-v3" | "LunarLanderContinuous-v3", Variant::Ppo) => zoo_tune(id, variant),
