@@ -97,5 +97,61 @@ fn configurations_the_plant_cannot_run_are_refused() {
         out_dir.to_str().unwrap(),
     ]);
     refused(&out, &["unknown environment \"Nope-v0\""]);
+    let out = dtpo_train(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--env",
+        "CartPole-v1",
+        "--teacher-preset",
+        "zoo",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    refused(
+        &out,
+        &["--teacher-preset zoo", "no rl-baselines3-zoo settings", "CartPole-v1"],
+    );
     assert!(!out_dir.exists(), "a refused run leaves nothing behind");
+}
+
+#[test]
+fn a_box_plant_runs_several_environments_without_cleanrls_normalization_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("off");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["train", "--quiet", "--evaluation-rollouts", "3"];
+        args.extend_from_slice(extra);
+        let out = dtpo_train(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let summary = run(&[
+        "--algo",
+        "ppo",
+        "--num-envs",
+        "2",
+        "--normalize",
+        "off",
+        "--num-steps",
+        "256",
+        "--num-minibatches",
+        "4",
+        "--total-timesteps",
+        "1024",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(summary["iterations"], 2);
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+    assert_eq!(
+        (config["normalize"].as_str(), config["num_envs"].as_u64()),
+        (Some("off"), Some(2))
+    );
+    let path = dir.join(CHECKPOINT);
+    let cp = dtpo_train::store::baseline_run::decode_checkpoint(&std::fs::read(&path).unwrap(), &path).unwrap();
+    assert!(cp.shared.is_none() && cp.envs.iter().all(|e| e.normalizers.is_none()));
+    let again = run(&["--resume", dir.to_str().unwrap()]);
+    assert_eq!(again["mean_return"], summary["mean_return"]);
 }
