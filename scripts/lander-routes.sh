@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # LunarLander by distillation through the gymnasium bridge (docs/results.md, "LunarLander by
-# distillation (issue 19)"). Per plant and seed: the teacher (`train --algo ppo` on
-# gym:LunarLander-v3, which runs the SB3 zoo's PPO preset there; `--algo rpo --total-timesteps
-# 1000000` on gym:LunarLanderContinuous-v3: the teacher `train --algo viper` trains first in
-# DIR/teacher, run here on its own so that its seconds are its own), then the 32-leaf distillation
+# distillation (issue 19)" and "Zoo teachers (issue 19)"). Per plant and seed: the teacher
+# (`train --algo ppo`, which runs the SB3 zoo's PPO preset on both landers: the teacher `train
+# --algo viper` trains first in DIR/teacher, run here on its own so that its seconds are its
+# own; the first table's continuous rows had `--algo rpo --total-timesteps 1000000`, TEACHER
+# below), then the 32-leaf distillation
 # of it (`train --algo viper --teacher`), then, with POLISH=B, the tree refined (`polish
 # --thresholds --budget B --episodes ${POLISH_EPISODES:-50}`). Every figure is the deterministic
 # policy over the 1000 held-out episodes of the seed (the run's final evaluation, the start states
@@ -13,8 +14,12 @@
 #
 #   scripts/lander-routes.sh OUT [SEEDS] [PLANTS]    e.g. scripts/lander-routes.sh /tmp/lander "1 2 3"
 #
+# TEACHER="--algo rpo --total-timesteps 1000000" (say) trains every plant's teacher with those
+# flags instead.
+#
 # Writes OUT/<plant>/{teacher,viper}-s<S>/ and appends one line per figure to OUT/results.tsv:
-# plant, route, seed, leaves, mean return, share ≥ 200, wall seconds.
+# plant, route, seed, leaves, mean return, share ≥ 200, wall seconds, and `uptime`'s 1-minute
+# load average when the step ended.
 set -euo pipefail
 out=${1:?usage: lander-routes.sh OUT [SEEDS] [PLANTS]}
 seeds=${2:-1 2 3}
@@ -27,7 +32,8 @@ score() { # returns.json (a summary.json or an `eval` output) -> "mean<TAB>share
 print("%.1f\t%.1f" % (d["mean_return"], 100 * sum(x >= 200 for x in r) / len(r)))' "$1"
 }
 record() { # plant route seed leaves returns.json seconds
-  printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$1" "$2" "$3" "$4" "$(score "$5")" "$6" | tee -a "$out/results.tsv"
+  local load; load=$(cut -d' ' -f1 /proc/loadavg)
+  printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$1" "$2" "$3" "$4" "$(score "$5")" "$6" "$load" | tee -a "$out/results.tsv"
 }
 timed() { # dir command...: runs the command, prints its wall seconds
   local t0; t0=$(date +%s.%N)
@@ -35,8 +41,8 @@ timed() { # dir command...: runs the command, prints its wall seconds
   python3 -c "import time; print(round(time.time() - $t0, 1))"
 }
 for plant in $plants; do
-  case $plant in
-    *Continuous*) teacher=(--algo rpo --total-timesteps 1000000) ;;
+  case ${TEACHER:+set}:$plant in
+    set:*) read -r -a teacher <<<"$TEACHER" ;;
     *) teacher=(--algo ppo) ;;
   esac
   dir=$out/${plant#gym:}

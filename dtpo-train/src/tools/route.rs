@@ -11,6 +11,7 @@
 //! is registered, and the fallback is the table's most frequent route. [`crate::tools::routes`]
 //! runs a route in one run directory.
 
+use crate::algo::baselines::BaselinePreset;
 use crate::sim::registry;
 
 /// A route's training stage.
@@ -109,6 +110,11 @@ pub struct Row {
     pub leaves: usize,
     /// DTPO's iterations, where the route needs fewer than the preset's (`None`: the preset's).
     pub iterations: Option<usize>,
+    /// The hyperparameters of the teacher a distillation route trains first.
+    pub teacher_preset: BaselinePreset,
+    /// The distillation's selection episodes, where the route uses more than its default 20
+    /// (`None`: the default).
+    pub selection_episodes: Option<usize>,
     /// Its figure in docs/results.md: median held-out return over the seeds.
     pub measured: &'static str,
 }
@@ -121,6 +127,8 @@ pub const TABLE: &[Row] = &[
         route: Route::VIPER_REFINE,
         leaves: 4,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "500.0, seeds 1-5",
     },
     Row {
@@ -128,7 +136,12 @@ pub const TABLE: &[Row] = &[
         route: Route::VIPER_REFINE,
         leaves: 16,
         iterations: None,
-        measured: "-80.7, seeds 1-3",
+        // The zoo's PPO teaches better trees than ppo.py's (-80.7 on seeds 1-3 with it), and
+        // 100 selection episodes pick better iterates than 20 (-77.4 with 20; over seeds 1-10
+        // a mean of -75.6 against -77.3, but on seeds 6-10 alone medians -78.0 and -78.2).
+        teacher_preset: BaselinePreset::Zoo,
+        selection_episodes: Some(100),
+        measured: "-73.4, seeds 1-5",
     },
     Row {
         env: "MountainCar-v0",
@@ -137,6 +150,8 @@ pub const TABLE: &[Row] = &[
         route: Route::DTPO_REFINE_ROLLOUT,
         leaves: 8,
         iterations: Some(200),
+        teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "-99.4, seeds 1-5",
     },
     Row {
@@ -144,6 +159,8 @@ pub const TABLE: &[Row] = &[
         route: Route::DTPO_REFINE,
         leaves: 16,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "98.8, seeds 1-5",
     },
     Row {
@@ -151,6 +168,8 @@ pub const TABLE: &[Row] = &[
         route: Route::DTPO_REFINE,
         leaves: 32,
         iterations: None,
+        teacher_preset: BaselinePreset::Script,
+        selection_episodes: None,
         measured: "-149.4, seeds 1-5",
     },
 ];
@@ -162,8 +181,9 @@ pub const TABLE: &[Row] = &[
 pub const FALLBACK: Route = Route::DTPO_REFINE;
 
 /// The route of a bridged plant (`gym:…`): distillation alone, the route best through the
-/// bridge (docs/results.md, "LunarLander by distillation": medians 155.0 and 170.9 with 32 leaves
-/// against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and gym:LunarLanderContinuous-v3). No
+/// bridge (docs/results.md, "LunarLander by distillation" and "Zoo teachers": medians 155.0 and
+/// 192.7 with 32 leaves against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and
+/// gym:LunarLanderContinuous-v3, the zoo's PPO teaching both). No
 /// refinement: through the bridge each of its evaluations is hundreds of episodes stepped in
 /// Python, 100 trees took 10–17 minutes, and at that budget it did not help on every plant.
 pub const BRIDGE_FALLBACK: Route = Route::VIPER;
@@ -178,6 +198,12 @@ pub struct Plan {
     pub leaves: Option<usize>,
     /// DTPO's iterations, unless `--max-iterations` says otherwise (`None`: the preset's).
     pub iterations: Option<usize>,
+    /// The teacher's hyperparameters, unless `--teacher-preset` says otherwise (`None`: the
+    /// script's).
+    pub teacher_preset: Option<BaselinePreset>,
+    /// The distillation's selection episodes, unless `--eval-episodes` says otherwise (`None`:
+    /// its default).
+    pub selection_episodes: Option<usize>,
     /// Trees the refinement may evaluate (when the route refines).
     pub budget: usize,
 }
@@ -207,6 +233,8 @@ pub fn auto(env_id: &str) -> Plan {
             route: r.route,
             leaves: Some(r.leaves),
             iterations: r.iterations,
+            teacher_preset: Some(r.teacher_preset),
+            selection_episodes: r.selection_episodes,
             budget: REFINE_BUDGET,
         },
         None => Plan {
@@ -217,6 +245,8 @@ pub fn auto(env_id: &str) -> Plan {
             },
             leaves: bridged_leaves(env_id),
             iterations: None,
+            teacher_preset: None,
+            selection_episodes: None,
             budget: REFINE_BUDGET,
         },
     }
@@ -232,7 +262,19 @@ mod tests {
         assert_eq!((p.route, p.leaves), (Route::VIPER_REFINE, Some(4)));
         let p = auto("Pendulum-v1");
         assert_eq!((p.route, p.leaves, p.budget), (Route::DTPO_REFINE, Some(32), 4000));
-        assert_eq!(auto("Acrobot-v1").route, Route::VIPER_REFINE);
+        let p = auto("Acrobot-v1");
+        assert_eq!((p.route, p.leaves), (Route::VIPER_REFINE, Some(16)));
+        // Its teacher: the zoo's PPO (measured better there than ppo.py's), its selection on
+        // 100 episodes; the other rows keep the script's teacher and the default selection.
+        assert_eq!(
+            (p.teacher_preset, p.selection_episodes),
+            (Some(BaselinePreset::Zoo), Some(100))
+        );
+        let p = auto("CartPole-v1");
+        assert_eq!(
+            (p.teacher_preset, p.selection_episodes),
+            (Some(BaselinePreset::Script), None)
+        );
         let p = auto("MountainCar-v0");
         assert_eq!(
             (p.route, p.leaves, p.iterations),
@@ -251,6 +293,8 @@ mod tests {
                 route: FALLBACK,
                 leaves: None,
                 iterations: None,
+                teacher_preset: None,
+                selection_episodes: None,
                 budget: REFINE_BUDGET
             }
         );
