@@ -203,6 +203,7 @@ fn train(mut args: TrainArgs) -> Result<()> {
         args.teacher_preset = args.teacher_preset.or(plan.teacher_preset);
         if plan.route.train == Train::Viper {
             args.eval_episodes = args.eval_episodes.or(plan.selection_episodes);
+            args.simulation_steps = args.simulation_steps.or(plan.steps_per_iteration);
         }
         let mut record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
         if let Some(r) = &mut record.rollout {

@@ -182,7 +182,7 @@ pub const FALLBACK: Route = Route::DTPO_REFINE;
 
 /// The route of a bridged plant (`gym:…`): distillation alone, the route best through the
 /// bridge (docs/results.md, "LunarLander by distillation" and "Zoo teachers": medians 155.0 and
-/// 192.7 with 32 leaves against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and
+/// 210.5 with 32 leaves (the latter with `bridged_distillation`'s settings) against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and
 /// gym:LunarLanderContinuous-v3, the zoo's PPO teaching both). No
 /// refinement: through the bridge each of its evaluations is hundreds of episodes stepped in
 /// Python, 100 trees took 10–17 minutes, and at that budget it did not help on every plant.
@@ -204,8 +204,24 @@ pub struct Plan {
     /// The distillation's selection episodes, unless `--eval-episodes` says otherwise (`None`:
     /// its default).
     pub selection_episodes: Option<usize>,
+    /// The distillation's steps per DAgger iteration, unless `--simulation-steps` says
+    /// otherwise (`None`: its default, 10 000).
+    pub steps_per_iteration: Option<usize>,
     /// Trees the refinement may evaluate (when the route refines).
     pub budget: usize,
+}
+
+/// The distillation settings of a bridged plant's route that measured better than the
+/// defaults, as (steps per DAgger iteration, selection episodes): on
+/// gym:LunarLanderContinuous-v3, 40 000 steps and 100 episodes (docs/results.md, "Zoo
+/// teachers": median 210.5 on seeds 1-3 against the defaults' 192.7, and 198.9, 231.4 on the
+/// fresh seeds 4-5 against 188.6, 231.9; the sixth variant tried, so the margin on seeds 1-3
+/// is optimistic). `(None, None)` elsewhere.
+fn bridged_distillation(env_id: &str) -> (Option<usize>, Option<usize>) {
+    match crate::sim::gym::gym_id(env_id) {
+        Some("LunarLanderContinuous-v3") => (Some(40_000), Some(100)),
+        _ => (None, None),
+    }
 }
 
 /// The table's row for `env_id`: only the registered native ids have one. A bridged id
@@ -235,20 +251,25 @@ pub fn auto(env_id: &str) -> Plan {
             iterations: r.iterations,
             teacher_preset: Some(r.teacher_preset),
             selection_episodes: r.selection_episodes,
+            steps_per_iteration: None,
             budget: REFINE_BUDGET,
         },
-        None => Plan {
-            route: if crate::sim::gym::gym_id(env_id).is_some() {
-                BRIDGE_FALLBACK
-            } else {
-                FALLBACK
-            },
-            leaves: bridged_leaves(env_id),
-            iterations: None,
-            teacher_preset: None,
-            selection_episodes: None,
-            budget: REFINE_BUDGET,
-        },
+        None => {
+            let (steps_per_iteration, selection_episodes) = bridged_distillation(env_id);
+            Plan {
+                route: if crate::sim::gym::gym_id(env_id).is_some() {
+                    BRIDGE_FALLBACK
+                } else {
+                    FALLBACK
+                },
+                leaves: bridged_leaves(env_id),
+                iterations: None,
+                teacher_preset: None,
+                selection_episodes,
+                steps_per_iteration,
+                budget: REFINE_BUDGET,
+            }
+        }
     }
 }
 
@@ -295,9 +316,16 @@ mod tests {
                 iterations: None,
                 teacher_preset: None,
                 selection_episodes: None,
+                steps_per_iteration: None,
                 budget: REFINE_BUDGET
             }
         );
+        // The continuous lander's distillation: 40 000 steps per iteration, 100 selection
+        // episodes (measured better); the discrete one keeps the defaults.
+        let p = auto("gym:LunarLanderContinuous-v3");
+        assert_eq!((p.steps_per_iteration, p.selection_episodes), (Some(40_000), Some(100)));
+        let p = auto("gym:LunarLander-v3");
+        assert_eq!((p.steps_per_iteration, p.selection_episodes), (None, None));
     }
 
     #[test]
