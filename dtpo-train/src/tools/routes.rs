@@ -45,7 +45,7 @@ pub fn refine_tree(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: 
         rounds,
         budget,
     };
-    let (r, ..) = refine_file(tree, &tree.display().to_string(), out, &search, 1000)?;
+    let r = refine_file(tree, &tree.display().to_string(), out, &search, 1000)?;
     println!(
         "{}",
         tuned_line(
@@ -73,45 +73,65 @@ pub(crate) struct Search {
 }
 
 /// Refines the tree in `tree` (recorded as `source`) and writes it to `out` with the held-out
-/// evaluation on `final_episodes` final start states; returns the report and the refined policy.
+/// evaluation on `final_episodes` final start states; returns the report.
 pub(crate) fn refine_file(
     tree: &Path,
     source: &str,
     out: &Path,
     search: &Search,
     final_episodes: usize,
-) -> Result<(RefineReport, Policy, LoadedTree)> {
+) -> Result<RefineReport> {
     let TuneInput { loaded, lock: _lock } = tune_input(tree, out)?;
-    let &Search {
-        episodes,
-        seed,
-        rounds,
-        budget,
-    } = search;
     let options = RefineOptions {
-        episodes,
-        budget,
-        rounds,
+        episodes: search.episodes,
+        budget: search.budget,
+        rounds: search.rounds,
         leaves: true,
         final_episodes,
     };
-    let (refined, r) = refine(loaded.plant.as_ref(), &loaded.policy, loaded.encoding, seed, &options)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
-    let note = json!({
+    let (refined, r) = refine(
+        loaded.plant.as_ref(),
+        &loaded.policy,
+        loaded.encoding,
+        search.seed,
+        &options,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", tree.display()))?;
+    write_refined(out, &loaded, &refined, source, search, &r, final_episodes, None)?;
+    Ok(r)
+}
+
+/// Writes the refined tree `refined` of `source` to `out` as a tree.json: the search's figures
+/// under `"refine"` (with `rounds_run` where the caller counts them), the held-out return of
+/// `report` on `final_episodes` final start states as its `final_evaluation`.
+#[allow(clippy::too_many_arguments)]
+fn write_refined(
+    out: &Path,
+    source_tree: &LoadedTree,
+    refined: &Policy,
+    source: &str,
+    search: &Search,
+    report: &RefineReport,
+    final_episodes: usize,
+    rounds_run: Option<usize>,
+) -> Result<()> {
+    let mut note = json!({
         "source": source,
-        "search_episodes": episodes, "search_seed": seed, "rounds": rounds, "budget": budget,
-        "search_return_before": r.search_before, "search_return_after": r.search_after,
-        "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
+        "search_episodes": search.episodes, "search_seed": search.seed, "rounds": search.rounds, "budget": search.budget,
+        "search_return_before": report.search_before, "search_return_after": report.search_after,
+        "threshold_moves": report.threshold_moves, "leaf_moves": report.leaf_moves, "evaluations": report.evaluations,
     });
+    if let Some(rounds) = rounds_run {
+        note["rounds_run"] = json!(rounds);
+    }
     let eval = FinalEvaluation {
         episodes: final_episodes,
-        seed,
-        mean_return: r.final_after,
-        sem_return: r.final_sem_after,
+        seed: search.seed,
+        mean_return: report.final_after,
+        sem_return: report.final_sem_after,
     };
     // The per-node sample counts were of the old thresholds.
-    write_tuned(out, &loaded, &refined, &[], ("refine", note), eval)?;
-    Ok((r, refined, loaded))
+    write_tuned(out, source_tree, refined, &[], ("refine", note), eval)
 }
 
 /// `dtpo-train train --algo viper`: a new distillation in `out` (with `teacher`, or a PPO
@@ -475,33 +495,8 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
     let finals = final_start_states(plant, seed, trained.episodes);
     let eval = crate::sim::failure::catch_plant_failure(|| evaluate(plant, &r.policy, encoding, &finals, 0.99))
         .map_err(anyhow::Error::new)?;
-    let note = json!({
-        "source": TRAINED_TREE,
-        "search_episodes": search.episodes, "search_seed": seed, "rounds": search.rounds, "budget": search.budget,
-        "search_return_before": r.before, "search_return_after": r.after,
-        "threshold_moves": r.threshold_moves, "leaf_moves": r.leaf_moves, "evaluations": r.evaluations,
-        "rounds_run": r.rounds,
-    });
     let rounds_run = r.rounds;
-    let final_eval = FinalEvaluation {
-        episodes: trained.episodes,
-        seed,
-        mean_return: eval.mean_return(),
-        sem_return: eval.sem_return(),
-    };
-    // The per-node sample counts were of the old thresholds.
-    write_tuned(&tree, &loaded, &r.policy, &[], ("refine", note), final_eval)?;
-    let policy = &r.policy;
-    let summary = RunSummary {
-        mean_return: eval.mean_return(),
-        sem_return: eval.sem_return(),
-        unpolished_mean_return: Some(trained.mean_return),
-        returns: eval.returns.clone(),
-        wall_seconds: trained.wall_seconds + clock.elapsed().as_secs_f64(),
-        leaves: Some(policy.tree().n_leaves()),
-        ..trained.clone()
-    };
-    let r = RefineReport {
+    let report = RefineReport {
         search_before: r.before,
         search_after: r.after,
         final_before: trained.mean_return,
@@ -511,6 +506,26 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
         leaf_moves: r.leaf_moves,
         evaluations: r.evaluations,
     };
+    write_refined(
+        &tree,
+        &loaded,
+        &r.policy,
+        TRAINED_TREE,
+        &search,
+        &report,
+        trained.episodes,
+        Some(rounds_run),
+    )?;
+    let summary = RunSummary {
+        mean_return: eval.mean_return(),
+        sem_return: eval.sem_return(),
+        unpolished_mean_return: Some(trained.mean_return),
+        returns: eval.returns.clone(),
+        wall_seconds: trained.wall_seconds + clock.elapsed().as_secs_f64(),
+        leaves: Some(r.policy.tree().n_leaves()),
+        ..trained.clone()
+    };
+    let r = report;
     summary.write(dir)?;
     Ok(json!({
         "tree": tree, "route": route.name(), "trained_tree": trained_tree,
