@@ -83,7 +83,7 @@ pub fn set_default_workers(workers: usize) {
 
 /// The worker processes of a bridge started without [`GymOptions`]: [`set_default_workers`]'s,
 /// else `$DTPO_BRIDGE_WORKERS`, else 1: on the shared 2-core machine of
-/// docs/measurements/2026-12-21-2core-x86-64/bridge-workers.md two workers stepped LunarLander
+/// docs/measurements/2026-12-21-2core-amd-epyc/bridge-workers.md two workers stepped LunarLander
 /// 45–51 % faster when a core was free and no faster when other sessions took it, and were
 /// always slower on CartPole (a step as cheap as a message), so the default stays the single
 /// process of before.
