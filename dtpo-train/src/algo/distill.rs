@@ -28,7 +28,6 @@ use crate::algo::dtpo::StoredTree;
 use crate::error::Error;
 use crate::learn::cart::{CartParams, CartWorkspace};
 use crate::learn::convert::to_tree;
-use crate::learn::mlp::MlpScratch;
 use crate::rng::{Stream, stream};
 use crate::sim::plant::{Plant, PlantState};
 use crate::sim::policy::Policy;
@@ -72,8 +71,6 @@ impl<F: FnMut(&[f32], &mut [f32])> Teacher for F {
 pub struct BaselineTeacher<'a> {
     trainer: &'a BaselineTrainer,
     scratch: PolicyScratch,
-    mlp: MlpScratch,
-    logits: Vec<f32>,
 }
 
 impl<'a> BaselineTeacher<'a> {
@@ -82,8 +79,6 @@ impl<'a> BaselineTeacher<'a> {
         BaselineTeacher {
             trainer,
             scratch: PolicyScratch::default(),
-            mlp: MlpScratch::new(),
-            logits: Vec::new(),
         }
     }
 }
@@ -97,11 +92,11 @@ impl Teacher for BaselineTeacher<'_> {
         if !matches!(self.trainer.plant().action_space(), ActionSpace::Discrete(_)) {
             return 1.0;
         }
-        let agent = self.trainer.agent();
-        self.logits.resize(agent.head().actor_outputs(), 0.0);
-        agent.actor_outputs(obs, &mut self.logits, &mut self.mlp);
-        let max = self.logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let min = self.logits.iter().copied().fold(f32::INFINITY, f32::min);
+        // The logits of what the networks see: the observation normalized as the run does
+        // (the zoo's Acrobot teacher normalizes; the raw observation gave another state's gap).
+        let logits = self.trainer.actor_outputs(obs, &mut self.scratch);
+        let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let min = logits.iter().copied().fold(f32::INFINITY, f32::min);
         let gap = f64::from(max) - f64::from(min);
         if gap.is_finite() { gap.max(0.0) } else { 0.0 }
     }

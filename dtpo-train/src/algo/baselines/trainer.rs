@@ -379,12 +379,10 @@ impl BaselineTrainer {
         self.target_return
     }
 
-    /// The deterministic action for a raw observation, into `action` (the plant's action
-    /// width), on the observation normalized with the current (frozen) statistics where the run
-    /// normalizes ([`BaselineTrainer::obs_normalizer`]), else on the raw one. Box: the actor mean,
-    /// clipped to the box as ClipAction would. Discrete: the most probable action (`argmax` of
-    /// the logits), as `[i as f32]`.
-    pub fn deterministic_action(&self, raw_obs: &[f32], action: &mut [f32], scratch: &mut PolicyScratch) {
+    /// The actor's outputs (a box's means before clipping, or the categorical logits) for the
+    /// raw observation `raw_obs`, which is first normalized as the run normalizes what its
+    /// networks see (statistics frozen): what [`Self::deterministic_action`] acts on.
+    pub fn actor_outputs<'s>(&self, raw_obs: &[f32], scratch: &'s mut PolicyScratch) -> &'s [f32] {
         let PolicyScratch { mlp, obs, out } = scratch;
         out.resize(self.agent.head().actor_outputs(), 0.0);
         let seen: &[f32] = match self.obs_normalizer() {
@@ -396,6 +394,16 @@ impl BaselineTrainer {
             None => raw_obs,
         };
         self.agent.actor_outputs(seen, out, mlp);
+        out
+    }
+
+    /// The deterministic action for a raw observation, into `action` (the plant's action
+    /// width), on the observation normalized with the current (frozen) statistics where the run
+    /// normalizes ([`BaselineTrainer::obs_normalizer`]), else on the raw one. Box: the actor mean,
+    /// clipped to the box as ClipAction would. Discrete: the most probable action (`argmax` of
+    /// the logits), as `[i as f32]`.
+    pub fn deterministic_action(&self, raw_obs: &[f32], action: &mut [f32], scratch: &mut PolicyScratch) {
+        let out = self.actor_outputs(raw_obs, scratch);
         match &self.action_box {
             Some((low, high)) => clip_action(out, low, high, action),
             None => action[0] = categorical::argmax(out) as f32,

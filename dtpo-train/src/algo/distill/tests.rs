@@ -170,3 +170,44 @@ fn a_box_plant_is_taught_by_rpo_unless_its_ppo_has_a_tuned_preset() {
     assert_eq!(algo("gym:LunarLanderContinuous-v3", &bx), Variant::Ppo);
     assert_eq!(algo("CartPole-v1", &ActionSpace::Discrete(2)), Variant::Ppo);
 }
+
+/// A teacher that normalizes its observations weighs a state by the logit gap at what its
+/// networks see there, the normalized observation, as it acts on it.
+#[test]
+fn a_normalizing_teachers_weight_is_its_logit_gap_at_the_normalized_observation() {
+    use crate::algo::baselines::config::{BaselineConfig, BaselinePreset, Normalize, Variant};
+    let mut c = BaselineConfig::for_id_preset(
+        Variant::Ppo,
+        "Acrobot-v1",
+        &ActionSpace::Discrete(3),
+        BaselinePreset::Zoo,
+    )
+    .unwrap();
+    assert_eq!(c.normalize, Normalize::Shared);
+    c.num_envs = 2;
+    c.num_steps = 64;
+    c.total_timesteps = 2 * 2 * 64;
+    let mut trainer = BaselineTrainer::new(c).unwrap();
+    while trainer.step().is_some() {}
+    let norm = trainer.obs_normalizer().expect("the zoo's Acrobot normalizes");
+    let raw = [0.9f32, 0.4, -0.3, 0.95, 2.0, -4.0];
+    let mut seen = [0.0f32; 6];
+    norm.apply(&raw, &mut seen);
+    assert!(
+        raw.iter().zip(&seen).any(|(r, s)| (r - s).abs() > 1e-3),
+        "statistics moved"
+    );
+    let gap = |x: &[f32]| {
+        let mut logits = [0.0f32; 3];
+        trainer
+            .agent()
+            .actor_outputs(x, &mut logits, &mut crate::learn::mlp::MlpScratch::new());
+        let (max, min) = logits
+            .iter()
+            .fold((f32::NEG_INFINITY, f32::INFINITY), |(a, b), &l| (a.max(l), b.min(l)));
+        f64::from(max) - f64::from(min)
+    };
+    let w = BaselineTeacher::new(&trainer).weight(&raw);
+    assert_eq!(w.to_bits(), gap(&seen).to_bits());
+    assert_ne!(w.to_bits(), gap(&raw).to_bits());
+}
