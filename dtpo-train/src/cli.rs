@@ -155,6 +155,10 @@ pub struct PolishArgs {
     /// With --thresholds: at most this many candidate trees evaluated.
     #[arg(long, default_value_t = 4000, requires = "thresholds")]
     pub budget: usize,
+    /// With --thresholds: judge each candidate first on this many of the --episodes; only one
+    /// strictly better there than the current tree runs the rest [default: all, no screening].
+    #[arg(long, value_name = "K", requires = "thresholds")]
+    pub screen: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -420,6 +424,23 @@ pub struct TrainArgs {
     /// [default: 4000].
     #[arg(long, help_heading = "Refinement (--route dtpo+refine, viper+refine)")]
     pub budget: Option<usize>,
+    /// The refinement stage: its selection episodes (start states of the run's seed that the
+    /// final evaluation never sees) [default: 200].
+    #[arg(
+        long,
+        value_name = "N",
+        help_heading = "Refinement (--route dtpo+refine, viper+refine)"
+    )]
+    pub refine_episodes: Option<usize>,
+    /// The refinement stage: judge each candidate first on the first K of its episodes, and run
+    /// the rest only for one better there than the current tree [default: the route's, else no
+    /// screening].
+    #[arg(
+        long,
+        value_name = "K",
+        help_heading = "Refinement (--route dtpo+refine, viper+refine)"
+    )]
+    pub refine_screen: Option<usize>,
     /// The rollout stage of `--route dtpo+refine+rollout`: DAgger iterations [default: 15].
     #[arg(long, help_heading = "Rollout stage (--route dtpo+refine+rollout)")]
     pub rollout_iterations: Option<usize>,
@@ -562,7 +583,7 @@ const VIPER_FLAGS: &[&str] = &[
     "total_timesteps",
 ];
 /// Flags of the refinement stage.
-const REFINE_FLAGS: &[&str] = &["budget"];
+const REFINE_FLAGS: &[&str] = &["budget", "refine_episodes", "refine_screen"];
 /// Flags of the rollout stage.
 const ROLLOUT_FLAGS: &[&str] = &["rollout_iterations", "rollout_steps"];
 
@@ -653,13 +674,13 @@ impl TrainArgs {
                     r.name()
                 );
             }
-            if self
+            if let Some((_, long)) = self
                 .given
                 .iter()
-                .any(|(id, _)| REFINE_FLAGS.contains(&id.as_str()) || ROLLOUT_FLAGS.contains(&id.as_str()))
+                .find(|(id, _)| REFINE_FLAGS.contains(&id.as_str()) || ROLLOUT_FLAGS.contains(&id.as_str()))
             {
                 bail!(
-                    "--budget configures a route's refinement stage; --algo {algo_name} runs no refinement (use --route dtpo+refine or viper+refine)"
+                    "--{long} configures a route's refinement or rollout stage; --algo {algo_name} runs neither (use --route dtpo+refine, viper+refine or dtpo+refine+rollout)"
                 );
             }
             return Ok(Plan::Algo(algo));
@@ -674,6 +695,8 @@ impl TrainArgs {
                     selection_episodes: None,
                     steps_per_iteration: None,
                     budget: route::REFINE_BUDGET,
+                    refine_episodes: None,
+                    screen: None,
                 },
                 format!("--route {}", r.name()),
             ),
@@ -686,6 +709,8 @@ impl TrainArgs {
                     selection_episodes: None,
                     steps_per_iteration: None,
                     budget: route::REFINE_BUDGET,
+                    refine_episodes: None,
+                    screen: None,
                 },
                 "the route --preset implies; --route dtpo+refine adds the refinement".to_owned(),
             ),
@@ -700,6 +725,17 @@ impl TrainArgs {
         }
         if let Some(b) = self.budget {
             plan.budget = b;
+        }
+        plan.refine_episodes = self.refine_episodes.or(plan.refine_episodes);
+        plan.screen = self.refine_screen.or(plan.screen);
+        let episodes = plan.refine_episodes.unwrap_or(dtpo_train::config::POLISH_EPISODES);
+        if episodes == 0 {
+            bail!("--refine-episodes must be at least 1");
+        }
+        if let Some(k) = plan.screen.filter(|&k| k == 0 || k >= episodes) {
+            bail!(
+                "--refine-screen {k} must be at least 1 and below the refinement's {episodes} selection episodes (--refine-episodes)"
+            );
         }
         Ok(Plan::Route(plan))
     }

@@ -70,7 +70,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Check(a) => commands::check(&a.tree, a.frac_bits, a.episodes, a.seed),
         Command::Sweep(a) => run_sweep(&a),
         Command::Polish(a) if a.thresholds => {
-            routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget)
+            routes::refine_tree(&a.tree, &a.out, a.episodes, a.seed, a.rounds, a.budget, a.screen)
         }
         Command::Polish(a) => commands::polish(&a.tree, &a.out, a.episodes, a.seed, a.rounds),
         Command::Report(a) => match a.table {
@@ -205,7 +205,10 @@ fn train(mut args: TrainArgs) -> Result<()> {
             args.eval_episodes = args.eval_episodes.or(plan.selection_episodes);
             args.simulation_steps = args.simulation_steps.or(plan.steps_per_iteration);
         }
-        let mut record = routes::RouteRecord::new(plan.route, routes::RefineStage::with_budget(plan.budget));
+        let mut refine = routes::RefineStage::with_budget(plan.budget);
+        refine.episodes = plan.refine_episodes.unwrap_or(refine.episodes);
+        refine.screen = plan.screen;
+        let mut record = routes::RouteRecord::new(plan.route, refine);
         if let Some(r) = &mut record.rollout {
             r.iterations = args.rollout_iterations.unwrap_or(r.iterations);
             r.steps_per_iteration = args.rollout_steps.unwrap_or(r.steps_per_iteration);

@@ -239,7 +239,89 @@ fn a_flag_no_stage_of_the_route_reads_is_refused_naming_it_and_the_route() {
         &train(&["--algo", "dtpo-c", "--budget", "10"]),
         &["--budget", "--algo dtpo-c"],
     );
+    refused(
+        &train(&["--algo", "dtpo-c", "--refine-screen", "10"]),
+        &["--refine-screen", "--algo dtpo-c"],
+    );
+    // A screen must leave episodes to run after it.
+    refused(
+        &train(&[
+            "--route",
+            "dtpo+refine",
+            "--refine-episodes",
+            "6",
+            "--refine-screen",
+            "6",
+        ]),
+        &["--refine-screen 6", "below", "6 selection episodes"],
+    );
+    refused(
+        &train(&["--route", "dtpo+refine", "--refine-screen", "0"]),
+        &["--refine-screen 0", "at least 1"],
+    );
     assert!(!Path::new(out).exists(), "nothing written");
+}
+
+/// A screened refinement (`--refine-episodes 6 --refine-screen 2`): recorded in config.json and
+/// in the refined tree's note, never worse on its episodes, deterministic, and resumed from
+/// inside the refinement to the same final tree.
+#[test]
+fn a_screened_refinement_is_recorded_deterministic_and_resumes_to_the_same_tree() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |dir: &Path| {
+        ok(&dtpo_train(&[
+            "train",
+            "--env",
+            "MountainCarContinuous-v0",
+            "--route",
+            "dtpo+refine",
+            "--max-iterations",
+            "2",
+            "--simulation-steps",
+            "2000",
+            "--eval-interval",
+            "1",
+            "--eval-episodes",
+            "3",
+            "--evaluation-rollouts",
+            "20",
+            "--polish-episodes",
+            "0",
+            "--budget",
+            "40",
+            "--refine-episodes",
+            "6",
+            "--refine-screen",
+            "2",
+            "--seed",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+            "--quiet",
+        ]))
+    };
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    run(&a);
+    let config = json(&a.join("config.json"));
+    assert_eq!(config["route"]["refine"]["episodes"], 6);
+    assert_eq!(config["route"]["refine"]["screen"], 2);
+    let note = json(&a.join("tree.json"))["training"]["refine"].clone();
+    assert_eq!(
+        (note["search_episodes"].clone(), note["screen_episodes"].clone()),
+        (6.into(), 2.into())
+    );
+    assert!(
+        note["search_return_after"].as_f64() >= note["search_return_before"].as_f64(),
+        "{note}"
+    );
+    run(&b);
+    let want = final_tree(&a);
+    assert_eq!(final_tree(&b), want, "same seed, same screened refinement");
+    // Stopped in the refinement: the trained tree kept, no final summary yet.
+    std::fs::copy(b.join("tree-trained.json"), b.join("tree.json")).unwrap();
+    std::fs::remove_file(b.join("summary.json")).unwrap();
+    ok(&dtpo_train(&["train", "--resume", b.to_str().unwrap(), "--quiet"]));
+    assert_eq!(final_tree(&b), want);
 }
 
 /// MountainCarContinuous-v0 with a 2-leaf tree and a refinement of at most 400 trees: several

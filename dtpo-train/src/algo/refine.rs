@@ -24,7 +24,7 @@ use crate::error::Error;
 use crate::rng::Stream;
 use crate::sim::plant::{Plant, PlantState};
 use crate::sim::policy::{Policy, tree_input};
-use crate::sim::rollout::{evaluate, evaluate_with, final_start_states, start_states};
+use crate::sim::rollout::{evaluate, evaluate_with, final_start_states, mean, start_states};
 use dtpo_core::fixed::FixedPoint;
 use dtpo_core::tree::{LeafKind, Node, OwnedTree, argmax};
 use serde::{Deserialize, Serialize};
@@ -42,6 +42,10 @@ pub struct RefineOptions {
     pub leaves: bool,
     /// Episodes of the held-out final evaluation.
     pub final_episodes: usize,
+    /// Screen each candidate on the first this many selection episodes: only one strictly
+    /// better there than the current tree runs the rest (and is kept only if strictly better on
+    /// all of them). `None` (or a count not below `episodes`) judges every candidate on all.
+    pub screen: Option<usize>,
 }
 
 impl Default for RefineOptions {
@@ -52,7 +56,16 @@ impl Default for RefineOptions {
             rounds: 8,
             leaves: true,
             final_episodes: 1000,
+            screen: None,
         }
+    }
+}
+
+impl RefineOptions {
+    /// The screened head in effect on `n` selection episodes: `screen` when it is at least 1
+    /// and below `n`, else none.
+    pub fn screen_on(&self, n: usize) -> Option<usize> {
+        self.screen.filter(|&k| k > 0 && k < n)
     }
 }
 
@@ -75,6 +88,8 @@ pub struct RefineReport {
     pub leaf_moves: usize,
     /// Trees evaluated (the given one included).
     pub evaluations: usize,
+    /// The screened head's episodes, when the search screened its candidates.
+    pub screen: Option<usize>,
 }
 
 /// What [`refine_on`] returns: the refined policy, its score and the search's counts.
@@ -120,6 +135,7 @@ pub fn refine(
             threshold_moves: r.threshold_moves,
             leaf_moves: r.leaf_moves,
             evaluations: r.evaluations,
+            screen: options.screen_on(options.episodes),
         };
         Ok((r.policy, report))
     })
@@ -216,6 +232,11 @@ pub fn refine_from(
         Ok(policy.with_tree(t))
     };
     let score = |p: &Policy| evaluate(plant, p, encoding, search, 0.99).mean_return();
+    // Screening splits the start states into a head, which every candidate runs, and a tail,
+    // which only a candidate better on the head runs; the full score is the mean of the
+    // concatenated returns, so it is bit for bit the unscreened score of the same tree.
+    let screen = options.screen_on(search.len());
+    let head_score = |p: &Policy, k: usize| mean(&evaluate(plant, p, encoding, &search[..k], 0.99).returns);
     let start = match from {
         Some(state) => {
             if state.nodes.len() != tree.nodes().len() || state.params.len() != tree.params().len() {
@@ -250,6 +271,12 @@ pub fn refine_from(
     let mut nodes = start.nodes.clone();
     let mut params = start.params.clone();
     let mut current = build(&nodes, &params)?;
+    // The current tree's mean on the screened head (recomputed on a resume: a pure function of
+    // the tree, so the search goes on as it would have).
+    let mut best_head = match screen {
+        Some(k) => head_score(&current, k),
+        None => f64::NAN,
+    };
     let splits: Vec<usize> = (0..nodes.len())
         .filter(|&i| matches!(nodes[i], Node::Split { .. }))
         .collect();
@@ -264,10 +291,27 @@ pub fn refine_from(
                 return Ok(SearchEnd::Stopped(round_start));
             }
             let candidate = build(&$cand_nodes, &$cand_params)?;
-            let s = score(&candidate);
             evaluations += 1;
-            if s > best {
+            let kept = match screen {
+                None => {
+                    let s = score(&candidate);
+                    (s > best).then_some((s, f64::NAN))
+                }
+                Some(k) => {
+                    let mut returns = evaluate(plant, &candidate, encoding, &search[..k], 0.99).returns;
+                    let head = mean(&returns);
+                    if head > best_head {
+                        returns.extend(evaluate(plant, &candidate, encoding, &search[k..], 0.99).returns);
+                        let s = mean(&returns);
+                        (s > best).then_some((s, head))
+                    } else {
+                        None
+                    }
+                }
+            };
+            if let Some((s, head)) = kept {
                 best = s;
+                best_head = head;
                 current = candidate;
                 true
             } else {

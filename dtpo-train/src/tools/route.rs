@@ -209,6 +209,11 @@ pub struct Plan {
     pub steps_per_iteration: Option<usize>,
     /// Trees the refinement may evaluate (when the route refines).
     pub budget: usize,
+    /// The refinement's selection episodes (when the route refines; `None`: its default).
+    pub refine_episodes: Option<usize>,
+    /// The refinement's screen: a candidate runs all its selection episodes only when it beats
+    /// the current tree on this many (`None`: every candidate runs all).
+    pub screen: Option<usize>,
 }
 
 /// The distillation settings of a bridged plant's route that measured better than the
@@ -253,6 +258,8 @@ pub fn auto(env_id: &str) -> Plan {
             selection_episodes: r.selection_episodes,
             steps_per_iteration: None,
             budget: REFINE_BUDGET,
+            refine_episodes: None,
+            screen: None,
         },
         None => {
             let (steps_per_iteration, selection_episodes) = bridged_distillation(env_id);
@@ -268,6 +275,8 @@ pub fn auto(env_id: &str) -> Plan {
                 selection_episodes,
                 steps_per_iteration,
                 budget: REFINE_BUDGET,
+                refine_episodes: None,
+                screen: None,
             }
         }
     }
@@ -317,7 +326,9 @@ mod tests {
                 teacher_preset: None,
                 selection_episodes: None,
                 steps_per_iteration: None,
-                budget: REFINE_BUDGET
+                budget: REFINE_BUDGET,
+                refine_episodes: None,
+                screen: None,
             }
         );
         // The continuous lander's distillation: 40 000 steps per iteration, 100 selection

@@ -38,14 +38,25 @@ use std::path::{Path, PathBuf};
 /// `dtpo-train polish --thresholds`: coordinate search over the thresholds and the leaves on
 /// the selection start states of `seed`, at most `budget` trees evaluated; writes the tree with
 /// the held-out evaluation (1000 final start states of `seed`) beside the search's figures.
-pub fn refine_tree(tree: &Path, out: &Path, episodes: usize, seed: u64, rounds: usize, budget: usize) -> Result<()> {
+pub fn refine_tree(
+    tree: &Path,
+    out: &Path,
+    episodes: usize,
+    seed: u64,
+    rounds: usize,
+    budget: usize,
+    screen: Option<usize>,
+) -> Result<()> {
+    if let Some(k) = screen.filter(|&k| k == 0 || k >= episodes) {
+        anyhow::bail!("--screen {k} must be at least 1 and below the search's {episodes} episodes (--episodes)");
+    }
     let search = Search {
         episodes,
         seed,
         rounds,
         budget,
     };
-    let r = refine_file(tree, &tree.display().to_string(), out, &search, 1000)?;
+    let r = refine_file(tree, &tree.display().to_string(), out, &search, 1000, screen)?;
     println!(
         "{}",
         tuned_line(
@@ -80,6 +91,7 @@ pub(crate) fn refine_file(
     out: &Path,
     search: &Search,
     final_episodes: usize,
+    screen: Option<usize>,
 ) -> Result<RefineReport> {
     let TuneInput { loaded, lock: _lock } = tune_input(tree, out)?;
     let options = RefineOptions {
@@ -88,6 +100,7 @@ pub(crate) fn refine_file(
         rounds: search.rounds,
         leaves: true,
         final_episodes,
+        screen,
     };
     let (refined, r) = refine(
         loaded.plant.as_ref(),
@@ -123,6 +136,9 @@ fn write_refined(
     });
     if let Some(rounds) = rounds_run {
         note["rounds_run"] = json!(rounds);
+    }
+    if let Some(k) = report.screen {
+        note["screen_episodes"] = json!(k);
     }
     let eval = FinalEvaluation {
         episodes: final_episodes,
@@ -286,6 +302,12 @@ pub struct RefineStage {
     pub episodes: usize,
     /// Rounds over every coordinate.
     pub rounds: usize,
+    /// Screened head: a candidate runs all `episodes` only when it beats the current tree on
+    /// the first `screen` (absent in the config.json of runs from before screening: none).
+    /// Not in the refinement checkpoint, whose format predates it: a resumed stage reads it
+    /// from config.json, as it reads the other settings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub screen: Option<usize>,
 }
 
 impl RefineStage {
@@ -295,6 +317,7 @@ impl RefineStage {
             budget,
             episodes: crate::config::POLISH_EPISODES,
             rounds: crate::config::POLISH_ROUNDS,
+            screen: None,
         }
     }
 }
@@ -450,6 +473,7 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
         rounds: search.rounds,
         leaves: true,
         final_episodes: trained.episodes,
+        screen: stage.screen,
     };
     let mut write_error = None;
     let mut after_round = |state: &SearchState| {
@@ -505,6 +529,7 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
         threshold_moves: r.threshold_moves,
         leaf_moves: r.leaf_moves,
         evaluations: r.evaluations,
+        screen: options.screen_on(options.episodes),
     };
     write_refined(
         &tree,

@@ -46,6 +46,7 @@ fn options(budget: usize) -> RefineOptions {
         rounds: 3,
         leaves: true,
         final_episodes: 5,
+        screen: None,
     }
 }
 
@@ -61,6 +62,7 @@ proptest! {
         values in proptest::collection::vec(0.0f32..1.0, 8),
         seed in 0u64..1000,
         discrete in any::<bool>(),
+        screen in proptest::option::of(1usize..4),
     ) {
         let (plant, policy): (Box<dyn Plant>, Policy) = if discrete {
             let plant = EnvPlant::boxed(CartPole::default());
@@ -77,7 +79,7 @@ proptest! {
             (plant, Policy::Continuous { tree, low: vec![-2.0], high: vec![2.0] })
         };
         let search = start_states(plant.as_ref(), seed, Stream::Selection, 3);
-        let r = refine_on(plant.as_ref(), &policy, None, &search, &options(40)).unwrap();
+        let r = refine_on(plant.as_ref(), &policy, None, &search, &RefineOptions { screen, ..options(40) }).unwrap();
         let given = evaluate(plant.as_ref(), &policy, None, &search, 0.99).mean_return();
         let refined = evaluate(plant.as_ref(), &r.policy, None, &search, 0.99).mean_return();
         prop_assert_eq!(r.before.to_bits(), given.to_bits());
@@ -111,6 +113,7 @@ fn refinement_is_deterministic_and_reports_the_held_out_return_apart() {
         rounds: 4,
         leaves: true,
         final_episodes: 20,
+        screen: None,
     };
     let (a, ra) = refine(&plant, &policy, None, 3, &opts).unwrap();
     let (b, rb) = refine(&plant, &policy, None, 3, &opts).unwrap();
@@ -192,9 +195,13 @@ proptest! {
     /// A search stopped anywhere and resumed from the state of its last finished round ends in
     /// the tree, score and counts of a search that never stopped.
     #[test]
-    fn a_stopped_refinement_resumes_to_the_tree_of_an_unstopped_one(stop_after in 0usize..160, budget in 20usize..120) {
+    fn a_stopped_refinement_resumes_to_the_tree_of_an_unstopped_one(
+        stop_after in 0usize..160,
+        budget in 20usize..120,
+        screen in proptest::option::of(1usize..4),
+    ) {
         let (plant, policy) = leaning_cartpole();
-        let opts = RefineOptions { episodes: 4, budget, rounds: 4, leaves: true, final_episodes: 1 };
+        let opts = RefineOptions { episodes: 4, budget, rounds: 4, leaves: true, final_episodes: 1, screen };
         let search = start_states(&plant, 5, Stream::Selection, 4);
         let whole = refine_on(&plant, &policy, None, &search, &opts).unwrap();
         let (end, seen) = stopped_search(&plant, &policy, &search, &opts, None, stop_after);
@@ -233,6 +240,7 @@ fn a_finished_state_is_not_searched_again_and_a_foreign_one_is_refused() {
         rounds: 4,
         leaves: true,
         final_episodes: 1,
+        screen: None,
     };
     let search = start_states(&plant, 5, Stream::Selection, 4);
     let (end, seen) = stopped_search(&plant, &policy, &search, &opts, None, usize::MAX);
@@ -264,4 +272,35 @@ fn a_finished_state_is_not_searched_again_and_a_foreign_one_is_refused() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("does not fit a tree"), "{e}");
+}
+
+#[test]
+fn screening_never_scores_a_tree_differently_and_is_off_for_a_head_of_every_episode() {
+    let (plant, policy) = leaning_cartpole();
+    let search = start_states(&plant, 5, Stream::Selection, 6);
+    let opts = |screen| RefineOptions {
+        episodes: 6,
+        budget: 300,
+        rounds: 4,
+        leaves: true,
+        final_episodes: 1,
+        screen,
+    };
+    let plain = refine_on(&plant, &policy, None, &search, &opts(None)).unwrap();
+    // A head as long as the selection set is no screening at all.
+    assert_eq!(
+        refine_on(&plant, &policy, None, &search, &opts(Some(6))).unwrap(),
+        plain
+    );
+    assert_eq!(
+        refine_on(&plant, &policy, None, &search, &opts(Some(0))).unwrap(),
+        plain
+    );
+    let screened = refine_on(&plant, &policy, None, &search, &opts(Some(2))).unwrap();
+    assert!(screened.after > screened.before, "{screened:?}");
+    // The same start score, bit for bit: screening changes which candidates run the tail,
+    // never how a tree is scored.
+    assert_eq!(screened.before.to_bits(), plain.before.to_bits());
+    let full = evaluate(&plant, &screened.policy, None, &search, 0.99).mean_return();
+    assert_eq!(screened.after.to_bits(), full.to_bits());
 }
