@@ -689,7 +689,9 @@ impl TrainArgs {
             Some(r) => (
                 route::Plan {
                     route: r,
-                    leaves: None,
+                    // A bridged lander's trees have the 32 leaves of its preset on every
+                    // route, as on the auto one (distillation's own default is 16).
+                    leaves: route::bridged_leaves(&self.env_id),
                     iterations: None,
                     teacher_preset: None,
                     selection_episodes: None,
@@ -934,5 +936,29 @@ mod tests {
                 assert!(train.get_arguments().any(|a| a.get_id() == id), "{id}: no such flag");
             }
         }
+    }
+    fn plan_of(line: &[&str]) -> route::Plan {
+        let line = [line, &["--out", "unused"]].concat();
+        let cli = Cli::try_parse_from(line).unwrap();
+        let Command::Train(args) = cli.command else {
+            panic!("not train")
+        };
+        match args.plan().unwrap() {
+            Plan::Route(p) => p,
+            Plan::Algo(a) => panic!("{a:?}: not a route"),
+        }
+    }
+
+    #[test]
+    fn an_explicit_route_on_a_bridged_lander_keeps_its_leaf_budget() {
+        for env in ["gym:LunarLander-v3", "gym:LunarLanderContinuous-v3"] {
+            for route in ["viper", "viper+refine"] {
+                let p = plan_of(&["dtpo-train", "train", "--env", env, "--route", route]);
+                assert_eq!(p.leaves, Some(32), "{env} --route {route}");
+            }
+        }
+        // A native plant's explicit route keeps each stage's own default.
+        let p = plan_of(&["dtpo-train", "train", "--env", "CartPole-v1", "--route", "viper"]);
+        assert_eq!(p.leaves, None);
     }
 }

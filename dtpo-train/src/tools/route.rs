@@ -239,7 +239,7 @@ pub fn row(env_id: &str) -> Option<&'static Row> {
 
 /// The leaf budget the bridged preset of `env_id` gives its DTPO trees (the landers': 32), so
 /// that its distilled tree has the size its DTPO tree would have had.
-fn bridged_leaves(env_id: &str) -> Option<usize> {
+pub fn bridged_leaves(env_id: &str) -> Option<usize> {
     let tune = registry::bridged_tune(env_id)?;
     let mut c = crate::config::TrainConfig::preset(crate::config::Preset::Best, crate::config::Algo::Dtpo);
     tune(&mut c, crate::config::Preset::Best);
