@@ -138,10 +138,11 @@ pub const TABLE: &[Row] = &[
         iterations: None,
         // The zoo's PPO teaches better trees than ppo.py's (-80.7 on seeds 1-3 with it), and
         // 100 selection episodes pick better iterates than 20 (-77.4 with 20; over seeds 1-10
-        // a mean of -75.6 against -77.3, but on seeds 6-10 alone medians -78.0 and -78.2).
+        // a mean of -75.6 against -77.3 before the weight fix of 2026-12-25, after which
+        // seeds 6-10 give -72.0).
         teacher_preset: BaselinePreset::Zoo,
         selection_episodes: Some(100),
-        measured: "-73.4, seeds 1-5",
+        measured: "-72.1, seeds 1-5",
     },
     Row {
         env: "MountainCar-v0",
