@@ -690,15 +690,17 @@ impl TrainArgs {
                 route::Plan {
                     route: r,
                     // A bridged lander's trees have the 32 leaves of its preset on every
-                    // route, as on the auto one (distillation's own default is 16).
+                    // route, as on the auto one (distillation's own default is 16), and its
+                    // refinement the budget and screen measured there (4000 unscreened trees
+                    // through the bridge would take hours).
                     leaves: route::bridged_leaves(&self.env_id),
                     iterations: None,
                     teacher_preset: None,
                     selection_episodes: None,
                     steps_per_iteration: None,
-                    budget: route::REFINE_BUDGET,
+                    budget: route::bridged_refinement(&self.env_id).map_or(route::REFINE_BUDGET, |(b, _)| b),
                     refine_episodes: None,
-                    screen: None,
+                    screen: route::bridged_refinement(&self.env_id).map(|(_, k)| k),
                 },
                 format!("--route {}", r.name()),
             ),
@@ -729,11 +731,16 @@ impl TrainArgs {
             plan.budget = b;
         }
         plan.refine_episodes = self.refine_episodes.or(plan.refine_episodes);
-        plan.screen = self.refine_screen.or(plan.screen);
         let episodes = plan.refine_episodes.unwrap_or(dtpo_train::config::POLISH_EPISODES);
         if episodes == 0 {
             bail!("--refine-episodes must be at least 1");
         }
+        // The route's own screen applies only below the episodes asked for; a given one is
+        // checked as given.
+        plan.screen = match self.refine_screen {
+            Some(k) => Some(k),
+            None => plan.screen.filter(|&k| k < episodes),
+        };
         if let Some(k) = plan.screen.filter(|&k| k == 0 || k >= episodes) {
             bail!(
                 "--refine-screen {k} must be at least 1 and below the refinement's {episodes} selection episodes (--refine-episodes)"
@@ -957,8 +964,32 @@ mod tests {
                 assert_eq!(p.leaves, Some(32), "{env} --route {route}");
             }
         }
+        // The discrete lander's refinement: the budget and screen measured there, unless given.
+        let p = plan_of(&[
+            "dtpo-train",
+            "train",
+            "--env",
+            "gym:LunarLander-v3",
+            "--route",
+            "dtpo+refine",
+        ]);
+        assert_eq!((p.budget, p.screen), (1000, Some(50)));
+        let line = [
+            "dtpo-train",
+            "train",
+            "--env",
+            "gym:LunarLander-v3",
+            "--route",
+            "viper+refine",
+        ];
+        let p = plan_of(&[&line[..], &["--budget", "300", "--refine-screen", "20"]].concat());
+        assert_eq!((p.budget, p.screen), (300, Some(20)));
+        // Fewer episodes than the route's screen: no screening, rather than a refusal of a
+        // flag not given.
+        let p = plan_of(&[&line[..], &["--refine-episodes", "50"]].concat());
+        assert_eq!((p.refine_episodes, p.screen), (Some(50), None));
         // A native plant's explicit route keeps each stage's own default.
-        let p = plan_of(&["dtpo-train", "train", "--env", "CartPole-v1", "--route", "viper"]);
-        assert_eq!(p.leaves, None);
+        let p = plan_of(&["dtpo-train", "train", "--env", "CartPole-v1", "--route", "viper+refine"]);
+        assert_eq!((p.leaves, p.budget, p.screen), (None, route::REFINE_BUDGET, None));
     }
 }

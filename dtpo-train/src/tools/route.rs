@@ -5,7 +5,8 @@
 //! ("Refinement and distillation") to the route and leaf budget that measured best there;
 //! [`auto`] reads it, and a plant not in it gets [`FALLBACK`], the route that wins most often in
 //! the table (a unit test keeps the two in agreement), or through the bridge
-//! [`BRIDGE_FALLBACK`], the route measured best there.
+//! [`BRIDGE_FALLBACK`], the route measured best there, refined where [`bridged_refinement`]
+//! names a measured budget.
 //!
 //! The invariant: the table holds only measured rows (each names its figure), every row's plant
 //! is registered, and the fallback is the table's most frequent route. [`crate::tools::routes`]
@@ -181,13 +182,27 @@ pub const TABLE: &[Row] = &[
 /// teacher and is best on both box plants (a user's plant is more often a box than a choice).
 pub const FALLBACK: Route = Route::DTPO_REFINE;
 
-/// The route of a bridged plant (`gym:…`): distillation alone, the route best through the
-/// bridge (docs/results.md, "LunarLander by distillation" and "Zoo teachers": medians 155.0 and
-/// 210.5 with 32 leaves (the latter with `bridged_distillation`'s settings) against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and
-/// gym:LunarLanderContinuous-v3, the zoo's PPO teaching both). No
-/// refinement: through the bridge each of its evaluations is hundreds of episodes stepped in
-/// Python, 100 trees took 10–17 minutes, and at that budget it did not help on every plant.
+/// The route of a bridged plant (`gym:…`) without a [`bridged_refinement`]: distillation
+/// alone, the route best through the bridge (docs/results.md, "LunarLander by distillation" and
+/// "Zoo teachers": medians 155.0 and 210.5 with 32 leaves (the latter with
+/// `bridged_distillation`'s settings) against DTPO's −13.7 and 76.9 on gym:LunarLander-v3 and
+/// gym:LunarLanderContinuous-v3, the zoo's PPO teaching both). No refinement: through the
+/// bridge each of its evaluations is hundreds of episodes stepped in Python, and on the
+/// continuous lander 100 trees judged on 50 episodes each lost 7 points on the held-out ones.
 pub const BRIDGE_FALLBACK: Route = Route::VIPER;
+
+/// The refinement of a bridged plant that measured better than its distillation alone, as
+/// (budget, screen) on the default 200 selection episodes: on gym:LunarLander-v3, 1000 trees
+/// screened on 50 episodes (docs/results.md, "LunarLander by distillation": median 181.3 on
+/// seeds 1-3 against distillation's 155.0, better on every seed; about 14 minutes a run beside
+/// another, teacher included).
+/// `None` elsewhere: the plant gets [`BRIDGE_FALLBACK`].
+pub fn bridged_refinement(env_id: &str) -> Option<(usize, usize)> {
+    match crate::sim::gym::gym_id(env_id) {
+        Some("LunarLander-v3") => Some((1000, 50)),
+        _ => None,
+    }
+}
 
 /// What `--route auto` runs on a plant: the route, the training stage's leaf budget (`None`:
 /// the stage's own default) and the refinement's budget.
@@ -264,20 +279,21 @@ pub fn auto(env_id: &str) -> Plan {
         },
         None => {
             let (steps_per_iteration, selection_episodes) = bridged_distillation(env_id);
+            let refinement = bridged_refinement(env_id);
             Plan {
-                route: if crate::sim::gym::gym_id(env_id).is_some() {
-                    BRIDGE_FALLBACK
-                } else {
-                    FALLBACK
+                route: match (crate::sim::gym::gym_id(env_id), refinement) {
+                    (Some(_), Some(_)) => Route::VIPER_REFINE,
+                    (Some(_), None) => BRIDGE_FALLBACK,
+                    (None, _) => FALLBACK,
                 },
                 leaves: bridged_leaves(env_id),
                 iterations: None,
                 teacher_preset: None,
                 selection_episodes,
                 steps_per_iteration,
-                budget: REFINE_BUDGET,
+                budget: refinement.map_or(REFINE_BUDGET, |(budget, _)| budget),
                 refine_episodes: None,
-                screen: None,
+                screen: refinement.map(|(_, screen)| screen),
             }
         }
     }
@@ -311,9 +327,13 @@ mod tests {
             (p.route, p.leaves, p.iterations),
             (Route::DTPO_REFINE_ROLLOUT, Some(8), Some(200))
         );
-        for bridged in ["gym:LunarLander-v3", "gym:CartPole-v1"] {
+        for bridged in ["gym:LunarLanderContinuous-v3", "gym:CartPole-v1"] {
             assert_eq!(auto(bridged).route, BRIDGE_FALLBACK, "{bridged}");
+            assert_eq!((auto(bridged).budget, auto(bridged).screen), (REFINE_BUDGET, None));
         }
+        // The discrete lander refines its distilled tree: 1000 trees, screened on 50 episodes.
+        let p = auto("gym:LunarLander-v3");
+        assert_eq!((p.route, p.budget, p.screen), (Route::VIPER_REFINE, 1000, Some(50)));
         // The landers' distilled trees have the 32 leaves their DTPO trees had (as measured).
         assert_eq!(auto("gym:LunarLanderContinuous-v3").leaves, Some(32));
         assert_eq!(auto("gym:CartPole-v1").leaves, None);
