@@ -20,7 +20,13 @@ fn json(path: &Path) -> Value {
 
 /// MountainCarContinuous-v0, DTPO for 2 short iterations, then a refinement of 15 trees.
 fn chain(dir: &Path, seed: &str) -> Value {
-    ok(&dtpo_train(&[
+    chain_with(dir, seed, "15", &[])
+}
+
+/// [`chain`] with a refinement of `budget` trees and `extra` flags.
+fn chain_with(dir: &Path, seed: &str, budget: &str, extra: &[&str]) -> Value {
+    let dir = dir.to_str().unwrap();
+    let args = [
         "train",
         "--env",
         "MountainCarContinuous-v0",
@@ -39,13 +45,14 @@ fn chain(dir: &Path, seed: &str) -> Value {
         "--polish-episodes",
         "0",
         "--budget",
-        "15",
+        budget,
         "--seed",
         seed,
         "--out",
-        dir.to_str().unwrap(),
+        dir,
         "--quiet",
-    ]))
+    ];
+    ok(&dtpo_train(&[&args[..], extra].concat()))
 }
 
 /// What must not differ between two runs of the same route and seed.
@@ -268,38 +275,7 @@ fn a_flag_no_stage_of_the_route_reads_is_refused_naming_it_and_the_route() {
 #[test]
 fn a_screened_refinement_is_recorded_deterministic_and_resumes_to_the_same_tree() {
     let tmp = tempfile::tempdir().unwrap();
-    let run = |dir: &Path| {
-        ok(&dtpo_train(&[
-            "train",
-            "--env",
-            "MountainCarContinuous-v0",
-            "--route",
-            "dtpo+refine",
-            "--max-iterations",
-            "2",
-            "--simulation-steps",
-            "2000",
-            "--eval-interval",
-            "1",
-            "--eval-episodes",
-            "3",
-            "--evaluation-rollouts",
-            "20",
-            "--polish-episodes",
-            "0",
-            "--budget",
-            "40",
-            "--refine-episodes",
-            "6",
-            "--refine-screen",
-            "2",
-            "--seed",
-            "2",
-            "--out",
-            dir.to_str().unwrap(),
-            "--quiet",
-        ]))
-    };
+    let run = |dir: &Path| chain_with(dir, "2", "40", &["--refine-episodes", "6", "--refine-screen", "2"]);
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     run(&a);
     let config = json(&a.join("config.json"));
