@@ -5,6 +5,7 @@
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 use dtpo_train::algo::baselines::{BaselineConfig, BaselinePreset, Normalize, Variant};
+use dtpo_train::algo::refine::screen_fits;
 use dtpo_train::config::{Algo, ObsEncodingConfig, Preset, Selection, SigmaMode, TrainConfig};
 use dtpo_train::paper::sweep;
 use dtpo_train::sim::{gym, registry};
@@ -686,24 +687,10 @@ impl TrainArgs {
             return Ok(Plan::Algo(algo));
         }
         let (mut plan, why) = match self.route.and_then(RouteArg::route) {
-            Some(r) => (
-                route::Plan {
-                    route: r,
-                    // A bridged lander's trees have the 32 leaves of its preset on every
-                    // route, as on the auto one (distillation's own default is 16), and its
-                    // refinement the budget and screen measured there (4000 unscreened trees
-                    // through the bridge would take hours).
-                    leaves: route::bridged_leaves(&self.env_id),
-                    iterations: None,
-                    teacher_preset: None,
-                    selection_episodes: None,
-                    steps_per_iteration: None,
-                    budget: route::bridged_refinement(&self.env_id).map_or(route::REFINE_BUDGET, |(b, _)| b),
-                    refine_episodes: None,
-                    screen: route::bridged_refinement(&self.env_id).map(|(_, k)| k),
-                },
-                format!("--route {}", r.name()),
-            ),
+            // A bridged lander's trees have the 32 leaves of its preset on every route, as on
+            // the auto one (distillation's own default is 16), and its refinement the budget
+            // and screen measured there.
+            Some(r) => (route::Plan::named(r, &self.env_id), format!("--route {}", r.name())),
             None if self.preset.is_some() => (
                 route::Plan {
                     route: Route::DTPO,
@@ -739,9 +726,9 @@ impl TrainArgs {
         // checked as given.
         plan.screen = match self.refine_screen {
             Some(k) => Some(k),
-            None => plan.screen.filter(|&k| k < episodes),
+            None => plan.screen.filter(|&k| screen_fits(k, episodes)),
         };
-        if let Some(k) = plan.screen.filter(|&k| k == 0 || k >= episodes) {
+        if let Some(k) = plan.screen.filter(|&k| !screen_fits(k, episodes)) {
             bail!(
                 "--refine-screen {k} must be at least 1 and below the refinement's {episodes} selection episodes (--refine-episodes)"
             );

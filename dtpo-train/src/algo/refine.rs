@@ -61,11 +61,16 @@ impl Default for RefineOptions {
     }
 }
 
+/// A screened head of `k` episodes screens a search of `n`: at least one, and some left after it.
+pub fn screen_fits(k: usize, n: usize) -> bool {
+    k > 0 && k < n
+}
+
 impl RefineOptions {
-    /// The screened head in effect on `n` selection episodes: `screen` when it is at least 1
-    /// and below `n`, else none.
+    /// The screened head in effect on `n` selection episodes: `screen` when it
+    /// [fits](screen_fits), else none.
     pub fn screen_on(&self, n: usize) -> Option<usize> {
-        self.screen.filter(|&k| k > 0 && k < n)
+        self.screen.filter(|&k| screen_fits(k, n))
     }
 }
 

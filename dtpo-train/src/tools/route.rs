@@ -197,7 +197,7 @@ pub const BRIDGE_FALLBACK: Route = Route::VIPER;
 /// tree": median 196.5 on seeds 1-3 against 181.3 with 1000 trees and distillation's 155.0,
 /// better on every seed; 27-29 minutes a run beside another, teacher included).
 /// `None` elsewhere: the plant gets [`BRIDGE_FALLBACK`].
-pub fn bridged_refinement(env_id: &str) -> Option<(usize, usize)> {
+fn bridged_refinement(env_id: &str) -> Option<(usize, usize)> {
     match crate::sim::gym::gym_id(env_id) {
         Some("LunarLander-v3") => Some((2000, 50)),
         _ => None,
@@ -255,15 +255,35 @@ pub fn row(env_id: &str) -> Option<&'static Row> {
 
 /// The leaf budget the bridged preset of `env_id` gives its DTPO trees (the landers': 32), so
 /// that its distilled tree has the size its DTPO tree would have had.
-pub fn bridged_leaves(env_id: &str) -> Option<usize> {
+fn bridged_leaves(env_id: &str) -> Option<usize> {
     let tune = registry::bridged_tune(env_id)?;
     let mut c = crate::config::TrainConfig::preset(crate::config::Preset::Best, crate::config::Algo::Dtpo);
     tune(&mut c, crate::config::Preset::Best);
     Some(c.max_leaf_nodes)
 }
 
+impl Plan {
+    /// The plan of `route` named on `env_id`: the stages' own defaults, but a bridged plant's
+    /// leaf budget ([`bridged_leaves`]) and refinement ([`bridged_refinement`]), as its auto
+    /// route has them (4000 unscreened trees through the bridge would take hours).
+    pub fn named(route: Route, env_id: &str) -> Plan {
+        let refinement = bridged_refinement(env_id);
+        Plan {
+            route,
+            leaves: bridged_leaves(env_id),
+            iterations: None,
+            teacher_preset: None,
+            selection_episodes: None,
+            steps_per_iteration: None,
+            budget: refinement.map_or(REFINE_BUDGET, |(budget, _)| budget),
+            refine_episodes: None,
+            screen: refinement.map(|(_, screen)| screen),
+        }
+    }
+}
+
 /// The plan of `--route auto` for `env_id`: its row of [`TABLE`], else [`BRIDGE_FALLBACK`] for
-/// a bridged id, else [`FALLBACK`].
+/// a bridged id (refined where [`bridged_refinement`] says), else [`FALLBACK`].
 pub fn auto(env_id: &str) -> Plan {
     match row(env_id) {
         Some(r) => Plan {
@@ -279,21 +299,17 @@ pub fn auto(env_id: &str) -> Plan {
         },
         None => {
             let (steps_per_iteration, selection_episodes) = bridged_distillation(env_id);
-            let refinement = bridged_refinement(env_id);
+            let route = if bridged_refinement(env_id).is_some() {
+                Route::VIPER_REFINE
+            } else if crate::sim::gym::gym_id(env_id).is_some() {
+                BRIDGE_FALLBACK
+            } else {
+                FALLBACK
+            };
             Plan {
-                route: match (crate::sim::gym::gym_id(env_id), refinement) {
-                    (Some(_), Some(_)) => Route::VIPER_REFINE,
-                    (Some(_), None) => BRIDGE_FALLBACK,
-                    (None, _) => FALLBACK,
-                },
-                leaves: bridged_leaves(env_id),
-                iterations: None,
-                teacher_preset: None,
                 selection_episodes,
                 steps_per_iteration,
-                budget: refinement.map_or(REFINE_BUDGET, |(budget, _)| budget),
-                refine_episodes: None,
-                screen: refinement.map(|(_, screen)| screen),
+                ..Plan::named(route, env_id)
             }
         }
     }

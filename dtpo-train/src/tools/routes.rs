@@ -47,7 +47,7 @@ pub fn refine_tree(
     budget: usize,
     screen: Option<usize>,
 ) -> Result<()> {
-    if let Some(k) = screen.filter(|&k| k == 0 || k >= episodes) {
+    if let Some(k) = screen.filter(|&k| !crate::algo::refine::screen_fits(k, episodes)) {
         anyhow::bail!("--screen {k} must be at least 1 and below the search's {episodes} episodes (--episodes)");
     }
     let search = Search {
