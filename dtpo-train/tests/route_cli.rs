@@ -336,7 +336,7 @@ fn small_refining_chain(dir: &Path) -> Vec<String> {
 }
 
 #[test]
-fn sigint_in_the_refinement_stops_after_a_round_and_the_run_resumes_to_the_same_tree() {
+fn sigint_in_the_refinement_saves_where_it_stands_and_the_run_resumes_to_the_same_tree() {
     let root = tempfile::tempdir().unwrap();
     let (whole, stopped) = (root.path().join("whole"), root.path().join("stopped"));
     let args = small_refining_chain(&whole);
@@ -368,7 +368,8 @@ fn sigint_in_the_refinement_stops_after_a_round_and_the_run_resumes_to_the_same_
     let message = stderr(&out);
     assert_eq!(out.status.code(), Some(130), "{message}");
     assert!(
-        message.contains("stopped by SIGINT in the refinement stage after round")
+        message.contains("stopped by SIGINT in the refinement stage after ")
+            && message.contains(" of at most 400 trees (")
             && message.contains(&format!("dtpo-train train --resume {}", stopped.display())),
         "{message}"
     );

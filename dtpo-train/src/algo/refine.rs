@@ -15,10 +15,12 @@
 //! new tree visits other states. Everything runs on one thread in a fixed order: a pure function
 //! of the tree, the plant, the seed and the options.
 //!
-//! A search can stop and go on ([`refine_from`]): between two rounds its whole state is a
-//! [`SearchState`] (the tree reached, the best score, the counts; the candidates are recomputed
-//! from the tree), so a search resumed from the state of its last finished round ends in the tree
-//! it would have ended in without stopping. A stop asked for mid-round loses that round only.
+//! A search can stop and go on ([`refine_from`]): after every coordinate (a split's thresholds,
+//! a leaf) its whole state is a [`SearchState`] (the tree reached, the best score, the counts,
+//! and within a round the tree the round started from, whose visited states give the threshold
+//! candidates), so a search resumed from the last state it handed out ends in the tree it would
+//! have ended in without stopping. A stop asked for mid-coordinate loses that coordinate only
+//! (on the lander, a split's 30-odd candidates; a round there is over a thousand).
 
 use crate::error::Error;
 use crate::rng::Stream;
@@ -160,7 +162,7 @@ pub fn refine_on(
     options: &RefineOptions,
 ) -> Result<Refined, Error> {
     let hooks = SearchHooks {
-        after_round: &mut |_| Ok(()),
+        after_step: &mut |_| Ok(()),
         stop: &|| false,
     };
     match refine_from(plant, policy, encoding, search, options, None, hooks)? {
@@ -169,8 +171,8 @@ pub fn refine_on(
     }
 }
 
-/// Where a search stands between two rounds: everything the next round needs, so that
-/// [`refine_from`] resumed from it ends in the same tree as a search that never stopped.
+/// Where a search stands between two coordinates: everything the rest of the search needs, so
+/// that [`refine_from`] resumed from it ends in the same tree as a search that never stopped.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SearchState {
     /// The current tree's nodes (the given tree's shape, thresholds moved).
@@ -191,6 +193,24 @@ pub struct SearchState {
     pub evaluations: usize,
     /// The search is over: a round without an improvement, or the rounds or the budget spent.
     pub finished: bool,
+    /// The round in flight, when the state was taken between two of its coordinates (`None`
+    /// between two rounds).
+    pub round: Option<RoundCursor>,
+}
+
+/// How far the round in flight got: its coordinates are the splits in node order, then the
+/// leaves, each tried in turn against the tree the earlier ones left.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundCursor {
+    /// The nodes of the tree the round started from: the states it visits give the round's
+    /// threshold candidates.
+    pub nodes: Vec<Node>,
+    /// Its leaf parameters.
+    pub params: Vec<f32>,
+    /// Coordinates the round has finished (at least one, fewer than the round has).
+    pub coordinates_done: usize,
+    /// Whether the round kept a move so far (a round that keeps none ends the search).
+    pub improved: bool,
 }
 
 /// How [`refine_from`] ended.
@@ -198,17 +218,18 @@ pub struct SearchState {
 pub enum SearchEnd {
     /// The search is over.
     Finished(Refined),
-    /// Stopped at the caller's request; the state of the last finished round (the one given
-    /// to the last `after_round`, or the starting state), from which it can go on.
+    /// Stopped at the caller's request; the last state handed to `after_step` (or the starting
+    /// state), from which it can go on.
     Stopped(SearchState),
 }
 
 /// What a resumable search reports to its caller, and asks it.
 pub struct SearchHooks<'a> {
-    /// Called with the state after every round (the last one `finished`): where a caller
-    /// writes its checkpoint. An error ends the search with it.
-    pub after_round: &'a mut dyn FnMut(&SearchState) -> Result<(), Error>,
-    /// Asked before every evaluation: `true` stops the search (the round in flight is lost).
+    /// Called with the state after every coordinate and every round (the last state
+    /// `finished`): where a caller writes its checkpoint. An error ends the search with it.
+    pub after_step: &'a mut dyn FnMut(&SearchState) -> Result<(), Error>,
+    /// Asked before every evaluation: `true` stops the search (the coordinate in flight is
+    /// lost).
     pub stop: &'a dyn Fn() -> bool,
 }
 
@@ -242,13 +263,48 @@ pub fn refine_from(
     // concatenated returns, so it is bit for bit the unscreened score of the same tree.
     let screen = options.screen_on(search.len());
     let head_score = |p: &Policy, k: usize| mean(&evaluate(plant, p, encoding, &search[..k], 0.99).returns);
+    let splits: Vec<usize> = (0..tree.nodes().len())
+        .filter(|&i| matches!(tree.nodes()[i], Node::Split { .. }))
+        .collect();
+    // The box of a continuous policy's actions, which bounds its leaf means.
+    let bounds = match policy {
+        Policy::Continuous { low, high, .. } => Some((low.clone(), high.clone())),
+        _ => None,
+    };
+    // A round's coordinates: every split, then every leaf when the leaves are tuned and the
+    // policy's kind has a move for them.
+    let leaf_moves_exist = matches!(
+        (policy, kind),
+        (Policy::Continuous { .. }, LeafKind::Continuous { .. }) | (Policy::Discrete { .. }, LeafKind::Discrete { .. })
+    );
+    let coordinates = splits.len()
+        + if options.leaves && leaf_moves_exist {
+            tree.n_leaves()
+        } else {
+            0
+        };
     let start = match from {
         Some(state) => {
-            if state.nodes.len() != tree.nodes().len() || state.params.len() != tree.params().len() {
+            let fits = |n: &[Node], p: &[f32]| n.len() == tree.nodes().len() && p.len() == tree.params().len();
+            if !fits(&state.nodes, &state.params) {
                 return Err(Error::Checkpoint(format!(
                     "a refinement state of {} nodes and {} leaf parameters does not fit a tree of {} and {}",
                     state.nodes.len(),
                     state.params.len(),
+                    tree.nodes().len(),
+                    tree.params().len()
+                )));
+            }
+            if let Some(c) = &state.round
+                && (!fits(&c.nodes, &c.params) || c.coordinates_done == 0 || c.coordinates_done >= coordinates)
+            {
+                return Err(Error::Checkpoint(format!(
+                    "a refinement state mid-round ({} of {} coordinates done, from a tree of {} nodes and {} \
+                         leaf parameters) does not fit a tree of {} nodes and {}, whose rounds have {coordinates}",
+                    c.coordinates_done,
+                    coordinates,
+                    c.nodes.len(),
+                    c.params.len(),
                     tree.nodes().len(),
                     tree.params().len()
                 )));
@@ -267,6 +323,7 @@ pub fn refine_from(
                 leaf_moves: 0,
                 evaluations: 1,
                 finished: false,
+                round: None,
             }
         }
     };
@@ -282,10 +339,8 @@ pub fn refine_from(
         Some(k) => head_score(&current, k),
         None => f64::NAN,
     };
-    let splits: Vec<usize> = (0..nodes.len())
-        .filter(|&i| matches!(nodes[i], Node::Split { .. }))
-        .collect();
-    let mut round_start = start;
+    // The last state handed to `after_step` (or the start): what a stop returns.
+    let mut saved = start;
     // Try one candidate: keep it on a strict improvement.
     macro_rules! attempt {
         ($out:lifetime, $cand_nodes:expr, $cand_params:expr) => {{
@@ -293,7 +348,7 @@ pub fn refine_from(
                 break $out;
             }
             if (hooks.stop)() {
-                return Ok(SearchEnd::Stopped(round_start));
+                return Ok(SearchEnd::Stopped(saved));
             }
             let candidate = build(&$cand_nodes, &$cand_params)?;
             evaluations += 1;
@@ -325,43 +380,48 @@ pub fn refine_from(
         }};
     }
     // Rounds begun: a round the budget cuts short counts as run.
-    let first = round_start.rounds_done;
+    let first = saved.rounds_done;
     let mut begun = first;
     'search: for round in first..options.rounds {
-        if round_start.finished {
+        if saved.finished {
             break;
         }
         if (hooks.stop)() {
-            return Ok(SearchEnd::Stopped(round_start));
+            return Ok(SearchEnd::Stopped(saved));
         }
         begun = round + 1;
-        let mut improved = false;
-        let visited = visited_values(plant, &current, encoding, search);
-        for &i in &splits {
-            let Node::Split { feature, threshold, .. } = nodes[i] else {
-                continue;
-            };
-            for t in threshold_candidates(&visited[feature as usize], threshold) {
-                let mut cand = nodes.clone();
-                if let Node::Split { threshold: th, .. } = &mut cand[i] {
-                    *th = t;
+        // A round resumed mid-way goes on from its cursor, with the candidates of the tree it
+        // started from.
+        let (round_nodes, round_params, from_coordinate, mut improved) = match saved.round.clone() {
+            Some(c) => (c.nodes, c.params, c.coordinates_done, c.improved),
+            None => (nodes.clone(), params.clone(), 0, false),
+        };
+        let visited = if from_coordinate < splits.len() {
+            visited_values(plant, &build(&round_nodes, &round_params)?, encoding, search)
+        } else {
+            Vec::new()
+        };
+        for coordinate in from_coordinate..coordinates {
+            if let Some(&i) = splits.get(coordinate) {
+                // Always a split: moves keep the tree's shape.
+                if let Node::Split { feature, threshold, .. } = nodes[i] {
+                    for t in threshold_candidates(&visited[feature as usize], threshold) {
+                        let mut cand = nodes.clone();
+                        if let Node::Split { threshold: th, .. } = &mut cand[i] {
+                            *th = t;
+                        }
+                        if attempt!('search, cand, params) {
+                            nodes = cand;
+                            threshold_moves += 1;
+                            improved = true;
+                        }
+                    }
                 }
-                if attempt!('search, cand, params) {
-                    nodes = cand;
-                    threshold_moves += 1;
-                    improved = true;
-                }
-            }
-        }
-        'leaves: {
-            if !options.leaves {
-                break 'leaves;
-            }
-            match (&current, kind) {
-                (Policy::Continuous { low, high, .. }, LeafKind::Continuous { dim }) => {
-                    let (low, high) = (low.clone(), high.clone());
-                    let dim = dim as usize;
-                    for leaf in 0..tree.n_leaves() {
+            } else {
+                let leaf = coordinate - splits.len();
+                match (&bounds, kind) {
+                    (Some((low, high)), LeafKind::Continuous { dim }) => {
+                        let dim = dim as usize;
                         for j in 0..dim {
                             let at = 2 * dim * leaf + j;
                             let scale = (high[j] - low[j]) / 4.0;
@@ -386,10 +446,8 @@ pub fn refine_from(
                             }
                         }
                     }
-                }
-                (Policy::Discrete { .. }, LeafKind::Discrete { n_actions }) => {
-                    let k = n_actions as usize;
-                    for leaf in 0..tree.n_leaves() {
+                    (None, LeafKind::Discrete { n_actions }) => {
+                        let k = n_actions as usize;
                         for a in 0..k {
                             let probs = &params[k * leaf..k * (leaf + 1)];
                             let top = argmax(probs);
@@ -410,12 +468,33 @@ pub fn refine_from(
                             }
                         }
                     }
+                    // No leaf coordinates for a policy whose kind has no leaf moves.
+                    _ => {}
                 }
-                _ => {}
+            }
+            if coordinate + 1 < coordinates {
+                saved = SearchState {
+                    nodes: nodes.clone(),
+                    params: params.clone(),
+                    before,
+                    best,
+                    rounds_done: round,
+                    threshold_moves,
+                    leaf_moves,
+                    evaluations,
+                    finished: false,
+                    round: Some(RoundCursor {
+                        nodes: round_nodes.clone(),
+                        params: round_params.clone(),
+                        coordinates_done: coordinate + 1,
+                        improved,
+                    }),
+                };
+                (hooks.after_step)(&saved)?;
             }
         }
         let finished = !improved || round + 1 == options.rounds;
-        round_start = SearchState {
+        saved = SearchState {
             nodes: nodes.clone(),
             params: params.clone(),
             before,
@@ -425,12 +504,13 @@ pub fn refine_from(
             leaf_moves,
             evaluations,
             finished,
+            round: None,
         };
-        (hooks.after_round)(&round_start)?;
+        (hooks.after_step)(&saved)?;
     }
-    if !round_start.finished {
+    if !saved.finished {
         // The budget ended the search mid-round (or there were no rounds to run).
-        round_start = SearchState {
+        saved = SearchState {
             nodes,
             params,
             before,
@@ -440,8 +520,9 @@ pub fn refine_from(
             leaf_moves,
             evaluations,
             finished: true,
+            round: None,
         };
-        (hooks.after_round)(&round_start)?;
+        (hooks.after_step)(&saved)?;
     }
     Ok(SearchEnd::Finished(Refined {
         policy: current,
@@ -450,7 +531,7 @@ pub fn refine_from(
         threshold_moves,
         leaf_moves,
         evaluations,
-        rounds: round_start.rounds_done,
+        rounds: saved.rounds_done,
     }))
 }
 

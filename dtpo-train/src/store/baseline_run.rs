@@ -180,9 +180,9 @@ fn read_checkpoint(dir: &Path) -> Result<BaselineCheckpoint> {
 /// format, or format 4, written before the configuration had `normalize` (so CleanRL's
 /// normalization, [`crate::algo::baselines::Normalize::Script`], and no shared statistics).
 pub fn decode_checkpoint(bytes: &[u8], path: &Path) -> Result<BaselineCheckpoint> {
-    use crate::store::checkpoint_file::{FORMAT_VERSION, PREVIOUS_FORMAT, decode_body, split};
-    match split(bytes, path, &[FORMAT_VERSION, PREVIOUS_FORMAT])? {
-        (PREVIOUS_FORMAT, body) => decode_body::<legacy::CheckpointV4>(body, path).map(Into::into),
+    use crate::store::checkpoint_file::{BEFORE_NORMALIZATION, READS, decode_body, split};
+    match split(bytes, path, &READS)? {
+        (BEFORE_NORMALIZATION, body) => decode_body::<legacy::CheckpointV4>(body, path).map(Into::into),
         (_, body) => decode_body(body, path),
     }
 }

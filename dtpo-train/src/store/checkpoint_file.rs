@@ -12,13 +12,20 @@ use std::path::Path;
 /// Format of the bytes after the header. Bump it whenever a checkpointed type changes shape.
 /// (Format 1 was the headerless encoding of the first releases; 2 stored Pendulum states, 3 any
 /// plant's in tree runs, 4 any plant's in RPO/PPO runs too, 5 the RPO/PPO runs' normalization
-/// setting and shared statistics.)
-pub const FORMAT_VERSION: u16 = 5;
+/// setting and shared statistics, 6 where a refinement's round in flight stands.)
+pub const FORMAT_VERSION: u16 = 6;
 
-/// The older format [`decode`] still reads: format 4 differs from 5 only in the RPO/PPO
-/// checkpoint, which `store::baseline_run::decode_checkpoint` reads (upgrading a format-4 one);
-/// every other checkpoint's body is the same in both.
-pub const PREVIOUS_FORMAT: u16 = 4;
+/// Format 5: the refinement checkpoint had no round in flight (`tools::routes`'s reader
+/// upgrades it); every other body is format 6's.
+pub const BEFORE_MID_ROUND: u16 = 5;
+
+/// Format 4: the RPO/PPO checkpoint had no normalization setting
+/// (`store::baseline_run::decode_checkpoint` upgrades it), and the refinement checkpoint is
+/// format 5's; every other body is format 6's.
+pub const BEFORE_NORMALIZATION: u16 = 4;
+
+/// Every format [`decode`] reads, newest first.
+pub const READS: [u16; 3] = [FORMAT_VERSION, BEFORE_MID_ROUND, BEFORE_NORMALIZATION];
 
 /// The first bytes of every checkpoint this build writes.
 pub const MAGIC: &[u8; 8] = b"DTPOCKPT";
@@ -31,10 +38,11 @@ pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>> {
     Ok(out)
 }
 
-/// Decodes what [`encode`] wrote (or a format-[`PREVIOUS_FORMAT`] file, whose body reads the
-/// same for every type but the RPO/PPO checkpoint); `path` only names the file in the errors.
+/// Decodes what [`encode`] wrote (or a file of an older format in [`READS`], whose body reads
+/// the same for every type but the RPO/PPO and refinement checkpoints, which have their own
+/// readers); `path` only names the file in the errors.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T> {
-    let (_, body) = split(bytes, path, &[FORMAT_VERSION, PREVIOUS_FORMAT])?;
+    let (_, body) = split(bytes, path, &READS)?;
     decode_body(body, path)
 }
 
@@ -118,10 +126,12 @@ mod tests {
         let e = decode::<State>(&longer, path).unwrap_err().to_string();
         assert!(e.contains("corrupt checkpoint: 1 bytes after the end"), "{e}");
 
-        // The previous format reads too (its bodies are this one's but for the RPO/PPO
-        // checkpoint, which has its own reader).
-        let mut previous = bytes.clone();
-        previous[8..10].copy_from_slice(&PREVIOUS_FORMAT.to_le_bytes());
-        assert_eq!(decode::<State>(&previous, path).unwrap(), s);
+        // The older formats read too (their bodies are this one's but for the RPO/PPO and
+        // refinement checkpoints, which have their own readers).
+        for format in [BEFORE_MID_ROUND, BEFORE_NORMALIZATION] {
+            let mut previous = bytes.clone();
+            previous[8..10].copy_from_slice(&format.to_le_bytes());
+            assert_eq!(decode::<State>(&previous, path).unwrap(), s);
+        }
     }
 }

@@ -360,7 +360,7 @@ fn run_locked(
         // A signal mid-search stops the run at its last iteration's checkpoint: the refinement
         // (a pure function of the selected tree) runs again on resume.
         let hooks = SearchHooks {
-            after_round: &mut |_| Ok(()),
+            after_step: &mut |_| Ok(()),
             stop: &|| stop.reason().is_some(),
         };
         let r = match refine_from(plant, &best, None, distiller.selection(), &options, None, hooks)? {

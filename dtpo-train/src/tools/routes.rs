@@ -35,6 +35,11 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
+mod checkpoint;
+
+pub use checkpoint::REFINE_CHECKPOINT;
+use checkpoint::RefineCheckpoint;
+
 /// `dtpo-train polish --thresholds`: coordinate search over the thresholds and the leaves on
 /// the selection start states of `seed`, at most `budget` trees evaluated; writes the tree with
 /// the held-out evaluation (1000 final start states of `seed`) beside the search's figures.
@@ -196,20 +201,28 @@ pub fn distill_stage(
     Ok(summary)
 }
 
-/// The line `train` prints when a signal stops a route in its refinement stage.
-fn stopped_in_refinement(stopped: &crate::store::stop::Stopped, rounds: usize) -> String {
+/// The line `train` prints when a signal stops a route in its refinement stage at `state`.
+fn stopped_in_refinement(stopped: &crate::store::stop::Stopped, state: &SearchState, stage: &RefineStage) -> String {
     let by = match stopped.exit_code() {
         130 => " by SIGINT",
         143 => " by SIGTERM",
         _ => "",
     };
+    let (trees, budget, rounds) = (state.evaluations, stage.budget, stage.rounds);
+    let round = match &state.round {
+        Some(_) => format!("in round {} of at most {rounds}", state.rounds_done + 1),
+        None => format!("{} of at most {rounds} rounds done", state.rounds_done),
+    };
     format!(
-        "stopped{by} in the refinement stage after round {} of at most {rounds}, its checkpoint saved; \
-         continue with: dtpo-train train --resume {}",
-        stopped.iteration,
+        "stopped{by} in the refinement stage after {trees} of at most {budget} trees ({round}), its checkpoint \
+         saved; continue with: dtpo-train train --resume {}",
         stopped.dir.display()
     )
 }
+
+/// Seconds between two checkpoints a refinement writes within a round (it writes one at the
+/// end of every round, and one when stopped).
+pub const MID_ROUND_CHECKPOINT_SECONDS: f64 = 10.0;
 
 /// The refined tree of a route with a rollout stage, kept beside the final `tree.json`.
 pub const REFINED_TREE: &str = "tree-refined.json";
@@ -405,31 +418,19 @@ pub fn trained(dir: &Path) -> bool {
     dir.join(TRAINED_TREE).is_file()
 }
 
-/// The refinement stage's checkpoint in a route's directory: the search's state after its last
-/// finished round (written after every round, the last one marked finished).
-pub const REFINE_CHECKPOINT: &str = "refine-checkpoint.bin";
-
-/// What [`REFINE_CHECKPOINT`] holds: the search's settings and the tree it started from (a
-/// checkpoint of another search is refused, not resumed), and where it stands.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-struct RefineCheckpoint {
-    search: Search,
-    source_nodes: Vec<dtpo_core::tree::Node>,
-    source_params: Vec<f32>,
-    state: SearchState,
-}
-
 /// The refinement stage of a route in `dir`, once its training stage has written `tree.json`
 /// and `summary.json`: keeps them as [`TRAINED_TREE`] and [`TRAINED_SUMMARY`] (once), refines
 /// the trained tree on the selection episodes of the run's seed, and writes the final tree.json
 /// and summary.json (the refined tree's held-out return on the training stage's final start
 /// states). Returns the line `train` prints.
 ///
-/// The search writes [`REFINE_CHECKPOINT`] after every round and reads `stop` before every
-/// evaluation: a stopped stage ends with [`Stopped`](crate::store::stop::Stopped), losing at most
-/// the round in flight, and the next call goes on from the checkpoint to the tree an unstopped
-/// search ends in. A finished checkpoint is not searched again (a route resumed in a later stage
-/// refines nothing twice).
+/// The search writes [`REFINE_CHECKPOINT`] after every round, and after a coordinate when
+/// [`MID_ROUND_CHECKPOINT_SECONDS`] have passed since the last write; it reads `stop` before
+/// every evaluation. A stopped stage writes where it stands and ends with
+/// [`Stopped`](crate::store::stop::Stopped), losing at most the coordinate in flight (a killed
+/// one loses at most that much more), and the next call goes on from the checkpoint to the tree
+/// an unstopped search ends in. A finished checkpoint is not searched again (a route resumed in
+/// a later stage refines nothing twice).
 pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFlag) -> Result<serde_json::Value> {
     let clock = std::time::Instant::now();
     let (tree, trained_tree) = (dir.join(TREE), dir.join(TRAINED_TREE));
@@ -452,9 +453,8 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
     let (plant, seed, encoding) = (loaded.plant.as_ref(), trained.seed, loaded.encoding);
     let source = loaded.policy.tree();
     let checkpoint_path = dir.join(REFINE_CHECKPOINT);
-    let from = match std::fs::read(&checkpoint_path) {
-        Ok(bytes) => {
-            let c: RefineCheckpoint = crate::store::checkpoint_file::decode(&bytes, &checkpoint_path)?;
+    let from = match checkpoint::read(&checkpoint_path)? {
+        Some(c) => {
             if c.search != search || c.source_nodes != source.nodes() || c.source_params != source.params() {
                 anyhow::bail!(
                     "{}: the checkpoint of another refinement (its settings or its trained tree differ from \
@@ -464,8 +464,7 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
             }
             Some(c.state)
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-        Err(e) => return Err(e).with_context(|| format!("{}", checkpoint_path.display())),
+        None => None,
     };
     let options = RefineOptions {
         episodes: search.episodes,
@@ -475,25 +474,34 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
         final_episodes: trained.episodes,
         screen: stage.screen,
     };
-    let mut write_error = None;
-    let mut after_round = |state: &SearchState| {
+    let save = |state: &SearchState| {
         let c = RefineCheckpoint {
             search,
             source_nodes: source.nodes().to_vec(),
             source_params: source.params().to_vec(),
             state: state.clone(),
         };
-        let written = crate::store::checkpoint_file::encode(&c).and_then(|bytes| {
-            write_atomic(&checkpoint_path, &bytes).with_context(|| format!("{}", checkpoint_path.display()))
-        });
-        written.map_err(|e| {
+        checkpoint::write(&checkpoint_path, &c)
+    };
+    let mut write_error = None;
+    let mut last_write = std::time::Instant::now();
+    let mut after_step = |state: &SearchState| {
+        // Every round's end; within a round, a coordinate on a slow plant (the lander's take
+        // tens of seconds) but not each of a native plant's (milliseconds), which would spend
+        // more time syncing files than searching.
+        let due = last_write.elapsed().as_secs_f64() >= MID_ROUND_CHECKPOINT_SECONDS;
+        if state.round.is_some() && !due {
+            return Ok(());
+        }
+        last_write = std::time::Instant::now();
+        save(state).map_err(|e| {
             let message = format!("{e:#}");
             write_error = Some(e);
             crate::error::Error::Checkpoint(message)
         })
     };
     let hooks = SearchHooks {
-        after_round: &mut after_round,
+        after_step: &mut after_step,
         stop: &|| stop.reason().is_some(),
     };
     let starts = start_states(plant, seed, Stream::Selection, search.episodes);
@@ -507,12 +515,14 @@ pub fn refine_stage(dir: &Path, route: Route, stage: &RefineStage, stop: &StopFl
     let r = match end.map_err(|e| anyhow::anyhow!("{}: {e}", trained_tree.display()))? {
         SearchEnd::Finished(r) => r,
         SearchEnd::Stopped(state) => {
+            // The last state handed out, which the throttle may not have written.
+            save(&state)?;
             let stopped = crate::store::stop::Stopped {
                 dir: dir.to_path_buf(),
                 iteration: state.rounds_done,
                 signal: stop.reason().unwrap_or(1),
             };
-            let line = stopped_in_refinement(&stopped, stage.rounds);
+            let line = stopped_in_refinement(&stopped, &state, stage);
             return Err(anyhow::Error::new(stopped).context(line));
         }
     };

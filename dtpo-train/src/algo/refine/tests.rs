@@ -156,7 +156,7 @@ fn leaning_cartpole() -> (EnvPlant<CartPole, 4, 1>, Policy) {
 }
 
 /// `refine_from` with a stop after `stop_after` stop checks; returns how it ended and every
-/// state `after_round` saw.
+/// state `after_step` saw.
 fn stopped_search(
     plant: &dyn Plant,
     policy: &Policy,
@@ -175,7 +175,7 @@ fn stopped_search(
         opts,
         from,
         SearchHooks {
-            after_round: &mut |s| {
+            after_step: &mut |s| {
                 seen.push(s.clone());
                 Ok(())
             },
@@ -192,8 +192,8 @@ fn stopped_search(
 proptest! {
     #![proptest_config(ProptestConfig { cases: 16, .. ProptestConfig::default() })]
 
-    /// A search stopped anywhere and resumed from the state of its last finished round ends in
-    /// the tree, score and counts of a search that never stopped.
+    /// A search stopped anywhere and resumed from the last state it handed out ends in the
+    /// tree, score and counts of a search that never stopped.
     #[test]
     fn a_stopped_refinement_resumes_to_the_tree_of_an_unstopped_one(
         stop_after in 0usize..160,
@@ -232,6 +232,64 @@ proptest! {
 }
 
 #[test]
+fn a_search_hands_out_a_state_after_every_coordinate_and_resumes_from_each_to_the_same_tree() {
+    let (plant, policy) = leaning_cartpole();
+    let opts = RefineOptions {
+        episodes: 4,
+        budget: 200,
+        rounds: 4,
+        leaves: true,
+        final_episodes: 1,
+        screen: Some(2),
+    };
+    let search = start_states(&plant, 5, Stream::Selection, 4);
+    let (end, seen) = stopped_search(&plant, &policy, &search, &opts, None, usize::MAX);
+    let SearchEnd::Finished(whole) = end else {
+        panic!("not asked to stop")
+    };
+    // Every split, then every leaf: a state after each coordinate but a round's last, then the
+    // round's own.
+    let t = policy.tree();
+    let coordinates = t.nodes().len() - t.n_leaves() + t.n_leaves();
+    assert_eq!(coordinates, 7);
+    let mid: Vec<&SearchState> = seen.iter().filter(|s| s.round.is_some()).collect();
+    // (The budget cuts the last round short.)
+    for round in 0..whole.rounds - 1 {
+        let within = mid.iter().filter(|s| s.rounds_done == round).count();
+        assert_eq!(within, coordinates - 1, "round {round}: {seen:?}");
+    }
+    for s in &mid {
+        let c = s.round.as_ref().unwrap();
+        assert!((1..coordinates).contains(&c.coordinates_done), "{c:?}");
+        assert!(!s.finished);
+    }
+    assert!(mid.iter().any(|s| s.round.as_ref().unwrap().improved), "{mid:?}");
+    for (i, state) in seen.iter().enumerate().filter(|(_, s)| !s.finished) {
+        let (end, _) = stopped_search(&plant, &policy, &search, &opts, Some(state.clone()), usize::MAX);
+        assert_eq!(
+            end,
+            SearchEnd::Finished(whole.clone()),
+            "resumed from state {i}: {state:?}"
+        );
+    }
+    // A cursor past the round's coordinates belongs to another tree.
+    let mut foreign = mid[0].clone();
+    foreign.round.as_mut().unwrap().coordinates_done = coordinates;
+    let (mut noop, stop) = (|_: &SearchState| Ok(()), || false);
+    let hooks = SearchHooks {
+        after_step: &mut noop,
+        stop: &stop,
+    };
+    let e = refine_from(&plant, &policy, None, &search, &opts, Some(foreign), hooks)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("7 of 7 coordinates done") && e.contains("does not fit"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_finished_state_is_not_searched_again_and_a_foreign_one_is_refused() {
     let (plant, policy) = leaning_cartpole();
     let opts = RefineOptions {
@@ -265,7 +323,7 @@ fn a_finished_state_is_not_searched_again_and_a_foreign_one_is_refused() {
         &opts,
         Some(foreign),
         SearchHooks {
-            after_round: &mut |_| Ok(()),
+            after_step: &mut |_| Ok(()),
             stop: &|| false,
         },
     )

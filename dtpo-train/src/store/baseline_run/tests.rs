@@ -110,7 +110,7 @@ fn the_evaluation_settings_are_recorded_in_config_json_and_older_files_mean_the_
 
 #[test]
 fn a_format_4_checkpoint_reads_as_cleanrls_normalization_and_resumes() {
-    use crate::store::checkpoint_file::{FORMAT_VERSION, MAGIC, PREVIOUS_FORMAT, encode};
+    use crate::store::checkpoint_file::{BEFORE_NORMALIZATION, FORMAT_VERSION, MAGIC, encode};
     let mut t = BaselineTrainer::with_plant(walk_config(), Walk::boxed()).unwrap();
     t.step();
     let cp = t.checkpoint();
@@ -121,7 +121,7 @@ fn a_format_4_checkpoint_reads_as_cleanrls_normalization_and_resumes() {
     let config_len = postcard::to_stdvec(&cp.config).unwrap().len();
     assert_eq!((body[config_len - 1], body[body.len() - 1]), (0, 0));
     let mut old = MAGIC.to_vec();
-    old.extend_from_slice(&PREVIOUS_FORMAT.to_le_bytes());
+    old.extend_from_slice(&BEFORE_NORMALIZATION.to_le_bytes());
     old.extend_from_slice(&body[..config_len - 1]);
     old.extend_from_slice(&body[config_len..body.len() - 1]);
     let path = Path::new("old/rpo-checkpoint.bin");
@@ -147,9 +147,9 @@ fn a_format_4_checkpoint_reads_as_cleanrls_normalization_and_resumes() {
     let back = decode_checkpoint(&bytes, path).unwrap();
     assert_eq!(back.shared, shared.checkpoint().shared);
     assert!(back.shared.is_some());
-    // A format-4 header on a body of format 5 is corrupt, not misread.
+    // A format-4 header on a body of this format is corrupt, not misread.
     let mut mislabelled = bytes.clone();
-    mislabelled[8..10].copy_from_slice(&PREVIOUS_FORMAT.to_le_bytes());
+    mislabelled[8..10].copy_from_slice(&BEFORE_NORMALIZATION.to_le_bytes());
     let e = decode_checkpoint(&mislabelled, path)
         .map(|_| ())
         .unwrap_err()
