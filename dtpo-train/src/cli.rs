@@ -688,8 +688,8 @@ impl TrainArgs {
         }
         let (mut plan, why) = match self.route.and_then(RouteArg::route) {
             // A bridged lander's trees have the 32 leaves of its preset on every route, as on
-            // the auto one (distillation's own default is 16), and its refinement the budget
-            // and screen measured there.
+            // the auto one (distillation's own default is 16), and its distillation and
+            // refinement the settings measured there.
             Some(r) => (route::Plan::named(r, &self.env_id), format!("--route {}", r.name())),
             None if self.preset.is_some() => (
                 route::Plan {
@@ -949,8 +949,25 @@ mod tests {
             for route in ["viper", "viper+refine"] {
                 let p = plan_of(&["dtpo-train", "train", "--env", env, "--route", route]);
                 assert_eq!(p.leaves, Some(32), "{env} --route {route}");
+                // The distillation the auto route measured best there, as the auto route has it.
+                let auto = route::auto(env);
+                assert_eq!(
+                    (p.steps_per_iteration, p.selection_episodes),
+                    (auto.steps_per_iteration, auto.selection_episodes),
+                    "{env} --route {route}"
+                );
             }
         }
+        let p = plan_of(&[
+            "dtpo-train",
+            "train",
+            "--env",
+            "gym:LunarLanderContinuous-v3",
+            "--route",
+            "viper",
+        ]);
+        assert_eq!((p.steps_per_iteration, p.selection_episodes), (Some(40_000), Some(100)));
+
         // The discrete lander's refinement: the budget and screen measured there, unless given.
         let p = plan_of(&[
             "dtpo-train",

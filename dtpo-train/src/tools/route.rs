@@ -264,17 +264,22 @@ fn bridged_leaves(env_id: &str) -> Option<usize> {
 
 impl Plan {
     /// The plan of `route` named on `env_id`: the stages' own defaults, but a bridged plant's
-    /// leaf budget ([`bridged_leaves`]) and refinement ([`bridged_refinement`]), as its auto
-    /// route has them (4000 unscreened trees through the bridge would take hours).
+    /// leaf budget ([`bridged_leaves`]), distillation ([`bridged_distillation`], when the route
+    /// distils) and refinement ([`bridged_refinement`]), as its auto route has them (4000
+    /// unscreened trees through the bridge would take hours).
     pub fn named(route: Route, env_id: &str) -> Plan {
         let refinement = bridged_refinement(env_id);
+        let (steps_per_iteration, selection_episodes) = match route.train {
+            Train::Viper => bridged_distillation(env_id),
+            Train::Dtpo => (None, None),
+        };
         Plan {
             route,
             leaves: bridged_leaves(env_id),
             iterations: None,
             teacher_preset: None,
-            selection_episodes: None,
-            steps_per_iteration: None,
+            selection_episodes,
+            steps_per_iteration,
             budget: refinement.map_or(REFINE_BUDGET, |(budget, _)| budget),
             refine_episodes: None,
             screen: refinement.map(|(_, screen)| screen),
@@ -298,7 +303,6 @@ pub fn auto(env_id: &str) -> Plan {
             screen: None,
         },
         None => {
-            let (steps_per_iteration, selection_episodes) = bridged_distillation(env_id);
             let route = if bridged_refinement(env_id).is_some() {
                 Route::VIPER_REFINE
             } else if crate::sim::gym::gym_id(env_id).is_some() {
@@ -306,11 +310,7 @@ pub fn auto(env_id: &str) -> Plan {
             } else {
                 FALLBACK
             };
-            Plan {
-                selection_episodes,
-                steps_per_iteration,
-                ..Plan::named(route, env_id)
-            }
+            Plan::named(route, env_id)
         }
     }
 }
