@@ -31,6 +31,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
+/// Copies `from` to `to` through [`write_atomic`] (a reader of `to` sees the old file or the
+/// whole copy); the error names the file that failed.
+pub fn copy_atomic(from: &Path, to: &Path) -> Result<(), crate::error::Error> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| crate::error::Error::Io { path, source }
+    };
+    let bytes = std::fs::read(from).map_err(io(from))?;
+    write_atomic(to, &bytes).map_err(io(to))
+}
+
 /// A tree.json document for `policy`, trained on `plant`.
 pub fn document(
     plant: &dyn Plant,

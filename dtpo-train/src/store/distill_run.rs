@@ -162,8 +162,7 @@ pub fn start_with_preset(
     })?
     .into_parts();
     if let Some(tree) = &tree_teacher {
-        let bytes = std::fs::read(tree).map_err(io(tree))?;
-        write_atomic(&dir.join(TEACHER_TREE), &bytes).map_err(io(&dir.join(TEACHER_TREE)))?;
+        crate::store::artifacts::copy_atomic(tree, &dir.join(TEACHER_TREE))?;
     }
     let teacher = teacher.map(|t| std::path::absolute(&t).unwrap_or(t));
     let kind = if tree_teacher.is_some() { "rollout" } else { "neural" };

@@ -23,7 +23,7 @@ use crate::algo::refine::{RefineOptions, RefineReport, SearchEnd, SearchHooks, S
 use crate::rng::Stream;
 use crate::sim::policy::Policy;
 use crate::sim::rollout::{evaluate, final_start_states, start_states};
-use crate::store::artifacts::{LoadedTree, write_atomic};
+use crate::store::artifacts::{LoadedTree, copy_atomic, write_atomic};
 use crate::store::distill_run;
 use crate::store::run::{CONFIG, TREE};
 use crate::store::stop::StopFlag;
@@ -286,12 +286,6 @@ pub fn rollout_stage(
         "trained_mean_return": trained.mean_return, "refined_mean_return": refined.mean_return,
         "wall_seconds": summary.wall_seconds, "target_return": summary.target_return,
     }))
-}
-
-/// Copies the file `from` to `to` atomically (a kill leaves `to` as it was or whole).
-fn copy_atomic(from: &Path, to: &Path) -> Result<()> {
-    let bytes = std::fs::read(from).with_context(|| format!("{}", from.display()))?;
-    write_atomic(to, &bytes).with_context(|| format!("{}", to.display()))
 }
 
 /// The training stage's `max_leaf_nodes`, from `dir`'s config.json.
