@@ -24,7 +24,7 @@ pub struct Cli {
     pub bridge_timeout: Option<std::time::Duration>,
     /// Python worker processes of the gymnasium bridge: a message's environments are split over
     /// them, so that several cores step the plant; results are the same for any number
-    /// [default: $DTPO_BRIDGE_WORKERS, else 1].
+    /// [default: $DTPO_BRIDGE_WORKERS, else 2 on the landers and 1 elsewhere].
     #[arg(long, global = true, value_name = "W", value_parser = dtpo_train::sim::deadline::parse_workers)]
     pub bridge_workers: Option<usize>,
 }

@@ -14,7 +14,7 @@
 //!
 //! [`GymOptions::workers`] (the bridge's worker processes) has a process-wide default the same
 //! way: [`set_default_workers`] (`dtpo-train --bridge-workers`), else `$DTPO_BRIDGE_WORKERS`,
-//! else [`default_workers`]'s 1.
+//! else the environment's own ([`measured_workers`]: 2 on the landers, 1 elsewhere).
 
 use rustix::event::{PollFd, PollFlags, Timespec, poll};
 use std::io::{BufReader, Read};
@@ -69,9 +69,6 @@ pub fn parse_seconds(text: &str) -> Result<Duration, String> {
 /// The environment variable giving the default number of bridge workers.
 pub const WORKERS_VAR: &str = "DTPO_BRIDGE_WORKERS";
 
-/// The bridge's worker processes when nothing says otherwise (see [`default_workers`]).
-pub const DEFAULT_WORKERS_COUNT: usize = 1;
-
 /// 0: not set by [`set_default_workers`].
 static DEFAULT_WORKERS: AtomicUsize = AtomicUsize::new(0);
 
@@ -81,19 +78,41 @@ pub fn set_default_workers(workers: usize) {
     DEFAULT_WORKERS.store(workers.max(1), Ordering::SeqCst);
 }
 
-/// The worker processes of a bridge started without [`GymOptions`]: [`set_default_workers`]'s,
-/// else `$DTPO_BRIDGE_WORKERS`, else 1: on the shared 2-core machine of
-/// docs/measurements/2026-12-21-2core-amd-epyc/bridge-workers.md two workers stepped LunarLander
-/// 45–51 % faster when a core was free and no faster when other sessions took it, and were
-/// always slower on CartPole (a step as cheap as a message), so the default stays the single
-/// process of before.
+/// The worker processes of a bridge started without [`GymOptions`] when neither
+/// [`set_default_workers`] nor `$DTPO_BRIDGE_WORKERS` chose them.
+pub const DEFAULT_WORKERS_COUNT: usize = 1;
+
+/// The worker processes of a bridge of `gym_id` (a bare gymnasium id) started without
+/// [`GymOptions`]: [`set_default_workers`]'s, else `$DTPO_BRIDGE_WORKERS`, else
+/// [`measured_workers`].
+pub fn default_workers_for(gym_id: &str) -> usize {
+    chosen_workers().unwrap_or_else(|| measured_workers(gym_id))
+}
+
+/// [`default_workers_for`] an environment without a measured count: [`DEFAULT_WORKERS_COUNT`]
+/// unless chosen.
 pub fn default_workers() -> usize {
+    chosen_workers().unwrap_or(DEFAULT_WORKERS_COUNT)
+}
+
+/// The workers [`set_default_workers`] or `$DTPO_BRIDGE_WORKERS` chose, if any.
+fn chosen_workers() -> Option<usize> {
     match DEFAULT_WORKERS.load(Ordering::SeqCst) {
-        0 => std::env::var(WORKERS_VAR)
-            .ok()
-            .and_then(|s| parse_workers(&s).ok())
-            .unwrap_or(DEFAULT_WORKERS_COUNT),
-        n => n,
+        0 => std::env::var(WORKERS_VAR).ok().and_then(|s| parse_workers(&s).ok()),
+        n => Some(n),
+    }
+}
+
+/// The bridge's workers measured best on `gym_id` when nothing chooses them: 2 on the landers
+/// (Box2D's step is heavy: on the shared 2-core machine of
+/// docs/measurements/2026-12-21-2core-amd-epyc/bridge-workers.md two workers stepped
+/// LunarLander 45–51 % faster when a core was free, 5–14 % slower when other sessions took
+/// both, and the discrete lander's route fits issue 19's 30 minutes only with both cores), 1
+/// elsewhere (CartPole's step is as cheap as a message: two workers were always slower there).
+pub fn measured_workers(gym_id: &str) -> usize {
+    match gym_id {
+        "LunarLander-v3" | "LunarLanderContinuous-v3" => 2,
+        _ => DEFAULT_WORKERS_COUNT,
     }
 }
 
@@ -270,5 +289,14 @@ mod tests {
             assert!(parse_workers(bad).is_err(), "{bad}");
         }
         assert!(default_workers() >= 1);
+        assert_eq!(measured_workers("LunarLander-v3"), 2);
+        assert_eq!(measured_workers("LunarLanderContinuous-v3"), 2);
+        assert_eq!(measured_workers("CartPole-v1"), 1);
+        // Nothing in the unit tests chooses the workers, so a plant gets its measured count
+        // (unless the environment running the tests sets the variable).
+        if std::env::var_os(WORKERS_VAR).is_none() {
+            assert_eq!(default_workers_for("LunarLander-v3"), 2);
+            assert_eq!(default_workers_for("CartPole-v1"), 1);
+        }
     }
 }

@@ -941,9 +941,15 @@ pub struct GymPlant {
 impl GymPlant {
     /// Starts a bridge for `id` (`gym:ID`, or a bare gymnasium id) and reads the environment's
     /// spaces; the plant starts in `reset(seed=0)`. `native_features` are the feature names of
-    /// the native port of the same environment, if there is one.
+    /// the native port of the same environment, if there is one. The bridge has the
+    /// process-wide deadline and the environment's default workers
+    /// ([`default_workers_for`](crate::sim::deadline::default_workers_for)).
     pub fn spawn(id: &str, native_features: Option<Vec<String>>) -> Result<Self, Error> {
-        Self::spawn_with(id, native_features, &GymOptions::default())
+        let options = GymOptions {
+            workers: crate::sim::deadline::default_workers_for(gym_id(id).unwrap_or(id)),
+            ..GymOptions::default()
+        };
+        Self::spawn_with(id, native_features, &options)
     }
 
     /// [`GymPlant::spawn`] with `options` (the request deadline, the worker processes) instead of
