@@ -977,7 +977,7 @@ mod tests {
             "--route",
             "dtpo+refine",
         ]);
-        assert_eq!((p.budget, p.screen), (2000, Some(50)));
+        assert_eq!((p.budget, p.screen), (3000, Some(50)));
         let line = [
             "dtpo-train",
             "train",

@@ -192,14 +192,15 @@ pub const FALLBACK: Route = Route::DTPO_REFINE;
 pub const BRIDGE_FALLBACK: Route = Route::VIPER;
 
 /// The refinement of a bridged plant that measured better than its distillation alone, as
-/// (budget, screen) on the default 200 selection episodes: on gym:LunarLander-v3, 2000 trees
+/// (budget, screen) on the default 200 selection episodes: on gym:LunarLander-v3, 3000 trees
 /// screened on 50 episodes (docs/results.md, "Screened refinement of the discrete lander's
-/// tree": median 196.5 on seeds 1-3 against 181.3 with 1000 trees and distillation's 155.0,
-/// better on every seed; 27-29 minutes a run beside another, teacher included).
+/// tree": median 200.9 on seeds 1-3, median share of episodes >= 200 80.5 %, against 196.5
+/// with 2000 trees, 181.3 with 1000 and distillation's 155.0; 21.5 minutes of refinement
+/// alone with the bridge's two workers).
 /// `None` elsewhere: the plant gets [`BRIDGE_FALLBACK`].
 fn bridged_refinement(env_id: &str) -> Option<(usize, usize)> {
     match crate::sim::gym::gym_id(env_id) {
-        Some("LunarLander-v3") => Some((2000, 50)),
+        Some("LunarLander-v3") => Some((3000, 50)),
         _ => None,
     }
 }
@@ -347,9 +348,9 @@ mod tests {
             assert_eq!(auto(bridged).route, BRIDGE_FALLBACK, "{bridged}");
             assert_eq!((auto(bridged).budget, auto(bridged).screen), (REFINE_BUDGET, None));
         }
-        // The discrete lander refines its distilled tree: 2000 trees, screened on 50 episodes.
+        // The discrete lander refines its distilled tree: 3000 trees, screened on 50 episodes.
         let p = auto("gym:LunarLander-v3");
-        assert_eq!((p.route, p.budget, p.screen), (Route::VIPER_REFINE, 2000, Some(50)));
+        assert_eq!((p.route, p.budget, p.screen), (Route::VIPER_REFINE, 3000, Some(50)));
         // The landers' distilled trees have the 32 leaves their DTPO trees had (as measured).
         assert_eq!(auto("gym:LunarLanderContinuous-v3").leaves, Some(32));
         assert_eq!(auto("gym:CartPole-v1").leaves, None);
