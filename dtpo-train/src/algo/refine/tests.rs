@@ -189,6 +189,23 @@ fn stopped_search(
     (end, seen)
 }
 
+/// The error `refine_from` refuses `state` with (a state of another search or tree).
+fn refusal(
+    plant: &dyn Plant,
+    policy: &Policy,
+    search: &[PlantState],
+    opts: &RefineOptions,
+    state: SearchState,
+) -> String {
+    let hooks = SearchHooks {
+        after_step: &mut |_| Ok(()),
+        stop: &|| false,
+    };
+    refine_from(plant, policy, None, search, opts, Some(state), hooks)
+        .unwrap_err()
+        .to_string()
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 16, .. ProptestConfig::default() })]
 
@@ -247,10 +264,9 @@ fn a_search_hands_out_a_state_after_every_coordinate_and_resumes_from_each_to_th
     let SearchEnd::Finished(whole) = end else {
         panic!("not asked to stop")
     };
-    // Every split, then every leaf: a state after each coordinate but a round's last, then the
-    // round's own.
-    let t = policy.tree();
-    let coordinates = t.nodes().len() - t.n_leaves() + t.n_leaves();
+    // Every split, then every leaf (one coordinate per node): a state after each coordinate but
+    // a round's last, then the round's own.
+    let coordinates = policy.tree().nodes().len();
     assert_eq!(coordinates, 7);
     let mid: Vec<&SearchState> = seen.iter().filter(|s| s.round.is_some()).collect();
     // (The budget cuts the last round short.)
@@ -275,14 +291,7 @@ fn a_search_hands_out_a_state_after_every_coordinate_and_resumes_from_each_to_th
     // A cursor past the round's coordinates belongs to another tree.
     let mut foreign = mid[0].clone();
     foreign.round.as_mut().unwrap().coordinates_done = coordinates;
-    let (mut noop, stop) = (|_: &SearchState| Ok(()), || false);
-    let hooks = SearchHooks {
-        after_step: &mut noop,
-        stop: &stop,
-    };
-    let e = refine_from(&plant, &policy, None, &search, &opts, Some(foreign), hooks)
-        .unwrap_err()
-        .to_string();
+    let e = refusal(&plant, &policy, &search, &opts, foreign);
     assert!(
         e.contains("7 of 7 coordinates done") && e.contains("does not fit"),
         "{e}"
@@ -315,20 +324,7 @@ fn a_finished_state_is_not_searched_again_and_a_foreign_one_is_refused() {
         params: vec![0.5; 2],
         ..last
     };
-    let e = refine_from(
-        &plant,
-        &policy,
-        None,
-        &search,
-        &opts,
-        Some(foreign),
-        SearchHooks {
-            after_step: &mut |_| Ok(()),
-            stop: &|| false,
-        },
-    )
-    .unwrap_err()
-    .to_string();
+    let e = refusal(&plant, &policy, &search, &opts, foreign);
     assert!(e.contains("does not fit a tree"), "{e}");
 }
 
