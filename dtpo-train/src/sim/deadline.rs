@@ -138,6 +138,17 @@ pub struct GymOptions {
     pub workers: usize,
 }
 
+impl GymOptions {
+    /// The process-wide [`default_timeout`] and `gym_id`'s [`default_workers_for`] (a bare
+    /// gymnasium id).
+    pub fn for_env(gym_id: &str) -> Self {
+        GymOptions {
+            timeout: default_timeout(),
+            workers: default_workers_for(gym_id),
+        }
+    }
+}
+
 impl Default for GymOptions {
     /// The process-wide [`default_timeout`] and [`default_workers`].
     fn default() -> Self {

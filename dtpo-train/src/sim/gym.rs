@@ -943,13 +943,9 @@ impl GymPlant {
     /// spaces; the plant starts in `reset(seed=0)`. `native_features` are the feature names of
     /// the native port of the same environment, if there is one. The bridge has the
     /// process-wide deadline and the environment's default workers
-    /// ([`default_workers_for`](crate::sim::deadline::default_workers_for)).
+    /// ([`GymOptions::for_env`]).
     pub fn spawn(id: &str, native_features: Option<Vec<String>>) -> Result<Self, Error> {
-        let options = GymOptions {
-            workers: crate::sim::deadline::default_workers_for(gym_id(id).unwrap_or(id)),
-            ..GymOptions::default()
-        };
-        Self::spawn_with(id, native_features, &options)
+        Self::spawn_with(id, native_features, &GymOptions::for_env(gym_id(id).unwrap_or(id)))
     }
 
     /// [`GymPlant::spawn`] with `options` (the request deadline, the worker processes) instead of
