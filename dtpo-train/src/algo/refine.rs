@@ -272,10 +272,10 @@ pub fn refine_from(
         _ => None,
     };
     // A round's coordinates: every split, then every leaf when the leaves are tuned and the
-    // policy's kind has a move for them.
+    // policy's kind has a move for them (the arms of the leaf match below).
     let leaf_moves_exist = matches!(
-        (policy, kind),
-        (Policy::Continuous { .. }, LeafKind::Continuous { .. }) | (Policy::Discrete { .. }, LeafKind::Discrete { .. })
+        (&bounds, kind),
+        (Some(_), LeafKind::Continuous { .. }) | (None, LeafKind::Discrete { .. })
     );
     let coordinates = splits.len()
         + if options.leaves && leaf_moves_exist {
